@@ -1,0 +1,293 @@
+"""Polygon meshes in and out of files, kept as they are.
+
+Reading goes through pymeshlab, so every format it reads works (OBJ, PLY, OFF,
+STL, ...). MeshLab stores triangles only and marks the interior edges of each
+polygon "faux"; :meth:`pymeshlab.Mesh.polygonal_face_list` gives the polygons
+back, so a quad mesh stays a quad mesh. The vertex order of the file is kept.
+
+Writing OBJ, PLY and OFF is done here rather than through pymeshlab because its
+writers (measured with pymeshlab 2025.7) round OBJ coordinates to 7 digits, lose
+per-corner UVs once coordinates are replaced, and triangulate PLY output. Our
+writers keep float64 coordinates exactly (17 significant digits in text
+formats, doubles in binary PLY), polygons, and UVs (OBJ: per corner, seams
+kept; PLY: per vertex). Other formats are written by pymeshlab as triangles.
+
+The in-memory layout is USD's: ``face_vertex_counts`` (one entry per polygon)
+and ``face_vertex_indices`` (the polygons' corners, concatenated), plus
+optional per-corner UVs (USD's ``faceVarying`` ``primvars:st``).
+
+Every polygon is read starting at its smallest vertex index (same cyclic
+order, same orientation), so that reads are deterministic. Known pymeshlab
+behaviour on read: UVs are held in float32 (they come back to about 1e-7), and
+a face that repeats a vertex index (for example ``f 1 2 2``) is dropped.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+WRITABLE_EXACT = (".obj", ".ply", ".off")
+
+
+class MeshError(ValueError):
+    """A mesh file that cannot be used, with the file named in the message."""
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A polygon mesh: vertices, polygons in USD layout, optional corner UVs."""
+
+    vertices: np.ndarray  # (V, 3) float64
+    face_vertex_counts: np.ndarray  # (F,) int64, each >= 3
+    face_vertex_indices: np.ndarray  # (sum(counts),) int64
+    corner_uvs: np.ndarray | None = None  # (sum(counts), 2) float64
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.face_vertex_counts)
+
+    @property
+    def face_starts(self) -> np.ndarray:
+        """Index into ``face_vertex_indices`` of each polygon's first corner."""
+        return np.concatenate([[0], np.cumsum(self.face_vertex_counts)[:-1]]).astype(np.int64)
+
+    def with_vertices(self, vertices: np.ndarray) -> Mesh:
+        """The same topology and UVs with new vertex positions."""
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if vertices.shape != self.vertices.shape:
+            raise ValueError(f"expected vertices of shape {self.vertices.shape}, got {vertices.shape}")
+        return replace(self, vertices=vertices)
+
+    def same_topology(self, other: Mesh) -> bool:
+        """True when both meshes have the same vertex count and the same polygons."""
+        return (
+            self.n_vertices == other.n_vertices
+            and np.array_equal(self.face_vertex_counts, other.face_vertex_counts)
+            and np.array_equal(self.face_vertex_indices, other.face_vertex_indices)
+        )
+
+    def triangles(self) -> np.ndarray:
+        """Fan triangulation of every polygon, (T, 3), for renderers and ray casting."""
+        counts = self.face_vertex_counts
+        starts = self.face_starts
+        n_tris = counts - 2
+        face_of_tri = np.repeat(np.arange(self.n_faces), n_tris)
+        k = np.arange(n_tris.sum()) - np.repeat(np.cumsum(n_tris) - n_tris, n_tris)
+        first = starts[face_of_tri]
+        idx = self.face_vertex_indices
+        return np.stack([idx[first], idx[first + k + 1], idx[first + k + 2]], axis=1)
+
+
+def read_mesh(path: str | os.PathLike) -> Mesh:
+    """Read any mesh format pymeshlab reads; raise MeshError naming the file on failure."""
+    import pymeshlab
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"{path}: no such mesh file")
+    if path.stat().st_size == 0:
+        raise MeshError(f"{path}: the file is empty")
+    meshset = pymeshlab.MeshSet()
+    try:
+        meshset.load_new_mesh(str(path))
+    except pymeshlab.PyMeshLabException as error:
+        detail = " ".join(str(error).split())
+        raise MeshError(f"{path}: cannot be read as a mesh ({detail})") from None
+    mesh = meshset.current_mesh()
+    vertices = np.array(mesh.vertex_matrix(), dtype=np.float64)
+    if len(vertices) == 0:
+        raise MeshError(f"{path}: the mesh has no vertices")
+    if mesh.face_number() == 0:
+        raise MeshError(f"{path}: the mesh has no faces (a point cloud cannot be animated)")
+    polygons = mesh.polygonal_face_list()
+    counts = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
+    indices = np.concatenate(polygons).astype(np.int64)
+    corner_uvs = None
+    if mesh.has_wedge_tex_coord():
+        corner_uvs = _corner_uvs_from_wedges(
+            path, counts, indices, mesh.face_matrix(), mesh.wedge_tex_coord_matrix(), len(vertices)
+        )
+    elif mesh.has_vertex_tex_coord():
+        corner_uvs = np.asarray(mesh.vertex_tex_coord_matrix(), dtype=np.float64)[indices]
+    order = _canonical_corner_order(counts, indices)
+    return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
+
+
+def _canonical_corner_order(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Corner permutation that starts every polygon at its smallest vertex index.
+
+    pymeshlab returns a polygon starting at a corner of its choosing, and not
+    the same one after a write and re-read; starting each at its smallest
+    vertex (same cyclic order, same orientation) makes reads deterministic, so
+    a mesh, its frames and our outputs compare equal.
+    """
+    face = np.repeat(np.arange(len(counts)), counts)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    first_min = np.lexsort((indices, face))[starts]  # corner holding each face's smallest vertex
+    shift = first_min - starts
+    position = np.arange(len(indices)) - starts[face]
+    return starts[face] + (position + shift[face]) % counts[face]
+
+
+def _corner_uvs_from_wedges(path, counts, indices, triangles, wedge_uvs, n_vertices):
+    """Per-polygon-corner UVs from MeshLab's per-triangle-corner ("wedge") UVs.
+
+    MeshLab fans each polygon into ``count - 2`` consecutive triangles, in
+    polygon order, so polygon p owns the triangles starting at
+    ``cumsum(counts - 2)[p - 1]``; a corner's UV is the wedge UV of that vertex
+    in any of its polygon's triangles.
+    """
+    n_tris = counts - 2
+    if n_tris.sum() != len(triangles):
+        raise MeshError(f"{path}: its polygons and triangles disagree (faces with invalid vertices?)")
+    face_of_tri = np.repeat(np.arange(len(counts)), n_tris)
+    wedge_keys = (np.repeat(face_of_tri, 3) * n_vertices + triangles.reshape(-1)).astype(np.int64)
+    order = np.argsort(wedge_keys, kind="stable")
+    sorted_keys = wedge_keys[order]
+    corner_keys = np.repeat(np.arange(len(counts)), counts) * n_vertices + indices
+    found = np.searchsorted(sorted_keys, corner_keys)
+    found = np.minimum(found, len(sorted_keys) - 1)
+    if not np.array_equal(sorted_keys[found], corner_keys):
+        raise MeshError(f"{path}: a polygon corner has no triangle corner; its UVs cannot be recovered")
+    return np.asarray(wedge_uvs, dtype=np.float64).reshape(-1, 2)[order[found]]
+
+
+def write_mesh(mesh: Mesh, path: str | os.PathLike) -> None:
+    """Write a mesh, choosing the format by extension, atomically (no half-written file).
+
+    OBJ, PLY and OFF keep polygons, float64 coordinates and (OBJ, PLY) UVs;
+    other formats go through pymeshlab as triangles.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{suffix}")
+    try:
+        if suffix == ".obj":
+            _write_obj(mesh, tmp)
+        elif suffix == ".ply":
+            _write_ply(mesh, tmp)
+        elif suffix == ".off":
+            _write_off(mesh, tmp)
+        else:
+            _write_with_pymeshlab(mesh, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _float_lines(prefix: str, rows: np.ndarray) -> str:
+    # %.17g round-trips every float64 exactly.
+    fmt = prefix + " ".join(["%.17g"] * rows.shape[1]) + "\n"
+    return "".join(fmt % tuple(r) for r in rows.tolist())
+
+
+def _polygon_lines(prefix: str, counts: np.ndarray, corner_tokens: list[str]) -> str:
+    lines = []
+    pos = 0
+    for count in counts.tolist():
+        lines.append(prefix + " ".join(corner_tokens[pos : pos + count]))
+        pos += count
+    return "\n".join(lines) + "\n"
+
+
+def _write_obj(mesh: Mesh, path: Path) -> None:
+    parts = ["# written by expression-analogy (stages.mesh_io)\n", _float_lines("v ", mesh.vertices)]
+    vertex_tokens = (mesh.face_vertex_indices + 1).astype(str)
+    if mesh.corner_uvs is not None:
+        # One vt per distinct UV value keeps seams as they are and files small.
+        uvs, uv_index = np.unique(mesh.corner_uvs, axis=0, return_inverse=True)
+        parts.append(_float_lines("vt ", uvs))
+        tokens = np.char.add(np.char.add(vertex_tokens, "/"), (uv_index.reshape(-1) + 1).astype(str))
+    else:
+        tokens = vertex_tokens
+    parts.append(_polygon_lines("f ", mesh.face_vertex_counts, tokens.tolist()))
+    path.write_text("".join(parts))
+
+
+def _write_off(mesh: Mesh, path: Path) -> None:
+    header = f"OFF\n{mesh.n_vertices} {mesh.n_faces} 0\n"
+    tokens = mesh.face_vertex_indices.astype(str).tolist()
+    counts = mesh.face_vertex_counts
+    lines = []
+    pos = 0
+    for count in counts.tolist():
+        lines.append(f"{count} " + " ".join(tokens[pos : pos + count]))
+        pos += count
+    path.write_text(header + _float_lines("", mesh.vertices) + "\n".join(lines) + "\n")
+
+
+def per_vertex_uvs(mesh: Mesh) -> np.ndarray | None:
+    """UVs as one value per vertex when the mesh has no UV seams, else None."""
+    if mesh.corner_uvs is None:
+        return None
+    uvs = np.full((mesh.n_vertices, 2), np.nan)
+    uvs[mesh.face_vertex_indices] = mesh.corner_uvs
+    if not np.array_equal(uvs[mesh.face_vertex_indices], mesh.corner_uvs):
+        return None
+    return np.nan_to_num(uvs)
+
+
+def _write_ply(mesh: Mesh, path: Path) -> None:
+    """Binary little-endian PLY with double coordinates, polygons, per-vertex UVs.
+
+    MeshLab reads PLY UVs per vertex (``texture_u``, ``texture_v``) on polygon
+    meshes, and per-corner ``texcoord`` lists only on triangles; a polygon mesh
+    with UV seams therefore cannot be written as PLY without loss: use OBJ.
+    """
+    vertex_uvs = per_vertex_uvs(mesh)
+    if mesh.corner_uvs is not None and vertex_uvs is None:
+        raise MeshError(
+            f"{path}: this polygon mesh has UV seams, which PLY cannot hold for MeshLab-based "
+            "readers; write it as .obj instead"
+        )
+    if mesh.face_vertex_counts.max() > 255:
+        raise MeshError(f"{path}: a polygon has more than 255 corners, which PLY lists cannot hold")
+    fields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment written by expression-analogy (stages.mesh_io)",
+        f"element vertex {mesh.n_vertices}",
+        "property double x",
+        "property double y",
+        "property double z",
+    ]
+    if vertex_uvs is not None:
+        fields += [("u", "<f4"), ("v", "<f4")]
+        header += ["property float texture_u", "property float texture_v"]
+    header += [f"element face {mesh.n_faces}", "property list uchar int vertex_indices", "end_header"]
+    vertex_records = np.empty(mesh.n_vertices, dtype=fields)
+    vertex_records["x"], vertex_records["y"], vertex_records["z"] = mesh.vertices.T
+    if vertex_uvs is not None:
+        vertex_records["u"], vertex_records["v"] = vertex_uvs.T
+    # Each face record is its corner count (uchar) followed by the corners (int32).
+    counts = mesh.face_vertex_counts
+    face_bytes = np.empty(len(counts) + 4 * len(mesh.face_vertex_indices), dtype=np.uint8)
+    record_starts = np.concatenate([[0], np.cumsum(1 + 4 * counts)[:-1]])
+    face_bytes[record_starts] = counts
+    corner_byte = np.delete(np.arange(len(face_bytes)), record_starts)
+    face_bytes[corner_byte] = np.frombuffer(mesh.face_vertex_indices.astype("<i4").tobytes(), np.uint8)
+    with open(path, "wb") as out:
+        out.write(("\n".join(header) + "\n").encode("ascii"))
+        out.write(vertex_records.tobytes())
+        out.write(face_bytes.tobytes())
+
+
+def _write_with_pymeshlab(mesh: Mesh, path: Path) -> None:
+    import pymeshlab
+
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.triangles().astype(np.int32)))
+    try:
+        meshset.save_current_mesh(str(path))
+    except pymeshlab.PyMeshLabException as error:
+        raise MeshError(f"{path}: cannot be written ({' '.join(str(error).split())})") from None

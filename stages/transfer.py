@@ -1,0 +1,117 @@
+"""Same-topology expression transfer: a source's frames onto a target sharing its mesh.
+
+    python -m stages.transfer --source-neutral S --source-frames F1 [F2 ...] \\
+        --target-neutral T --out-dir DIR
+
+writes ``DIR/<frame stem><T's extension>`` for every frame: the target making
+the frame's expression, in T's topology, vertex order, UVs and format.
+
+The source pair is first aligned onto the target by the least-squares
+similarity over all vertices (they correspond one to one), so the result does
+not depend on where the source was captured; then the VTC system of the target
+is factored once and every frame is one back-substitution.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from stages.align import apply_transform, similarity_transform
+from stages.mesh_io import Mesh, MeshError, read_mesh, write_mesh
+from stages.vtc import DegenerateMeshError, SourceNeutral, VTCSolver, check_finite
+
+
+def transfer(
+    source_neutral: Mesh,
+    source_frames: Iterable[np.ndarray],
+    target_neutral: Mesh,
+    align: bool = True,
+) -> Iterator[np.ndarray]:
+    """Yield the target's vertices for each source frame's vertices (pure; one factorization)."""
+    if not source_neutral.same_topology(target_neutral):
+        raise MeshError(
+            "source and target neutral do not share one topology "
+            f"({source_neutral.n_vertices} vs {target_neutral.n_vertices} vertices, "
+            f"{source_neutral.n_faces} vs {target_neutral.n_faces} faces)"
+        )
+    to_target = similarity_transform(source_neutral.vertices, target_neutral.vertices) if align else np.eye(4)
+    solver = VTCSolver(target_neutral)
+    source = SourceNeutral(solver.tents, apply_transform(to_target, source_neutral.vertices))
+    for frame in source_frames:
+        deformed = apply_transform(to_target, frame)
+        yield solver.solve(source.transforms(deformed), source.part_displacement(deformed))
+
+
+def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
+    """Read every frame and check it has the neutral's topology, before any heavy work."""
+    frames = []
+    for path in paths:
+        frame = read_mesh(path)
+        if not frame.same_topology(source_neutral):
+            raise MeshError(
+                f"{path}: frame does not have the source neutral's topology "
+                f"({frame.n_vertices} vertices, {frame.n_faces} faces; neutral has "
+                f"{source_neutral.n_vertices} and {source_neutral.n_faces}); frames must be the "
+                "neutral mesh with moved vertices"
+            )
+        check_finite(frame.vertices, str(path))
+        frames.append(frame.vertices)
+    return frames
+
+
+def output_paths(frame_paths: list[Path], out_dir: Path, suffix: str) -> list[Path]:
+    names = [p.stem for p in frame_paths]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise MeshError(
+            f"several frames share the name {duplicates[0]!r}; outputs would overwrite each other"
+        )
+    return [out_dir / f"{name}{suffix}" for name in names]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.transfer", description=__doc__.split("\n")[0])
+    parser.add_argument("--source-neutral", required=True, type=Path)
+    parser.add_argument("--source-frames", required=True, nargs="+", type=Path)
+    parser.add_argument("--target-neutral", required=True, type=Path)
+    parser.add_argument("--out-dir", required=True, type=Path)
+    parser.add_argument(
+        "--no-align",
+        action="store_true",
+        help="use the source as given (already in the target's frame) instead of aligning it",
+    )
+    args = parser.parse_args(argv)
+    try:
+        source_neutral = read_mesh(args.source_neutral)
+        target_neutral = read_mesh(args.target_neutral)
+        check_finite(source_neutral.vertices, str(args.source_neutral))
+        check_finite(target_neutral.vertices, str(args.target_neutral))
+        outputs = output_paths(args.source_frames, args.out_dir, args.target_neutral.suffix)
+        frames = read_frames(source_neutral, args.source_frames)
+        args.out_dir.mkdir(parents=True, exist_ok=True)
+        start = time.perf_counter()
+        results = transfer(source_neutral, frames, target_neutral, align=not args.no_align)
+        for vertices, path in zip(results, outputs, strict=True):
+            write_mesh(target_neutral.with_vertices(vertices), path)
+    except DegenerateMeshError as error:
+        print(
+            f"error: {error} [source neutral: {args.source_neutral}, target neutral: {args.target_neutral}]",
+            file=sys.stderr,
+        )
+        return 2
+    except (MeshError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    elapsed = time.perf_counter() - start
+    print(f"transferred {len(outputs)} frames to {args.out_dir} in {elapsed:.2f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

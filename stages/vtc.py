@@ -1,0 +1,346 @@
+"""Vertex-tent-coordinate (VTC) deformation transfer, shared by the 3D and 2D paths.
+
+Song, Dong, Theobalt, Wang, Liu, Seidel: "A Generic Framework for Efficient 2D
+and 3D Facial Expression Analogy", Section IV.
+
+The VTC of a vertex v0 with one-ring v1..vn (neighbours along polygon edges, so
+a quad mesh gives its four edge neighbours, never diagonals) is the 3 x (n+1)
+matrix of vectors
+
+    w = [v1 - v0, ..., vn - v0, v_{n+1} - v0]
+
+where the "tip" v_{n+1} = v0 + l * normal(v0) stands on the unit area-weighted
+vertex normal. The tip length l is the mean length of the vertex's ring edges,
+so the encoding scales with the mesh: scaling a mesh by s gives Q = s I exactly.
+
+A deformation of the source S -> S' gives, per vertex, the 3 x 3 transform
+(Eq. 2)
+
+    Q_s = w' w^T (w w^T)^-1 .
+
+On the target, Q_t = X D W_t with W_t = w_t^T (w_t w_t^T)^-1 fixed by the target
+neutral and X the unknown deformed positions of the vertex, its ring and its
+tip. Minimising sum ||Q_s - Q_t||_F^2 (Eq. 4) is the sparse least-squares
+problem M x = b (Eq. 5-7) in the unknown positions of all vertices *and* all
+tips. M depends only on the target neutral: we factor its normal equations once
+(:class:`VTCSolver`) and each frame is a right-hand side and a
+back-substitution, x, y and z together.
+
+Caller's guarantee: source and target are in one coordinate frame (align them
+first, see :mod:`stages.align`) and the source transforms are given per target
+vertex (same topology, or after resampling and topology correction).
+
+Translation is not determined by the system (moving every vertex and tip of a
+connected part by the same vector leaves every Q_t unchanged). We pin it
+explicitly, per connected part (a head with separate eyes and teeth has
+several): the centroid of each part of the result is put where the caller
+says, by default the target neutral part's centroid moved by the source's mean
+displacement over that part. Self-mapping is then exact, and no frame drifts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from stages.mesh_io import Mesh
+
+# Smallest eigenvalue of w w^T relative to the largest below which a vertex's
+# tent cannot define a transform (its ring and normal span less than 3D).
+DEGENERACY_RATIO = 1e-10
+
+
+class DegenerateMeshError(ValueError):
+    """The mesh cannot be encoded in VTCs; the message names the offending vertices."""
+
+
+def _describe(indices: np.ndarray, limit: int = 10) -> str:
+    shown = ", ".join(str(i) for i in indices[:limit].tolist())
+    more = f" and {len(indices) - limit} more" if len(indices) > limit else ""
+    return f"{len(indices)} vertices ({shown}{more})"
+
+
+@dataclass(frozen=True)
+class Tents:
+    """The one-ring structure of a polygon mesh: the part of the VTCs that is topology.
+
+    Rings are stored flat as directed polygon edges ``tail -> head`` sorted by
+    tail, so vertices of any valence (a pole of 32 next to the usual 4) are
+    handled in one batch. ``ring_sum`` (V x E, ones) adds per-edge values into
+    their tail vertex. Isolated vertices (used by no face) have no ring and are
+    not ``active``.
+    """
+
+    tail: np.ndarray  # (E,) directed edges, sorted by tail
+    head: np.ndarray  # (E,)
+    ring_sum: sp.csr_matrix  # (V, E)
+    valence: np.ndarray  # (V,)
+    active: np.ndarray  # (V,) bool: vertex has a ring
+    part: np.ndarray  # (V,) connected part of each vertex (isolated vertices: -1)
+    n_parts: int
+    corner_face: np.ndarray  # (C,) face of each polygon corner
+    corner_vertex: np.ndarray  # (C,) vertex of each corner
+    next_corner_vertex: np.ndarray  # (C,) vertex of the next corner of the same polygon
+    face_count: int
+
+    @classmethod
+    def of(cls, mesh: Mesh) -> Tents:
+        counts = mesh.face_vertex_counts
+        idx = mesh.face_vertex_indices.astype(np.int64)
+        n_v = mesh.n_vertices
+        if len(idx) and (idx.min() < 0 or idx.max() >= n_v):
+            raise DegenerateMeshError("a face refers to a vertex index outside the vertex list")
+        starts = mesh.face_starts
+        corner_face = np.repeat(np.arange(len(counts)), counts)
+        position = np.arange(len(idx)) - starts[corner_face]
+        following = idx[starts[corner_face] + (position + 1) % counts[corner_face]]
+        keep = idx != following
+        a, b = idx[keep], following[keep]
+        # polygon edges, both directions, once each, sorted by tail
+        keys = np.unique(np.concatenate([a * n_v + b, b * n_v + a]))
+        tail, head = keys // n_v, keys % n_v
+        valence = np.bincount(tail, minlength=n_v)
+        active = valence > 0
+        ones = np.ones(len(keys))
+        ring_sum = sp.csr_matrix((ones, (tail, np.arange(len(keys)))), shape=(n_v, len(keys)))
+        graph = sp.csr_matrix((ones, (tail, head)), shape=(n_v, n_v))
+        _, labels = connected_components(graph, directed=False)
+        part = np.full(n_v, -1, dtype=np.int64)
+        _, part[active] = np.unique(labels[active], return_inverse=True)
+        return cls(
+            tail,
+            head,
+            ring_sum,
+            valence,
+            active,
+            part,
+            int(part.max()) + 1,
+            corner_face,
+            idx,
+            following,
+            len(counts),
+        )
+
+    def part_means(self, values: np.ndarray) -> np.ndarray:
+        """Mean of per-vertex ``values`` (V, 3) over each connected part, (P, 3)."""
+        part = self.part[self.active]
+        sizes = np.bincount(part, minlength=self.n_parts)
+        sums = np.stack([np.bincount(part, values[self.active, k], self.n_parts) for k in range(3)], 1)
+        return sums / sizes[:, None]
+
+    def vertex_normals(self, vertices: np.ndarray) -> np.ndarray:
+        """Unit area-weighted vertex normals (Newell's polygon area vectors)."""
+        corner_cross = np.cross(vertices[self.corner_vertex], vertices[self.next_corner_vertex])
+        face_area2 = np.stack(
+            [np.bincount(self.corner_face, corner_cross[:, k], self.face_count) for k in range(3)], 1
+        )
+        per_corner = face_area2[self.corner_face]
+        summed = np.stack(
+            [np.bincount(self.corner_vertex, per_corner[:, k], len(vertices)) for k in range(3)], 1
+        )
+        length = np.linalg.norm(summed, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(length > 0, summed / length, 0.0)
+
+    def tent_vectors(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The VTC vectors: ring edge vectors (E, 3) and tip vectors (V, 3)."""
+        ring = vertices[self.head] - vertices[self.tail]
+        mean_edge = (self.ring_sum @ np.linalg.norm(ring, axis=1)) / np.maximum(self.valence, 1)
+        return ring, self.vertex_normals(vertices) * mean_edge[:, None]
+
+    def sum_outer(self, a_ring, b_ring, a_tip, b_tip) -> np.ndarray:
+        """Per vertex sum_k a_k b_k^T over its ring and tip, (V, 3, 3): w' w^T-type products."""
+        ring = (a_ring[:, :, None] * b_ring[:, None, :]).reshape(-1, 9)
+        return (self.ring_sum @ ring).reshape(-1, 3, 3) + a_tip[:, :, None] * b_tip[:, None, :]
+
+
+def tent_inverse(tents: Tents, vertices: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of W = w^T (w w^T)^-1 for every vertex: per ring edge (E, 3) and per tip (V, 3).
+
+    Raises DegenerateMeshError where a vertex's tent spans less than 3D.
+    """
+    check_finite(vertices, what)
+    ring, tip = tents.tent_vectors(vertices)
+    gram = tents.sum_outer(ring, ring, tip, tip)
+    active = tents.active
+    eig = np.linalg.eigvalsh(gram[active])
+    bad = np.flatnonzero(active)[~(eig[:, 0] > DEGENERACY_RATIO * eig[:, 2])]
+    if len(bad):
+        raise DegenerateMeshError(
+            f"{what}: {_describe(bad)} have a one-ring and normal that span less than 3D "
+            "(only zero-area faces around them, collinear neighbours, or coincident vertices); "
+            "remove or repair those faces"
+        )
+    inverse = np.zeros_like(gram)
+    inverse[active] = np.linalg.inv(gram[active])
+    # (w w^T)^-1 is symmetric, so row k of W is (inverse @ w_k)^T.
+    return (
+        np.einsum("eij,ej->ei", inverse[tents.tail], ring),
+        np.einsum("vij,vj->vi", inverse, tip),
+    )
+
+
+def check_finite(vertices: np.ndarray, what: str) -> None:
+    bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
+    if len(bad):
+        raise DegenerateMeshError(f"{what}: {_describe(bad)} have NaN or infinite coordinates")
+
+
+class SourceNeutral:
+    """The source neutral's tents, inverted once; :meth:`transforms` gives Eq. 2 per frame."""
+
+    def __init__(self, tents: Tents, vertices: np.ndarray):
+        self.tents = tents
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self._ring_rows, self._tip_rows = tent_inverse(tents, self.vertices, "source neutral")
+
+    def transforms(self, deformed: np.ndarray) -> np.ndarray:
+        """Q_s = w' w^T (w w^T)^-1 for every vertex (Eq. 2), (V, 3, 3); isolated vertices get I."""
+        check_finite(deformed, "source frame")
+        ring, tip = self.tents.tent_vectors(deformed)
+        transforms = self.tents.sum_outer(ring, self._ring_rows, tip, self._tip_rows)
+        transforms[~self.tents.active] = np.eye(3)
+        return transforms
+
+    def part_displacement(self, deformed: np.ndarray) -> np.ndarray:
+        """The source's mean displacement over each connected part, (P, 3)."""
+        return self.tents.part_means(deformed - self.vertices)
+
+
+class VTCSolver:
+    """The target side of Eq. 5-7, built and factored once from the target neutral.
+
+    Unknowns are the deformed positions of the V target vertices followed by
+    their V tips. Row (v, c) of M says: column c of Q_t at vertex v, that is
+    sum_k W_v[k, c] (x_{head_k} - x_v) + W_v[tip, c] (x_{tip_v} - x_v), equals
+    column c of Q_s. The same M serves x, y and z, so a frame is one solve with
+    three right-hand sides.
+
+    M's null directions are the translations of each connected part: one
+    vertex per part is pinned by a diagonal term in the normal equations, and
+    solve() then puts each part's centroid exactly where it belongs. Perfectly
+    regular lattices (a symmetric sphere, a flat patch of identical quads) have
+    further "checkerboard" null modes that the free tips absorb; such a target
+    is refused with a clear error, since any choice there would be arbitrary
+    (a Tikhonov term toward the neutral was tried: it costs ICT FaceKit's exact
+    self-mapping 1e-10 per 1e-14 of weight and still misses the symmetric
+    sphere's expression by 20 %).
+    """
+
+    def __init__(self, target_neutral: Mesh, tents: Tents | None = None):
+        self.tents = tents if tents is not None else Tents.of(target_neutral)
+        self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
+        self.n_vertices = len(self.neutral)
+        self.matrix = self._assemble(*tent_inverse(self.tents, self.neutral, "target neutral"))
+        normal = (self.matrix.T @ self.matrix).tocsc()
+        # Pin one vertex per part, and give the unused columns of isolated
+        # vertices and their tips a unit diagonal, so the system is definite.
+        part = self.tents.part
+        active = self.tents.active
+        anchors = np.flatnonzero(active)[np.unique(part[active], return_index=True)[1]]
+        unused = np.flatnonzero(np.concatenate([~active, ~active]))
+        scale = normal.diagonal().mean()
+        diagonal = np.zeros(normal.shape[0])
+        diagonal[anchors] = scale
+        diagonal[unused] = scale
+        try:
+            self._factor = factorize_spd(normal + sp.diags(diagonal, format="csc"))
+        except (ValueError, RuntimeError) as error:
+            raise DegenerateMeshError(
+                "target neutral: the VTC system is singular beyond translation "
+                f"({error}); this happens on perfectly regular lattices, whose "
+                "alternating modes the tips absorb. Real scans never are; a mesh "
+                "built that way needs its symmetry broken (remesh, or jitter it by "
+                "1e-4 of its size)"
+            ) from None
+
+    def _assemble(self, ring_rows: np.ndarray, tip_rows: np.ndarray) -> sp.csr_matrix:
+        n_v = self.n_vertices
+        tents = self.tents
+        active = np.flatnonzero(tents.active)
+        rows, cols, vals = [], [], []
+        for c in range(3):
+            # ring terms: + W[k, c] at the edge's head, - W[k, c] at the vertex itself
+            rows += [3 * tents.tail + c] * 2
+            cols += [tents.head, tents.tail]
+            vals += [ring_rows[:, c], -ring_rows[:, c]]
+            # tip term, for vertices that have a tent
+            rows += [3 * active + c] * 2
+            cols += [n_v + active, active]
+            vals += [tip_rows[active, c], -tip_rows[active, c]]
+        return sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(3 * n_v, 2 * n_v),
+        )
+
+    def solve(self, transforms: np.ndarray, part_displacement: np.ndarray) -> np.ndarray:
+        """Deformed target vertices (V, 3) for per-vertex transforms (V, 3, 3).
+
+        The pinned translation: each connected part's centroid ends at the
+        target neutral's centroid of that part plus ``part_displacement`` (P, 3).
+        Isolated vertices (no tent) keep their place, moved by the mean displacement.
+        """
+        tents = self.tents
+        # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q.
+        rhs = self.matrix.T @ transforms.transpose(0, 2, 1).reshape(-1, 3)
+        solution = self._factor(rhs)[: self.n_vertices]
+        goal = tents.part_means(self.neutral) + part_displacement
+        active = tents.active
+        solution[active] += (goal - tents.part_means(solution))[tents.part[active]]
+        solution[~active] = self.neutral[~active] + part_displacement.mean(axis=0)
+        return solution
+
+
+def factorize_spd(matrix: sp.spmatrix):
+    """A solve function for a sparse symmetric positive definite matrix.
+
+    Uses cholespy's sparse Cholesky when installed (about 3x faster to factor
+    than SuperLU here, see benchmarks/), else SciPy's SuperLU with a symmetric
+    ordering.
+    """
+    try:
+        from cholespy import CholeskySolverD, MatrixType
+    except ImportError:
+        return _superlu(matrix)
+    coo = matrix.tocoo()
+    n = matrix.shape[0]
+    solver = CholeskySolverD(
+        n, coo.row.astype(np.int32), coo.col.astype(np.int32), coo.data.astype(np.float64), MatrixType.COO
+    )
+
+    def solve(rhs: np.ndarray) -> np.ndarray:
+        rhs = np.ascontiguousarray(rhs, dtype=np.float64)
+        out = np.zeros_like(rhs)
+        solver.solve(rhs, out)
+        return out
+
+    return solve
+
+
+def _superlu(matrix: sp.spmatrix):
+    import scipy.sparse.linalg as spla
+
+    # COLAMD: 0.6 s on the ICT head's 53k unknowns; the symmetric MMD orderings
+    # took over 50 s there.
+    lu = spla.splu(matrix.tocsc(), permc_spec="COLAMD")
+    return lu.solve
+
+
+def vtc_transfer(
+    source_neutral: np.ndarray,
+    source_deformed: np.ndarray,
+    target: Mesh,
+    solver: VTCSolver | None = None,
+) -> np.ndarray:
+    """Deform ``target`` like ``source_neutral`` -> ``source_deformed`` (one topology, aligned).
+
+    Returns the new target vertices. Each connected part's centroid is the
+    target's moved by the source's mean displacement over that part (the
+    pinned translation).
+    """
+    solver = solver or VTCSolver(target)
+    source = SourceNeutral(solver.tents, source_neutral)
+    return solver.solve(source.transforms(source_deformed), source.part_displacement(source_deformed))

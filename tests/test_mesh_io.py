@@ -1,0 +1,125 @@
+"""Mesh files in and out: polygons, vertex order, coordinates and UVs survive; bad files get clear errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stages.mesh_io import Mesh, MeshError, read_mesh, write_mesh
+from tests.meshes import quad_grid, triangulated, uv_sphere
+
+
+def canonical(mesh: Mesh):
+    """Polygons (and their corner UVs) each rotated to start at their smallest vertex.
+
+    pymeshlab may return a polygon starting at another corner; the polygon,
+    its orientation and its corners' UVs are what must survive.
+    """
+    polygons, uvs = [], []
+    for start, count in zip(mesh.face_starts, mesh.face_vertex_counts, strict=True):
+        corners = np.arange(start, start + count)
+        shift = int(np.argmin(mesh.face_vertex_indices[corners]))
+        corners = np.roll(corners, -shift)
+        polygons.append(tuple(mesh.face_vertex_indices[corners].tolist()))
+        if mesh.corner_uvs is not None:
+            uvs.append(mesh.corner_uvs[corners])
+    return polygons, (np.concatenate(uvs) if uvs else None)
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply", ".off"])
+@pytest.mark.parametrize("make", [quad_grid, uv_sphere, lambda: triangulated(quad_grid())])
+def test_round_trip_keeps_polygons_order_and_coordinates(tmp_path, suffix, make):
+    mesh = make()
+    # coordinates with all 17 digits, to see that nothing is rounded
+    mesh = mesh.with_vertices(
+        mesh.vertices + np.random.default_rng(1).normal(size=mesh.vertices.shape) * 1e-3
+    )
+    path = tmp_path / f"mesh{suffix}"
+    write_mesh(mesh, path)
+    back = read_mesh(path)
+    assert back.n_vertices == mesh.n_vertices
+    np.testing.assert_array_equal(back.vertices, mesh.vertices)
+    assert np.array_equal(np.sort(back.face_vertex_counts), np.sort(mesh.face_vertex_counts))
+    assert np.array_equal(back.face_vertex_counts, mesh.face_vertex_counts)  # face order kept
+    polys, uvs = canonical(back)
+    want_polys, want_uvs = canonical(mesh)
+    assert polys == want_polys
+    if suffix in (".obj", ".ply") and want_uvs is not None:
+        # MeshLab holds UVs in float32, so they come back to float32 precision
+        np.testing.assert_allclose(uvs, want_uvs, atol=1e-7)
+
+
+def test_obj_corner_uvs_are_read_as_written_by_hand(tmp_path):
+    # a quad and a triangle sharing an edge, with a UV seam on vertex 3
+    path = tmp_path / "hand.obj"
+    path.write_text(
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 2 0\n"
+        "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvt 0.5 0.5\nvt 0.9 0.9\n"
+        "f 1/1 2/2 3/3 4/4\nf 4/6 3/3 5/5\n"
+    )
+    mesh = read_mesh(path)
+    assert mesh.face_vertex_counts.tolist() == [4, 3]
+    polys, uvs = canonical(mesh)
+    assert polys == [(0, 1, 2, 3), (2, 4, 3)]
+    want = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [1, 1], [0.5, 0.5], [0.9, 0.9]])
+    np.testing.assert_allclose(uvs, want, atol=1e-7)
+
+
+def test_ict_neutral_round_trips_through_obj(tmp_path, ict):
+    mesh = ict.neutral
+    assert mesh.n_vertices == 26719 and mesh.n_faces == 26384
+    assert set(np.unique(mesh.face_vertex_counts).tolist()) == {3, 4}
+    write_mesh(mesh, tmp_path / "head.obj")
+    back = read_mesh(tmp_path / "head.obj")
+    np.testing.assert_array_equal(back.vertices, mesh.vertices)
+    polys, uvs = canonical(back)
+    want_polys, want_uvs = canonical(mesh)
+    assert polys == want_polys
+    np.testing.assert_array_equal(uvs, want_uvs)
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"", "empty"),
+        (b"\x00\x01\x02garbage\xff" * 50, "cannot be read"),
+        (b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\n", "cannot be read"),
+    ],
+    ids=["empty", "binary-garbage", "truncated-ply"],
+)
+def test_unreadable_files_are_named_in_the_error(tmp_path, content, message):
+    suffix = ".ply" if content.startswith(b"ply") else ".obj"
+    path = tmp_path / f"broken{suffix}"
+    path.write_bytes(content)
+    with pytest.raises(MeshError, match=message) as error:
+        read_mesh(path)
+    assert str(path) in str(error.value)
+
+
+def test_missing_file_and_point_cloud_are_clear_errors(tmp_path):
+    with pytest.raises(MeshError, match="no such mesh file"):
+        read_mesh(tmp_path / "nothing.obj")
+    cloud = tmp_path / "cloud.obj"
+    cloud.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(MeshError, match="no faces"):
+        read_mesh(cloud)
+
+
+def test_ply_refuses_uv_seams_on_polygons_instead_of_losing_them(tmp_path):
+    mesh = quad_grid()
+    seamed = Mesh(mesh.vertices, mesh.face_vertex_counts, mesh.face_vertex_indices, mesh.corner_uvs.copy())
+    seamed.corner_uvs[2] += 0.5  # an interior vertex now has two UVs
+    with pytest.raises(MeshError, match="UV seams.*obj"):
+        write_mesh(seamed, tmp_path / "seamed.ply")
+    write_mesh(seamed, tmp_path / "seamed.obj")
+    np.testing.assert_allclose(
+        canonical(read_mesh(tmp_path / "seamed.obj"))[1], canonical(seamed)[1], atol=1e-7
+    )
+
+
+def test_writing_is_atomic_and_leaves_no_partial_file(tmp_path):
+    mesh = quad_grid()
+    bad = Mesh(mesh.vertices, np.array([300]), np.arange(300) % mesh.n_vertices)
+    with pytest.raises(MeshError):
+        write_mesh(bad, tmp_path / "big.ply")
+    assert list(tmp_path.iterdir()) == []

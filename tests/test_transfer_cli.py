@@ -1,0 +1,147 @@
+"""The same-topology transfer stage from its command line, as a user runs it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stages import transfer as transfer_stage
+from stages.align import apply_transform
+from stages.mesh_io import read_mesh, write_mesh
+from tests.meshes import expression, quad_grid, random_rigid
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_inputs(tmp_path, target_suffix=".obj"):
+    source = quad_grid()
+    target = source.with_vertices(apply_transform(random_rigid(7), source.vertices * [1.2, 0.9, 1.3]))
+    write_mesh(source, tmp_path / "source.obj")
+    write_mesh(target, tmp_path / f"target{target_suffix}")
+    frames = []
+    for i, strength in enumerate([0.3, 1.0, 0.6]):
+        path = tmp_path / "frames" / f"f{i:04d}.ply"
+        path.parent.mkdir(exist_ok=True)
+        write_mesh(source.with_vertices(expression(source, strength)), path)
+        frames.append(path)
+    return source, target, frames
+
+
+def test_cli_writes_one_mesh_per_frame_in_the_targets_topology_and_format(tmp_path):
+    source, target, frames = make_inputs(tmp_path, ".obj")
+    out = tmp_path / "out"
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "stages.transfer",
+            "--source-neutral",
+            str(tmp_path / "source.obj"),
+            "--source-frames",
+            *map(str, frames),
+            "--target-neutral",
+            str(tmp_path / "target.obj"),
+            "--out-dir",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["f0000.obj", "f0001.obj", "f0002.obj"]
+    reread_target = read_mesh(tmp_path / "target.obj")
+    for frame_path in frames:
+        result = read_mesh(out / f"{frame_path.stem}.obj")
+        assert result.same_topology(reread_target)
+        np.testing.assert_allclose(result.corner_uvs, reread_target.corner_uvs)
+        reread_source = read_mesh(tmp_path / "source.obj")
+        (expected,) = transfer_stage.transfer(reread_source, [read_mesh(frame_path).vertices], reread_target)
+        np.testing.assert_array_equal(result.vertices, expected)
+
+
+def test_factorization_happens_once_per_call(tmp_path, monkeypatch):
+    _, _, frames = make_inputs(tmp_path)
+    built = []
+    original = transfer_stage.VTCSolver.__init__
+
+    def counting_init(self, *args, **kwargs):
+        built.append(1)
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(transfer_stage.VTCSolver, "__init__", counting_init)
+    code = transfer_stage.main(
+        [
+            "--source-neutral",
+            str(tmp_path / "source.obj"),
+            "--source-frames",
+            *map(str, frames),
+            "--target-neutral",
+            str(tmp_path / "target.obj"),
+            "--out-dir",
+            str(tmp_path / "out"),
+        ]
+    )
+    assert code == 0 and built == [1]
+
+
+@pytest.mark.parametrize("problem", ["other-topology-frame", "garbage-frame", "nan-frame", "missing-target"])
+def test_bad_inputs_fail_before_writing_anything_and_name_the_file(tmp_path, capsys, problem):
+    source, _, frames = make_inputs(tmp_path)
+    bad = frames[1]
+    target = tmp_path / "target.obj"
+    if problem == "other-topology-frame":
+        write_mesh(quad_grid(nx=8, ny=7), bad)
+    elif problem == "garbage-frame":
+        bad.write_bytes(b"\x00garbage" * 30)
+    elif problem == "nan-frame":
+        vertices = source.vertices.copy()
+        vertices[3] = np.nan
+        bad = bad.with_suffix(".obj")
+        frames[1] = bad
+        write_mesh(source.with_vertices(vertices), bad)
+    else:
+        target = tmp_path / "no-such-target.obj"
+        bad = target
+    code = transfer_stage.main(
+        [
+            "--source-neutral",
+            str(tmp_path / "source.obj"),
+            "--source-frames",
+            *map(str, frames),
+            "--target-neutral",
+            str(target),
+            "--out-dir",
+            str(tmp_path / "out"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert str(bad) in err and err.startswith("error: ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_inputs_are_never_modified(tmp_path):
+    _, _, frames = make_inputs(tmp_path)
+    inputs = [tmp_path / "source.obj", tmp_path / "target.obj", *frames]
+    before = {p: p.read_bytes() for p in inputs}
+    assert (
+        transfer_stage.main(
+            [
+                "--source-neutral",
+                str(inputs[0]),
+                "--source-frames",
+                *map(str, frames),
+                "--target-neutral",
+                str(inputs[1]),
+                "--out-dir",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 0
+    )
+    assert {p: p.read_bytes() for p in inputs} == before
