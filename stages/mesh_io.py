@@ -166,27 +166,62 @@ def write_mesh(mesh: Mesh, path: str | os.PathLike) -> None:
     OBJ, PLY and OFF keep polygons, float64 coordinates and (OBJ, PLY) UVs;
     other formats go through pymeshlab as triangles.
     """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{suffix}")
     try:
-        if suffix == ".obj":
-            _write_obj(mesh, tmp)
-        elif suffix == ".ply":
-            _write_ply(mesh, tmp)
-        elif suffix == ".off":
-            _write_off(mesh, tmp)
+        writer = MeshWriter(mesh, Path(path).suffix)
+    except MeshError as error:
+        raise MeshError(f"{path}: {error}") from None
+    writer.write(mesh.vertices, path)
+
+
+class MeshWriter:
+    """Writes many vertex sets on one topology (the frames of a result) quickly.
+
+    Everything but the vertex positions (faces, UVs, headers) is encoded once.
+    """
+
+    def __init__(self, template: Mesh, suffix: str):
+        self.template = template
+        self.suffix = suffix.lower()
+        if self.suffix == ".obj":
+            self._static = _obj_static(template)
+        elif self.suffix == ".ply":
+            self._static = _ply_static(template)
+        elif self.suffix == ".off":
+            self._static = _off_static(template)
         else:
-            _write_with_pymeshlab(mesh, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+            self._static = None
+
+    def write(self, vertices: np.ndarray, path: str | os.PathLike) -> None:
+        path = Path(path)
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if vertices.shape != self.template.vertices.shape:
+            raise ValueError(f"need vertices of shape {self.template.vertices.shape}, not {vertices.shape}")
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
+        try:
+            if self.suffix == ".obj":
+                header, tail = self._static
+                tmp.write_text(header + _float_lines("v ", vertices) + tail)
+            elif self.suffix == ".ply":
+                header, vertex_fields, uvs, faces = self._static
+                records = np.empty(len(vertices), dtype=vertex_fields)
+                records["x"], records["y"], records["z"] = vertices.T
+                if uvs is not None:
+                    records["u"], records["v"] = uvs.T
+                tmp.write_bytes(header + records.tobytes() + faces)
+            elif self.suffix == ".off":
+                header, faces = self._static
+                tmp.write_text(header + _float_lines("", vertices) + faces)
+            else:
+                _write_with_pymeshlab(self.template.with_vertices(vertices), tmp)
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
 
 
 def _float_lines(prefix: str, rows: np.ndarray) -> str:
-    # %.17g round-trips every float64 exactly.
-    fmt = prefix + " ".join(["%.17g"] * rows.shape[1]) + "\n"
+    # %r is the shortest text that reads back as exactly the same float64.
+    fmt = prefix + " ".join(["%r"] * rows.shape[1]) + "\n"
     return "".join(fmt % tuple(r) for r in rows.tolist())
 
 
@@ -199,30 +234,28 @@ def _polygon_lines(prefix: str, counts: np.ndarray, corner_tokens: list[str]) ->
     return "\n".join(lines) + "\n"
 
 
-def _write_obj(mesh: Mesh, path: Path) -> None:
-    parts = ["# written by expression-analogy (stages.mesh_io)\n", _float_lines("v ", mesh.vertices)]
+def _obj_static(mesh: Mesh) -> tuple[str, str]:
     vertex_tokens = (mesh.face_vertex_indices + 1).astype(str)
+    uv_lines = ""
     if mesh.corner_uvs is not None:
         # One vt per distinct UV value keeps seams as they are and files small.
         uvs, uv_index = np.unique(mesh.corner_uvs, axis=0, return_inverse=True)
-        parts.append(_float_lines("vt ", uvs))
+        uv_lines = _float_lines("vt ", uvs)
         tokens = np.char.add(np.char.add(vertex_tokens, "/"), (uv_index.reshape(-1) + 1).astype(str))
     else:
         tokens = vertex_tokens
-    parts.append(_polygon_lines("f ", mesh.face_vertex_counts, tokens.tolist()))
-    path.write_text("".join(parts))
+    header = "# written by expression-analogy (stages.mesh_io)\n"
+    return header, uv_lines + _polygon_lines("f ", mesh.face_vertex_counts, tokens.tolist())
 
 
-def _write_off(mesh: Mesh, path: Path) -> None:
-    header = f"OFF\n{mesh.n_vertices} {mesh.n_faces} 0\n"
+def _off_static(mesh: Mesh) -> tuple[str, str]:
     tokens = mesh.face_vertex_indices.astype(str).tolist()
-    counts = mesh.face_vertex_counts
     lines = []
     pos = 0
-    for count in counts.tolist():
+    for count in mesh.face_vertex_counts.tolist():
         lines.append(f"{count} " + " ".join(tokens[pos : pos + count]))
         pos += count
-    path.write_text(header + _float_lines("", mesh.vertices) + "\n".join(lines) + "\n")
+    return f"OFF\n{mesh.n_vertices} {mesh.n_faces} 0\n", "\n".join(lines) + "\n"
 
 
 def per_vertex_uvs(mesh: Mesh) -> np.ndarray | None:
@@ -236,7 +269,7 @@ def per_vertex_uvs(mesh: Mesh) -> np.ndarray | None:
     return np.nan_to_num(uvs)
 
 
-def _write_ply(mesh: Mesh, path: Path) -> None:
+def _ply_static(mesh: Mesh):
     """Binary little-endian PLY with double coordinates, polygons, per-vertex UVs.
 
     MeshLab reads PLY UVs per vertex (``texture_u``, ``texture_v``) on polygon
@@ -246,11 +279,11 @@ def _write_ply(mesh: Mesh, path: Path) -> None:
     vertex_uvs = per_vertex_uvs(mesh)
     if mesh.corner_uvs is not None and vertex_uvs is None:
         raise MeshError(
-            f"{path}: this polygon mesh has UV seams, which PLY cannot hold for MeshLab-based "
+            "this polygon mesh has UV seams, which PLY cannot hold for MeshLab-based "
             "readers; write it as .obj instead"
         )
     if mesh.face_vertex_counts.max() > 255:
-        raise MeshError(f"{path}: a polygon has more than 255 corners, which PLY lists cannot hold")
+        raise MeshError("a polygon has more than 255 corners, which PLY lists cannot hold")
     fields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
     header = [
         "ply",
@@ -265,10 +298,6 @@ def _write_ply(mesh: Mesh, path: Path) -> None:
         fields += [("u", "<f4"), ("v", "<f4")]
         header += ["property float texture_u", "property float texture_v"]
     header += [f"element face {mesh.n_faces}", "property list uchar int vertex_indices", "end_header"]
-    vertex_records = np.empty(mesh.n_vertices, dtype=fields)
-    vertex_records["x"], vertex_records["y"], vertex_records["z"] = mesh.vertices.T
-    if vertex_uvs is not None:
-        vertex_records["u"], vertex_records["v"] = vertex_uvs.T
     # Each face record is its corner count (uchar) followed by the corners (int32).
     counts = mesh.face_vertex_counts
     face_bytes = np.empty(len(counts) + 4 * len(mesh.face_vertex_indices), dtype=np.uint8)
@@ -276,10 +305,7 @@ def _write_ply(mesh: Mesh, path: Path) -> None:
     face_bytes[record_starts] = counts
     corner_byte = np.delete(np.arange(len(face_bytes)), record_starts)
     face_bytes[corner_byte] = np.frombuffer(mesh.face_vertex_indices.astype("<i4").tobytes(), np.uint8)
-    with open(path, "wb") as out:
-        out.write(("\n".join(header) + "\n").encode("ascii"))
-        out.write(vertex_records.tobytes())
-        out.write(face_bytes.tobytes())
+    return ("\n".join(header) + "\n").encode("ascii"), fields, vertex_uvs, face_bytes.tobytes()
 
 
 def _write_with_pymeshlab(mesh: Mesh, path: Path) -> None:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.align import apply_transform, similarity_transform
-from stages.mesh_io import Mesh, MeshError, read_mesh, write_mesh
+from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
 from stages.vtc import DegenerateMeshError, SourceNeutral, VTCSolver, check_finite
 
 
@@ -97,8 +97,12 @@ def main(argv: list[str] | None = None) -> int:
         args.out_dir.mkdir(parents=True, exist_ok=True)
         start = time.perf_counter()
         results = transfer(source_neutral, frames, target_neutral, align=not args.no_align)
+        try:
+            writer = MeshWriter(target_neutral, args.target_neutral.suffix)
+        except MeshError as error:
+            raise MeshError(f"{args.target_neutral}: results cannot be written like it: {error}") from None
         for vertices, path in zip(results, outputs, strict=True):
-            write_mesh(target_neutral.with_vertices(vertices), path)
+            writer.write(vertices, path)
     except DegenerateMeshError as error:
         print(
             f"error: {error} [source neutral: {args.source_neutral}, target neutral: {args.target_neutral}]",

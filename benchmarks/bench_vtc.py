@@ -1,0 +1,126 @@
+"""VTC solver speed on ICT FaceKit: factor once, then one back-substitution per frame.
+
+    python benchmarks/bench_vtc.py [--ict ../shared/data/ict-facekit] [--frames 100]
+
+Prints, for the face region (~9.4k vertices, 9.2k quads) and its triangulated
+twin (18k triangles) and for the full head (~26.7k vertices): the factorization
+time, the per-frame compute (source transforms + solve), the same frame done
+naively (the system rebuilt and refactored every frame, as public
+deformation-transfer code does), their ratio measured in this run, and the
+per-frame cost of the `stages.transfer` command line over many frames (reading
+and writing OBJ files included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from stages.ict_facekit import ICTFaceKit  # noqa: E402
+from stages.mesh_io import Mesh, write_mesh  # noqa: E402
+from stages.vtc import SourceNeutral, VTCSolver  # noqa: E402
+
+
+def expression_frames(kit: ICTFaceKit, n: int, n_vertices: int) -> list[np.ndarray]:
+    """n frames whose expression weights move smoothly through a few expressions."""
+    names = ["jawOpen", "mouthSmile_L", "mouthSmile_R", "eyeBlink_L", "browInnerUp_L"]
+    frames = []
+    for i in range(n):
+        phase = 2 * np.pi * i / n
+        weights = {name: 0.5 + 0.5 * np.sin(phase * (k + 1)) for k, name in enumerate(names)}
+        frames.append(kit.vertices(expression=weights)[:n_vertices])
+    return frames
+
+
+def best_of(repeats: int, function) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def bench_mesh(label: str, neutral: Mesh, frames: list[np.ndarray], naive_frames: int) -> None:
+    factor = best_of(3, lambda: VTCSolver(neutral))
+    solver = VTCSolver(neutral)
+    source = SourceNeutral(solver.tents, neutral.vertices)
+
+    def one_frame(frame):
+        return solver.solve(source.transforms(frame), source.part_displacement(frame))
+
+    start = time.perf_counter()
+    for frame in frames:
+        one_frame(frame)
+    per_frame = (time.perf_counter() - start) / len(frames)
+
+    def naive(frame):
+        fresh = VTCSolver(neutral)
+        fresh_source = SourceNeutral(fresh.tents, neutral.vertices)
+        return fresh.solve(fresh_source.transforms(frame), fresh_source.part_displacement(frame))
+
+    start = time.perf_counter()
+    for frame in frames[:naive_frames]:
+        naive(frame)
+    naive_per_frame = (time.perf_counter() - start) / naive_frames
+    print(
+        f"{label:<34} {neutral.n_vertices:>7} {factor * 1e3:>10.0f} {per_frame * 1e3:>10.1f} "
+        f"{naive_per_frame * 1e3:>10.0f} {naive_per_frame / per_frame:>8.0f}x"
+    )
+
+
+def bench_cli(neutral: Mesh, frames: list[np.ndarray]) -> tuple[float, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        write_mesh(neutral, tmp / "neutral.obj")
+        paths = []
+        for i, frame in enumerate(frames):
+            paths.append(tmp / f"frame{i:04d}.obj")
+            write_mesh(neutral.with_vertices(frame), paths[-1])
+        command = [sys.executable, "-m", "stages.transfer", "--source-neutral", str(tmp / "neutral.obj")]
+        command += ["--target-neutral", str(tmp / "neutral.obj"), "--out-dir", str(tmp / "out")]
+        start = time.perf_counter()
+        subprocess.run(command + ["--source-frames", *map(str, paths[:1])], cwd=ROOT, check=True)
+        one = time.perf_counter() - start
+        start = time.perf_counter()
+        subprocess.run(command + ["--source-frames", *map(str, paths)], cwd=ROOT, check=True)
+        many = time.perf_counter() - start
+    # the per-frame cost is the slope between a one-frame call and a many-frame call
+    return many, (many - one) / (len(frames) - 1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
+    parser.add_argument("--frames", type=int, default=100)
+    args = parser.parse_args()
+    kit = ICTFaceKit(args.ict)
+    face = kit.face_region()
+    face_frames = expression_frames(kit, args.frames, face.n_vertices)
+    tris = face.triangles()
+    face_tris = Mesh(face.vertices, np.full(len(tris), 3), tris.ravel())
+    head_frames = expression_frames(kit, args.frames, kit.neutral.n_vertices)
+
+    print(f"{'mesh':<34} {'verts':>7} {'factor ms':>10} {'frame ms':>10} {'naive ms':>10} {'ratio':>9}")
+    bench_mesh(f"ICT face region, {face.n_faces} quads", face, face_frames, naive_frames=5)
+    bench_mesh(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames, naive_frames=5)
+    bench_mesh(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames, naive_frames=3)
+
+    total, per_frame = bench_cli(face, face_frames)
+    print(
+        f"\nstages.transfer CLI, face region, {len(face_frames)} OBJ frames: {total:.2f} s wall, "
+        f"{per_frame * 1e3:.1f} ms per extra frame (read + solve + write)"
+    )
+
+
+if __name__ == "__main__":
+    main()
