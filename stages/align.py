@@ -42,3 +42,54 @@ def similarity_transform(moving: np.ndarray, fixed: np.ndarray) -> np.ndarray:
 def apply_transform(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (N, 3) mapped by a 4 x 4 affine matrix."""
     return points @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m stages.align``: align a target onto the source by their feature points."""
+    import argparse
+    import json
+    import sys
+    from pathlib import Path
+
+    from stages.landmarks3d import LandmarkError, Landmarks, read_landmarks, shared_extras, write_landmarks
+    from stages.mesh_io import MeshError, read_mesh, write_mesh
+
+    parser = argparse.ArgumentParser(prog="python -m stages.align", description=__doc__.split("\n")[0])
+    parser.add_argument("--source-landmarks", required=True, type=Path)
+    parser.add_argument("--target-mesh", required=True, type=Path)
+    parser.add_argument("--target-landmarks", required=True, type=Path)
+    parser.add_argument("--out-transform", required=True, type=Path, help="4 x 4 target-onto-source, JSON")
+    parser.add_argument("--out-mesh", required=True, type=Path, help="the target aligned onto the source")
+    parser.add_argument("--out-landmarks", required=True, type=Path, help="the target's landmarks, aligned")
+    args = parser.parse_args(argv)
+    try:
+        source = read_landmarks(args.source_landmarks)
+        target = read_landmarks(args.target_landmarks)
+        names = shared_extras(source, target)
+        moving, fixed = target.feature_points(names), source.feature_points(names)
+        matrix = similarity_transform(moving, fixed)
+        mesh = read_mesh(args.target_mesh)
+    except (LandmarkError, MeshError, AlignmentError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    residual = np.linalg.norm(apply_transform(matrix, moving) - fixed, axis=1)
+    for path in (args.out_transform, args.out_mesh, args.out_landmarks):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    report = {
+        "matrix": matrix.tolist(),
+        "scale": float(np.cbrt(np.linalg.det(matrix[:3, :3]))),
+        "feature_points": len(moving),
+        "rms_residual": float(np.sqrt((residual**2).mean())),
+    }
+    args.out_transform.write_text(json.dumps(report, indent=1) + "\n")
+    write_mesh(mesh.with_vertices(apply_transform(matrix, mesh.vertices)), args.out_mesh)
+    aligned = Landmarks(
+        apply_transform(matrix, target.points),
+        {name: apply_transform(matrix, value[None])[0] for name, value in target.extra.items()},
+    )
+    write_landmarks(aligned, args.out_landmarks)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

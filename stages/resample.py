@@ -5,8 +5,14 @@ feature points in unrolled cylindrical coordinates (s = u * radius, v), plus
 the four corners A, B, C, D of the source's (s, v) bounding box (the paper's
 Fig. 6). Every source vertex gets the triangle it lies in and its barycentric
 coordinates there (Eq. 8); the same barycentrics over the *target's* feature
-points (and the target's bounding-box corners) give where to sample the
-target. Two samplers:
+points give where to sample the target. The corners stay where they are for
+the target (it is aligned onto the source): with each mesh's own bounding
+box, a few vertices near the seam (behind an ear) move a corner by
+centimetres and skew every outer triangle (measured: 0.23 cm mean shift of
+the sample locations in an ICT self-mapping; with shared corners, none).
+Source vertices hidden behind other source surface in the cylindrical view
+(inner lips, under the chin) have no partner through the cylinder and are
+unmatched. Two samplers:
 
 - ``mesh_image`` (the paper's): bilinear lookup of xyz in the mesh image; a
   sample whose four pixels are not all covered is unmatched;
@@ -57,11 +63,11 @@ def sample_locations(
     source_sv: np.ndarray,
     source_features_sv: np.ndarray,
     target_features_sv: np.ndarray,
-    target_corners: np.ndarray,
 ) -> np.ndarray:
     """Where each source vertex samples the target, (V, 2) in the target's (s, v) (Eq. 8)."""
-    nodes_source = np.concatenate([source_features_sv, bounding_corners(source_sv)])
-    nodes_target = np.concatenate([target_features_sv, target_corners])
+    corners = bounding_corners(source_sv)
+    nodes_source = np.concatenate([source_features_sv, corners])
+    nodes_target = np.concatenate([target_features_sv, corners])
     triangulation = Delaunay(nodes_source)
     simplex = triangulation.find_simplex(source_sv)
     if (simplex < 0).any():
@@ -113,6 +119,32 @@ def sample_exact(target_unrolled: Mesh, target_points: np.ndarray, sv: np.ndarra
     return points, matched
 
 
+def hidden_vertices(mesh: Mesh, frame: CylinderFrame) -> np.ndarray:
+    """Vertices behind another part of the same mesh when seen from outside the cylinder.
+
+    The cylinder maps only the outermost surface one to one (inner lips, the
+    underside of the chin, nostrils are covered by other surface at the same
+    (u, v)); such a source vertex has no partner through the mesh image, so
+    it is unmatched rather than matched to the wrong surface.
+    """
+    import open3d as o3d
+
+    from stages.cylindrical import cylindrical_mesh
+
+    flat = cylindrical_mesh(mesh, frame)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(flat.vertices.astype(np.float32)), o3d.core.Tensor(flat.triangles().astype(np.uint32))
+    )
+    top = float(flat.vertices[:, 2].max()) + 1.0
+    rays = np.zeros((mesh.n_vertices, 6), dtype=np.float32)
+    rays[:, :2], rays[:, 2], rays[:, 5] = flat.vertices[:, :2], top, -1.0
+    outermost = top - scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    # A visible vertex is hit at its own radius, up to float32 rounding of the scene.
+    tolerance = 1e-4 * float(np.ptp(flat.vertices[:, 2])) + 1e-5 * top
+    return ~(outermost <= flat.vertices[:, 2] + tolerance)
+
+
 def resample(
     source: Mesh,
     source_landmarks: Landmarks,
@@ -127,14 +159,15 @@ def resample(
     maps (V, 2) target (s, v) locations to (points, matched).
     """
     names = shared_extras(source_landmarks, target_landmarks)
-    target_sv = unrolled(frame, target.vertices[np.unique(target.face_vertex_indices)])
     locations = sample_locations(
         unrolled(frame, source.vertices),
         unrolled(frame, source_landmarks.feature_points(names)),
         unrolled(frame, target_landmarks.feature_points(names)),
-        bounding_corners(target_sv),
     )
-    return sampler(locations)
+    points, matched = sampler(locations)
+    hidden = hidden_vertices(source, frame)
+    points[hidden] = np.nan
+    return points, matched & ~hidden
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -167,8 +200,12 @@ def main(argv: list[str] | None = None) -> int:
     def exact_sampler(sv):
         return sample_exact(target_unrolled, target.vertices, sv)
 
-    image_points, image_matched = resample(source, source_landmarks, target, target_landmarks, frame, image_sampler)
-    exact_points, exact_matched = resample(source, source_landmarks, target, target_landmarks, frame, exact_sampler)
+    image_points, image_matched = resample(
+        source, source_landmarks, target, target_landmarks, frame, image_sampler
+    )
+    exact_points, exact_matched = resample(
+        source, source_landmarks, target, target_landmarks, frame, exact_sampler
+    )
     both = image_matched & exact_matched
     error = np.linalg.norm(image_points[both] - exact_points[both], axis=1)
     chosen = (image_points, image_matched) if args.sampler == "mesh_image" else (exact_points, exact_matched)
@@ -188,7 +225,10 @@ def main(argv: list[str] | None = None) -> int:
     np.savez(tmp, matched=chosen[1], target_points=chosen[0], exact_points=exact_points)
     tmp.replace(args.out)
     args.out.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")
-    print(f"resampled: {report['matched']} of {report['source_vertices']} source vertices matched", file=sys.stderr)
+    print(
+        f"resampled: {report['matched']} of {report['source_vertices']} source vertices matched",
+        file=sys.stderr,
+    )
     return 0
 
 

@@ -1,0 +1,80 @@
+"""The 3D correspondence chain in memory: what the workflow runs stage by stage with files.
+
+alignment -> cylindrical projection -> mesh image -> resampling -> topology
+correction; then :class:`stages.retarget.Retargeter` maps frames. Used by the
+tests and benchmarks, and by anyone scripting the method without the workflow.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stages.align import apply_transform, similarity_transform
+from stages.cylindrical import CylinderFrame, cylindrical_mesh, face_frame
+from stages.landmarks3d import Landmarks, shared_extras
+from stages.mesh_image import ImageExtent, mesh_image
+from stages.mesh_io import Mesh
+from stages.resample import resample, sample_exact, sample_mesh_image
+from stages.retarget import Retargeter
+from stages.topology import correct_topology
+
+
+@dataclass
+class Correspondence:
+    to_source: np.ndarray  # 4 x 4: target onto source
+    frame: CylinderFrame
+    matched: np.ndarray  # per source vertex
+    reduced_source: Mesh
+    kept: np.ndarray
+    resampled_target: Mesh
+
+    def retargeter(self, target: Mesh | None) -> Retargeter:
+        """Frames onto the target's own mesh (or, with None, the reduced source topology)."""
+        aligned = None if target is None else apply_transform(self.to_source, target.vertices)
+        return Retargeter(self.reduced_source, self.kept, self.resampled_target, aligned)
+
+    def to_target_frame(self, points: np.ndarray) -> np.ndarray:
+        return apply_transform(np.linalg.inv(self.to_source), points)
+
+
+def align_landmarks(target: Landmarks, matrix: np.ndarray) -> Landmarks:
+    return Landmarks(
+        apply_transform(matrix, target.points),
+        {name: apply_transform(matrix, value[None])[0] for name, value in target.extra.items()},
+    )
+
+
+def correspond(
+    source: Mesh,
+    source_landmarks: Landmarks,
+    target: Mesh,
+    target_landmarks: Landmarks,
+    width: int = 1024,
+    sampler: str = "mesh_image",
+) -> Correspondence:
+    names = shared_extras(source_landmarks, target_landmarks)
+    to_source = similarity_transform(
+        target_landmarks.feature_points(names), source_landmarks.feature_points(names)
+    )
+    aligned = target.with_vertices(apply_transform(to_source, target.vertices))
+    aligned_landmarks = align_landmarks(target_landmarks, to_source)
+    frame = face_frame(source_landmarks)
+    target_unrolled = cylindrical_mesh(aligned, frame)
+    if sampler == "mesh_image":
+        used = target_unrolled.vertices[np.unique(target_unrolled.face_vertex_indices)]
+        extent = ImageExtent.around(used, width)
+        xyz, covered = mesh_image(target_unrolled, frame, extent)
+
+        def sample(sv):
+            return sample_mesh_image(xyz, covered, extent, sv)
+    else:
+
+        def sample(sv):
+            return sample_exact(target_unrolled, aligned.vertices, sv)
+
+    points, matched = resample(source, source_landmarks, aligned, aligned_landmarks, frame, sample)
+    reduced, kept = correct_topology(source, matched)
+    resampled = reduced.with_vertices(points[kept])
+    return Correspondence(to_source, frame, matched, reduced, kept, resampled)
