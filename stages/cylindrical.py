@@ -16,7 +16,7 @@ the face, so the seam at +-pi is behind the head), ``v = y`` (the height) and
 same angle measured from the front, defined all the way round.
 
     python -m stages.cylindrical --mesh M.obj --frame-landmarks SOURCE.json \\
-        --out-mesh M_cyl.obj --out-frame frame.json
+        --out-mesh M_cyl.obj [--out-frame frame.json]
 
 writes the mesh with vertices (u * radius, v, r) (the unrolled face, in the
 mesh's units; faces that straddle the seam are dropped) and the frame as JSON.
@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mesh", required=True, type=Path)
     parser.add_argument("--frame-landmarks", required=True, type=Path, help="the source's landmarks")
     parser.add_argument("--out-mesh", required=True, type=Path)
-    parser.add_argument("--out-frame", required=True, type=Path)
+    parser.add_argument("--out-frame", type=Path, help="also write the frame (from the landmarks) as JSON")
     args = parser.parse_args(argv)
     try:
         frame = face_frame(read_landmarks(args.frame_landmarks))
@@ -137,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args.out_mesh.parent.mkdir(parents=True, exist_ok=True)
     write_mesh(unrolled, args.out_mesh)
-    args.out_frame.write_text(json.dumps(frame.to_json(), indent=1) + "\n")
+    if args.out_frame:
+        args.out_frame.write_text(json.dumps(frame.to_json(), indent=1) + "\n")
     return 0
 
 

@@ -78,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--alignment", required=True, type=Path, help="the target-onto-source transform")
     parser.add_argument("--out-dir", required=True, type=Path)
     parser.add_argument("--topology", choices=["target", "source"], default="target")
+    parser.add_argument(
+        "--points-out", type=Path, help="also write the frames' points (.npz, for USD export)"
+    )
     args = parser.parse_args(argv)
     try:
         source_neutral = read_mesh(args.source_neutral)
@@ -96,8 +99,14 @@ def main(argv: list[str] | None = None) -> int:
         to_target = np.linalg.inv(to_source)
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)
+        results = []
         for frame, path in zip(frames, outputs, strict=True):
-            writer.write(apply_transform(to_target, retarget.frame(frame)), path)
+            results.append(apply_transform(to_target, retarget.frame(frame)))
+            writer.write(results[-1], path)
+        if args.points_out:
+            tmp = args.points_out.with_name(f".{args.points_out.stem}.tmp.npz")
+            np.savez(tmp, names=np.array([p.stem for p in args.source_frames]), points=np.stack(results))
+            tmp.replace(args.points_out)
     except (MeshError, DegenerateMeshError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -1,0 +1,17 @@
+# Facial expression analogy (Song et al.): capture folders in, USD animations out.
+# Configuration: config/config.yaml (keys in config/README.md). Run: snakemake --cores 2
+
+configfile: "config/config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/demo.smk"
+include: "workflow/rules/correspondence.smk"
+include: "workflow/rules/transfer.smk"
+include: "workflow/rules/export.smk"
+
+
+rule all:
+    input:
+        all_results(),
+    default_target: True

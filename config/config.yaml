@@ -1,0 +1,28 @@
+# Configuration of the workflow; every key is documented in config/README.md and
+# checked against workflow/schemas/config.schema.yaml. Override any key with
+#   snakemake --cores 2 --config key=value
+# The defaults run the built-in synthetic demo.
+
+# Where the inputs are and where results go (relative paths: from the working directory).
+captures_dir: demo/captures
+targets_dir: demo/targets
+results_dir: results
+
+# true: the workflow first writes the synthetic demo capture and targets into
+# captures_dir and targets_dir (only while they do not exist yet).
+demo: true
+
+# Which (capture, target) pairs to compute: "all" (every capture onto every
+# target), or a list of {capture: NAME, target: NAME}.
+pairs: all
+
+# Animation.
+fps: 30
+meters_per_unit: 0.01   # the inputs' unit in metres (0.01: centimetres)
+up_axis: Y
+
+# Stages.
+frames_per_job: 50        # frames solved by one job (one Python start-up, one factorization)
+mesh_image_width: 1024    # pixels across the mesh image; the height follows the face's aspect
+sampler: mesh_image       # mesh_image (the paper's) or exact (ray casting on the target)
+output_topology: target   # target: results on the target's own mesh; source: on the reduced source mesh

@@ -1,0 +1,127 @@
+"""USD export: a result's frames as one time-sampled ``UsdGeomMesh`` in ``animation.usdc``.
+
+Static topology (``faceVertexCounts``, ``faceVertexIndices``), time-sampled
+``points``, ``extent`` and vertex ``normals``, the template's UVs as
+face-varying ``primvars:st`` when it has them, ``subdivisionScheme = "none"``
+(the result is the final surface, not a cage), and the stage metadata DCC
+tools read: ``upAxis``, ``metersPerUnit``, ``timeCodesPerSecond`` and
+``framesPerSecond`` (the capture's fps), ``startTimeCode``/``endTimeCode``,
+and a default prim. Frame k (in name order) is time code ``start + k``.
+
+    python -m stages.usd_export --template T.obj --points chunk0.npz [chunk1.npz ...] \\
+        --out animation.usdc [--fps 30] [--meters-per-unit 0.01] [--up-axis Y] [--name result]
+
+Each ``.npz`` holds ``names`` (frame names) and ``points`` (frames x V x 3),
+as the transfer chunks write them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from stages.mesh_io import Mesh, MeshError, read_mesh
+from stages.vtc import Tents
+
+
+def prim_name(text: str) -> str:
+    """A valid USD prim name from any text (letters, digits, underscores; no leading digit)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text) or "mesh"
+    return f"_{name}" if name[0].isdigit() else name
+
+
+def write_animation(
+    path: Path,
+    template: Mesh,
+    frames: np.ndarray,
+    fps: float = 30.0,
+    meters_per_unit: float = 0.01,
+    up_axis: str = "Y",
+    name: str = "result",
+    start: int = 0,
+) -> None:
+    """Write frames (F, V, 3) on the template's topology as a .usdc/.usda file, atomically."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    if frames.ndim != 3 or frames.shape[1:] != template.vertices.shape:
+        raise ValueError(f"frames must be (F, {template.n_vertices}, 3), got {frames.shape}")
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    stage = Usd.Stage.CreateNew(str(tmp))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+    stage.SetTimeCodesPerSecond(float(fps))
+    stage.SetFramesPerSecond(float(fps))
+    stage.SetStartTimeCode(start)
+    stage.SetEndTimeCode(start + len(frames) - 1)
+    root = UsdGeom.Xform.Define(stage, Sdf.Path(f"/{prim_name(name)}"))
+    stage.SetDefaultPrim(root.GetPrim())
+    mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild("face"))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices.astype(np.int32)))
+    if template.corner_uvs is not None:
+        uvs, index = np.unique(template.corner_uvs.astype(np.float32), axis=0, return_inverse=True)
+        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+            "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying
+        )
+        st.Set(Vt.Vec2fArray.FromNumpy(uvs))
+        st.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
+    points_attr = mesh.CreatePointsAttr()
+    extent_attr = mesh.CreateExtentAttr()
+    normals_attr = mesh.CreateNormalsAttr()
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    tents = Tents.of(template)
+    for k, points in enumerate(frames):
+        time = Usd.TimeCode(start + k)
+        points32 = points.astype(np.float32)
+        points_attr.Set(Vt.Vec3fArray.FromNumpy(points32), time)
+        low, high = points32.min(0), points32.max(0)
+        extent_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]), time)
+        normals_attr.Set(Vt.Vec3fArray.FromNumpy(tents.vertex_normals(points).astype(np.float32)), time)
+    stage.GetRootLayer().Save()
+    del stage
+    os.replace(tmp, path)
+
+
+def read_chunks(paths: list[Path]) -> tuple[list[str], np.ndarray]:
+    """Frame names and points from chunk files, in frame-name order."""
+    names, points = [], []
+    for path in paths:
+        with np.load(path) as data:
+            names += [str(n) for n in data["names"]]
+            points.append(data["points"])
+    stacked = np.concatenate(points)
+    order = np.argsort(names, kind="stable")
+    return [names[i] for i in order], stacked[order]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.usd_export", description=__doc__.split("\n")[0])
+    parser.add_argument("--template", required=True, type=Path, help="mesh giving the topology and UVs")
+    parser.add_argument("--points", required=True, nargs="+", type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--meters-per-unit", type=float, default=0.01)
+    parser.add_argument("--up-axis", choices=["Y", "Z"], default="Y")
+    parser.add_argument("--name", default="result")
+    args = parser.parse_args(argv)
+    try:
+        template = read_mesh(args.template)
+        _, frames = read_chunks(args.points)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_animation(args.out, template, frames, args.fps, args.meters_per_unit, args.up_axis, args.name)
+    except (MeshError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"wrote {len(frames)} frames to {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

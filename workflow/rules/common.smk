@@ -1,0 +1,172 @@
+# Configuration, input discovery and input functions shared by every rule.
+import sys
+from pathlib import Path
+
+from snakemake.utils import validate
+
+validate(config, "../schemas/config.schema.yaml")
+
+ROOT = Path(workflow.basedir)
+# Stage scripts run as `python -m stages.<stage>` with the `python` on PATH (the
+# conda env with --use-conda); they are found in the installed package
+# (pip install -e .) or, from the repository root, in ./stages.
+sys.path.insert(0, str(ROOT))
+CONDA_ENV = "../envs/stages.yaml"
+
+from stages.synthetic_face import DEMO_CAPTURE, DEMO_TARGETS, demo_frame_names  # noqa: E402
+
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
+CAPTURES_DIR = Path(config["captures_dir"])
+TARGETS_DIR = Path(config["targets_dir"])
+RESULTS = Path(config["results_dir"])
+DEMO_FRAMES = 30
+
+
+class ConfigError(Exception):
+    pass
+
+
+def find_neutral(folder):
+    found = [folder / f"neutral{s}" for s in MESH_SUFFIXES if (folder / f"neutral{s}").is_file()]
+    if len(found) > 1:
+        raise ConfigError(f"{folder}: several neutral meshes ({', '.join(p.name for p in found)}); keep one")
+    return found[0] if found else None
+
+
+def discover_captures():
+    """{capture: (neutral path, [frame paths in time order])}."""
+    if config.get("demo") and not (CAPTURES_DIR / DEMO_CAPTURE / "neutral.obj").exists():
+        folder = CAPTURES_DIR / DEMO_CAPTURE
+        return {DEMO_CAPTURE: (folder / "neutral.obj", [folder / "frames" / f"{n}.obj" for n in demo_frame_names(DEMO_FRAMES)])}
+    if not CAPTURES_DIR.is_dir():
+        raise ConfigError(f"captures_dir {str(CAPTURES_DIR)!r} is not a folder")
+    captures = {}
+    for folder in sorted(p for p in CAPTURES_DIR.iterdir() if p.is_dir()):
+        neutral = find_neutral(folder)
+        if neutral is None:
+            continue
+        frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in MESH_SUFFIXES)
+        if not frames:
+            raise ConfigError(f"{folder}: no frames (expected meshes in {folder / 'frames'})")
+        captures[folder.name] = (neutral, frames)
+    if not captures:
+        raise ConfigError(f"captures_dir {str(CAPTURES_DIR)!r} holds no capture (a folder with neutral.<ext>)")
+    return captures
+
+
+def discover_targets():
+    """{target: neutral path}."""
+    if config.get("demo") and not all((TARGETS_DIR / t / f"neutral{s}").exists() for t, s in DEMO_TARGETS.items()):
+        return {t: TARGETS_DIR / t / f"neutral{s}" for t, s in DEMO_TARGETS.items()}
+    if not TARGETS_DIR.is_dir():
+        raise ConfigError(f"targets_dir {str(TARGETS_DIR)!r} is not a folder")
+    targets = {}
+    for folder in sorted(p for p in TARGETS_DIR.iterdir() if p.is_dir()):
+        neutral = find_neutral(folder)
+        if neutral is not None:
+            targets[folder.name] = neutral
+    if not targets:
+        raise ConfigError(f"targets_dir {str(TARGETS_DIR)!r} holds no target (a folder with neutral.<ext>)")
+    return targets
+
+
+def select_pairs(captures, targets):
+    if config.get("pairs", "all") == "all":
+        return [(c, t) for c in captures for t in targets]
+    pairs = []
+    for pair in config["pairs"]:
+        if pair["capture"] not in captures:
+            raise ConfigError(f"pairs: no capture {pair['capture']!r} in {str(CAPTURES_DIR)!r}")
+        if pair["target"] not in targets:
+            raise ConfigError(f"pairs: no target {pair['target']!r} in {str(TARGETS_DIR)!r}")
+        pairs.append((pair["capture"], pair["target"]))
+    return pairs
+
+
+try:
+    CAPTURES = discover_captures()
+    TARGETS = discover_targets()
+    PAIRS = select_pairs(CAPTURES, TARGETS)
+except ConfigError as error:
+    raise WorkflowError(f"configuration: {error}") from None
+
+
+def chunks(capture):
+    """The capture's frames in jobs of frames_per_job, in time order."""
+    frames = CAPTURES[capture][1]
+    size = config.get("frames_per_job", 50)
+    return [frames[i : i + size] for i in range(0, len(frames), size)]
+
+
+def landmarks_beside(mesh_path):
+    return mesh_path.with_name("landmarks.json")
+
+
+def pair_dir(capture, target):
+    return RESULTS / capture / target
+
+
+def pair_file(name):
+    """A per-pair result path pattern: <results_dir>/<capture>/<target>/<name>."""
+    return str(RESULTS / "{capture}" / "{target}" / name)
+
+
+def result_suffix(target):
+    """Frames are written like the target neutral, or as OBJ on the reduced source topology."""
+    return TARGETS[target].suffix if config.get("output_topology", "target") == "target" else ".obj"
+
+
+def all_results():
+    files = []
+    for capture, target in PAIRS:
+        out = pair_dir(capture, target)
+        files.append(out / "animation.usdc")
+        files += [out / "frames" / f"{f.stem}{result_suffix(target)}" for f in CAPTURES[capture][1]]
+    return files
+
+
+def source_neutral(wildcards):
+    return CAPTURES[wildcards.capture][0]
+
+
+def target_neutral(wildcards):
+    return TARGETS[wildcards.target]
+
+
+def chunk_name(k):
+    return f"chunk_{k:03d}"
+
+
+def pair_points(wildcards):
+    suffix = result_suffix(wildcards.target)
+    base = RESULTS / wildcards.capture / wildcards.target / "points"
+    return [base / f"{chunk_name(k)}{suffix}.npz" for k in range(len(chunks(wildcards.capture)))]
+
+
+def usd_template(wildcards):
+    if config.get("output_topology", "target") == "target":
+        return TARGETS[wildcards.target]
+    return RESULTS / wildcards.capture / wildcards.target / "topology" / "source_reduced.obj"
+
+
+def check_landmarks():
+    """Until automatic 3D landmark detection lands, every mesh needs its landmarks.json."""
+    meshes = [neutral for neutral, _ in CAPTURES.values()] + list(TARGETS.values())
+    demo_made = config.get("demo") and not all(p.exists() for p in meshes)
+    if demo_made:
+        return
+    missing = [str(landmarks_beside(m)) for m in meshes if not landmarks_beside(m).is_file()]
+    if missing:
+        raise WorkflowError(
+            "configuration: no landmarks.json for " + ", ".join(missing)
+            + " (68 iBUG points in the mesh's frame; schema in the README)"
+        )
+
+
+check_landmarks()
+
+
+wildcard_constraints:
+    capture=r"[^/]+",
+    target=r"[^/]+",
+    suffix=r"\.[A-Za-z0-9]+",

@@ -1,0 +1,41 @@
+# Frames fan out in jobs of `frames_per_job`: each job factors the pair's VTC
+# system once and solves its frames (paper Sect. IV). The rules are made per
+# capture and chunk because a rule's output list must be known when it is
+# defined; the target stays a wildcard.
+
+
+for _capture in CAPTURES:
+    for _k, _chunk in enumerate(chunks(_capture)):
+        _base = str(RESULTS / _capture / "{target}")
+
+        rule:
+            name:
+                f"transfer_{''.join(ch if ch.isalnum() else '_' for ch in _capture)}_{_k:03d}"
+            input:
+                neutral=CAPTURES[_capture][0],
+                frames=_chunk,
+                reduced=f"{_base}/topology/source_reduced.obj",
+                resampled=f"{_base}/topology/target_resampled.obj",
+                kept=f"{_base}/topology/kept.npy",
+                alignment=f"{_base}/alignment.json",
+                target=target_neutral,
+            output:
+                frames=[f"{_base}/frames/{f.stem}{{suffix}}" for f in _chunk],
+                points=f"{_base}/points/{chunk_name(_k)}{{suffix}}.npz",
+            conda:
+                CONDA_ENV
+            log:
+                f"{_base}/logs/transfer_{chunk_name(_k)}{{suffix}}.log",
+            params:
+                out_dir=lambda w, output: str(Path(output.points).parent.parent / "frames"),
+                topology=config.get("output_topology", "target"),
+            resources:
+                mem_mb=1500,
+            group:
+                "frames"
+            shell:
+                "python -m stages.retarget --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
+                " --reduced-source {input.reduced:q} --resampled-target {input.resampled:q}"
+                " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
+                " --out-dir {params.out_dir:q} --topology {params.topology} --points-out {output.points:q}"
+                " 2> {log:q}"

@@ -1,0 +1,31 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: Configuration of the expression-analogy workflow (documented in config/README.md)
+type: object
+additionalProperties: false
+properties:
+  captures_dir: {type: string, minLength: 1, description: folder of capture folders}
+  targets_dir: {type: string, minLength: 1, description: folder of target folders}
+  results_dir: {type: string, minLength: 1, description: where results are written}
+  demo: {type: boolean, default: false, description: write the synthetic demo inputs first}
+  pairs:
+    description: '"all" or a list of {capture, target}'
+    default: all
+    oneOf:
+      - {const: all}
+      - type: array
+        minItems: 1
+        items:
+          type: object
+          additionalProperties: false
+          required: [capture, target]
+          properties:
+            capture: {type: string, minLength: 1}
+            target: {type: string, minLength: 1}
+  fps: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 30}
+  meters_per_unit: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 0.01}
+  up_axis: {enum: [Y, Z], default: Y}
+  frames_per_job: {type: integer, minimum: 1, maximum: 10000, default: 50}
+  mesh_image_width: {type: integer, minimum: 64, maximum: 16384, default: 1024}
+  sampler: {enum: [mesh_image, exact], default: mesh_image}
+  output_topology: {enum: [target, source], default: target}
+required: [captures_dir, targets_dir, results_dir]
