@@ -1,7 +1,12 @@
 # Facial expression analogy (Song et al.): capture folders in, USD animations out.
 # Configuration: config/config.yaml (keys in config/README.md). Run: snakemake --cores 2
 
-configfile: "config/config.yaml"
+from pathlib import Path
+
+
+# The defaults, found beside this file whatever the working directory (-d);
+# --configfile and --config override them key by key.
+configfile: str(Path(workflow.basedir) / "config" / "config.yaml")
 
 
 include: "workflow/rules/common.smk"

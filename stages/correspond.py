@@ -16,7 +16,7 @@ from stages.cylindrical import CylinderFrame, cylindrical_mesh, face_frame
 from stages.landmarks3d import Landmarks, shared_extras
 from stages.mesh_image import ImageExtent, mesh_image
 from stages.mesh_io import Mesh
-from stages.resample import resample, sample_exact, sample_mesh_image
+from stages.resample import hidden_vertices, resample, sample_exact, sample_mesh_image
 from stages.retarget import Retargeter
 from stages.topology import correct_topology
 
@@ -32,8 +32,13 @@ class Correspondence:
 
     def retargeter(self, target: Mesh | None) -> Retargeter:
         """Frames onto the target's own mesh (or, with None, the reduced source topology)."""
-        aligned = None if target is None else apply_transform(self.to_source, target.vertices)
-        return Retargeter(self.reduced_source, self.kept, self.resampled_target, aligned)
+        if target is None:
+            return Retargeter(self.reduced_source, self.kept, self.resampled_target)
+        aligned = target.with_vertices(apply_transform(self.to_source, target.vertices))
+        hidden = hidden_vertices(aligned, self.frame)
+        return Retargeter(
+            self.reduced_source, self.kept, self.resampled_target, aligned.vertices, target, hidden
+        )
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:
         return apply_transform(np.linalg.inv(self.to_source), points)

@@ -6,7 +6,10 @@ resampled target's system is factored once, each frame is one solve. The
 result is then carried onto the **target's own mesh** (its vertex order,
 faces and UVs): every target vertex is bound, in the neutral, to its closest
 point on the resampled target surface (triangle and barycentric weights, plus
-the small offset between the two), and follows that point. The source
+the small offset between the two; where the surface there faces another way,
+to the nearest vertex facing the same way), and follows that point. Target
+vertices hidden from the cylinder (inside the lips) have no partner; they
+move by the harmonic extension of their visible neighbours' motion. The source
 (reduced) topology stays available as an option.
 
 Everything happens in the source's frame (the target aligned onto it); the
@@ -14,7 +17,8 @@ results go back to the target's own frame through the inverse alignment.
 
     python -m stages.retarget --source-neutral S.obj --source-frames F1.obj [...] \\
         --reduced-source S_reduced.obj --resampled-target T_resampled.obj --index-map kept.npy \\
-        --target-neutral T.obj --alignment alignment.json --out-dir DIR [--topology target|source]
+        --target-neutral T.obj --alignment alignment.json --frame frame.json --out-dir DIR \
+        [--topology target|source] [--points-out chunk.npz]
 """
 
 from __future__ import annotations
@@ -30,7 +34,78 @@ from stages.align import apply_transform
 from stages.landmarks3d import closest_points
 from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
 from stages.transfer import output_paths, read_frames
-from stages.vtc import DegenerateMeshError, SourceNeutral, VTCSolver
+from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd
+
+NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
+
+
+def bind_to_surface(target: Mesh, points: np.ndarray, surface: Mesh):
+    """Bind each target vertex to the surface: (corners (N, 3), weights (N, 3), offsets (N, 3)).
+
+    The closest surface point, unless the surface there faces another way than
+    the target does (an upper lip next to a lower one, a lid over an eyeball):
+    then the nearest surface vertex whose normal agrees, so that parts that
+    move apart stay apart.
+    """
+    from scipy.spatial import cKDTree
+
+    snapped, corners, weights = closest_points(surface, points)
+    target_normals = Tents.of(target).vertex_normals(points)
+    surface_normals = Tents.of(surface).vertex_normals(surface.vertices)
+    at_binding = np.einsum("nk,nkd->nd", weights, surface_normals[corners])
+    at_binding /= np.maximum(np.linalg.norm(at_binding, axis=1, keepdims=True), 1e-300)
+    wrong = np.flatnonzero((target_normals * at_binding).sum(1) < NORMAL_AGREEMENT)
+    if len(wrong):
+        k = min(32, surface.n_vertices)
+        _, near = cKDTree(surface.vertices).query(points[wrong], k=k)
+        near = near.reshape(len(wrong), k)
+        agree = np.einsum("nd,nkd->nk", target_normals[wrong], surface_normals[near]) >= NORMAL_AGREEMENT
+        has = agree.any(1)
+        chosen = near[np.arange(len(wrong)), agree.argmax(1)]
+        rows = wrong[has]
+        corners[rows] = chosen[has, None]
+        weights[rows] = [1.0, 0.0, 0.0]
+        snapped[rows] = surface.vertices[chosen[has]]
+    return corners, weights, points - snapped
+
+
+class HiddenMotion:
+    """Motion of target vertices the cylinder cannot see, from the visible ones around them.
+
+    The correspondence only reaches the outermost surface, so the inside of
+    the lips or of a mouth bag has no partner. Their displacement is the
+    harmonic extension of the visible vertices' displacement over the
+    target's own mesh (uniform graph Laplacian, factored once): the inner
+    upper lip follows the upper lip, the inner lower lip the lower one. Hidden
+    parts with no visible neighbour at all keep their surface binding.
+    """
+
+    def __init__(self, target: Mesh, hidden: np.ndarray):
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+
+        tents = Tents.of(target)
+        n = target.n_vertices
+        adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
+        hidden_graph = adjacency[hidden][:, hidden]
+        _, labels = connected_components(hidden_graph, directed=False)
+        touches_visible = np.asarray(adjacency[hidden][:, ~hidden].sum(1)).ravel() > 0
+        reachable_labels = np.unique(labels[touches_visible])
+        self.inner = np.flatnonzero(hidden)[np.isin(labels, reachable_labels)]
+        self.boundary = np.setdiff1d(np.arange(n), self.inner)
+        laplacian = (sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency).tocsr()
+        self._coupling = laplacian[self.inner][:, self.boundary]
+        self._factor = (
+            factorize_spd(laplacian[self.inner][:, self.inner].tocsc()) if len(self.inner) else None
+        )
+
+    def extend(self, displacement: np.ndarray) -> np.ndarray:
+        """The displacement with its hidden rows replaced by the harmonic extension."""
+        if self._factor is None:
+            return displacement
+        out = displacement.copy()
+        out[self.inner] = self._factor(-(self._coupling @ displacement[self.boundary]))
+        return out
 
 
 class Retargeter:
@@ -42,6 +117,8 @@ class Retargeter:
         kept: np.ndarray,
         resampled_target: Mesh,
         aligned_target: np.ndarray | None = None,
+        target_topology: Mesh | None = None,
+        hidden: np.ndarray | None = None,
     ):
         if not reduced_source.same_topology(resampled_target):
             raise MeshError("the reduced source and the resampled target do not share one topology")
@@ -49,9 +126,12 @@ class Retargeter:
         self.solver = VTCSolver(resampled_target)
         self.source = SourceNeutral(self.solver.tents, reduced_source.vertices)
         self.binding = None
+        self.hidden_motion = None
         if aligned_target is not None:
-            snapped, corners, weights = closest_points(resampled_target, aligned_target)
-            self.binding = (corners, weights, aligned_target - snapped)
+            self.binding = bind_to_surface(target_topology, aligned_target, resampled_target)
+            self.aligned_target = aligned_target
+            if hidden is not None and hidden.any():
+                self.hidden_motion = HiddenMotion(target_topology, hidden)
 
     def frame(self, source_frame: np.ndarray) -> np.ndarray:
         """Deformed resampled target (reduced source topology), or the target's own vertices."""
@@ -60,7 +140,10 @@ class Retargeter:
         if self.binding is None:
             return result
         corners, weights, offsets = self.binding
-        return np.einsum("nk,nkd->nd", weights, result[corners]) + offsets
+        moved = np.einsum("nk,nkd->nd", weights, result[corners]) + offsets
+        if self.hidden_motion is not None:
+            moved = self.aligned_target + self.hidden_motion.extend(moved - self.aligned_target)
+        return moved
 
 
 def read_alignment(path: Path) -> np.ndarray:
@@ -76,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--index-map", required=True, type=Path)
     parser.add_argument("--target-neutral", required=True, type=Path)
     parser.add_argument("--alignment", required=True, type=Path, help="the target-onto-source transform")
+    parser.add_argument("--frame", required=True, type=Path, help="the cylinder frame (hidden vertices)")
     parser.add_argument("--out-dir", required=True, type=Path)
     parser.add_argument("--topology", choices=["target", "source"], default="target")
     parser.add_argument(
@@ -95,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         aligned_target = (
             apply_transform(to_source, target_neutral.vertices) if args.topology == "target" else None
         )
-        retarget = Retargeter(reduced, np.load(args.index_map), resampled, aligned_target)
+        retarget = Retargeter(reduced, np.load(args.index_map), resampled, aligned_target, target_neutral)
         to_target = np.linalg.inv(to_source)
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)

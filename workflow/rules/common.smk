@@ -4,6 +4,11 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
+# `--config demo=false` arrives as the text "false": read such words as booleans.
+for _key in ("demo",):
+    if isinstance(config.get(_key), str) and config[_key].lower() in ("true", "false", "yes", "no"):
+        config[_key] = config[_key].lower() in ("true", "yes")
+
 validate(config, "../schemas/config.schema.yaml")
 
 ROOT = Path(workflow.basedir)

@@ -18,6 +18,7 @@ for _capture in CAPTURES:
                 resampled=f"{_base}/topology/target_resampled.obj",
                 kept=f"{_base}/topology/kept.npy",
                 alignment=f"{_base}/alignment.json",
+                frame=f"{_base}/cylindrical/frame.json",
                 target=target_neutral,
             output:
                 frames=[f"{_base}/frames/{f.stem}{{suffix}}" for f in _chunk],
@@ -37,5 +38,6 @@ for _capture in CAPTURES:
                 "python -m stages.retarget --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
                 " --reduced-source {input.reduced:q} --resampled-target {input.resampled:q}"
                 " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
+                " --frame {input.frame:q}"
                 " --out-dir {params.out_dir:q} --topology {params.topology} --points-out {output.points:q}"
                 " 2> {log:q}"

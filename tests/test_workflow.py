@@ -1,0 +1,142 @@
+"""The workflow as users run it: results on disk, reruns of only what changed, clear config errors, USD."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stages.mesh_io import read_mesh, write_mesh
+from stages.synthetic_face import write_demo
+
+ROOT = Path(__file__).resolve().parents[1]
+N_FRAMES, FRAMES_PER_JOB = 6, 2
+CONFIG = ["demo=false", "captures_dir=in/captures", "targets_dir=in/targets", f"frames_per_job={FRAMES_PER_JOB}"]
+
+
+def snakemake(workdir: Path, *args: str, config: list[str] = CONFIG) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir), "--cores", "2"]
+    return subprocess.run(command + list(args) + ["--config", *config], capture_output=True, text=True)
+
+
+def planned_jobs(workdir: Path) -> dict[str, int]:
+    """Rule -> job count that a dry run plans (empty when nothing is to be done)."""
+    run = snakemake(workdir, "--dry-run")
+    assert run.returncode == 0, run.stderr + run.stdout
+    text = run.stdout + run.stderr
+    if "Nothing to be done" in text:
+        return {}
+    table = text.split("Job stats:")[1].split("total")[0]
+    return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("workflow")
+    write_demo(workdir / "in", n_frames=N_FRAMES)
+    run = snakemake(workdir)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return workdir
+
+
+def test_results_and_every_intermediate_are_on_disk(finished_run):
+    for target, suffix in [("broad", ".obj"), ("narrow", ".ply")]:
+        pair = finished_run / "results" / "actor" / target
+        for name in ["animation.usdc", "alignment.json", "target_aligned.obj", "mesh_image.exr",
+                     "mesh_image_coverage.png", "correspondence.npz", "landmarks/source.json",
+                     "landmarks/target.json", "cylindrical/source.obj", "cylindrical/target.obj",
+                     "topology/source_reduced.obj", "topology/target_resampled.obj"]:  # fmt: skip
+            assert (pair / name).is_file(), name
+        target_mesh = read_mesh(finished_run / "in" / "targets" / target / f"neutral{suffix}")
+        frames = sorted((pair / "frames").iterdir())
+        assert [f.name for f in frames] == [f"f{k:04d}{suffix}" for k in range(N_FRAMES)]
+        for frame in frames:
+            assert read_mesh(frame).same_topology(target_mesh)  # the target's own mesh
+
+
+def test_nothing_edited_means_nothing_rerun(finished_run):
+    assert planned_jobs(finished_run) == {}
+
+
+def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
+    frame = finished_run / "in" / "captures" / "actor" / "frames" / "f0003.obj"
+    original = frame.read_bytes()
+    mesh = read_mesh(frame)
+    try:
+        write_mesh(mesh.with_vertices(mesh.vertices * 1.001), frame)
+        # f0003 is in the second job of two frames; one such job per target, then their USD files
+        assert planned_jobs(finished_run) == {"transfer_actor_001": 2, "usd_export": 2, "all": 1}
+    finally:
+        frame.write_bytes(original)
+    assert planned_jobs(finished_run) == {}
+
+
+def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(finished_run):
+    landmarks = finished_run / "in" / "targets" / "broad" / "landmarks.json"
+    original = landmarks.read_text()
+    try:
+        landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
+        expected = {"target_landmarks": 1, "align": 1, "cylindrical_target": 1, "mesh_image": 1, "resample": 1,
+                    "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
+        expected.update({f"transfer_actor_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)})
+        assert planned_jobs(finished_run) == expected
+    finally:
+        landmarks.write_text(original)
+
+
+def test_usd_is_valid_and_holds_the_frames(finished_run):
+    from pxr import Usd, UsdGeom, UsdValidation
+
+    pair = finished_run / "results" / "actor" / "broad"
+    stage = Usd.Stage.Open(str(pair / "animation.usdc"))
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    assert [e.GetMessage() for e in context.Validate(stage)] == []
+    assert UsdGeom.GetStageUpAxis(stage) == "Y" and UsdGeom.GetStageMetersPerUnit(stage) == 0.01
+    assert stage.GetTimeCodesPerSecond() == 30 and stage.GetFramesPerSecond() == 30
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0, N_FRAMES - 1)
+    mesh = UsdGeom.Mesh(stage.GetDefaultPrim().GetChild("face"))
+    assert mesh.GetSubdivisionSchemeAttr().Get() == "none"
+    assert UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st").GetInterpolation() == "faceVarying"
+    for k in (0, N_FRAMES - 1):
+        points = np.asarray(mesh.GetPointsAttr().Get(k))
+        np.testing.assert_allclose(points, read_mesh(pair / "frames" / f"f{k:04d}.obj").vertices, atol=1e-5)
+
+
+def test_blender_reads_the_animation(finished_run, tmp_path):
+    bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    pair = finished_run / "results" / "actor" / "broad"
+    shutil.copy(pair / "animation.usdc", tmp_path / "animation.usdc")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.usd_import(filepath=str(tmp_path / "animation.usdc"))
+    scene = bpy.context.scene
+    obj = next(o for o in scene.objects if o.type == "MESH")
+    for k in (0, N_FRAMES - 1):
+        scene.frame_set(k)
+        evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        mesh = evaluated.to_mesh()
+        points = np.array([obj.matrix_world @ v.co for v in mesh.vertices])
+        evaluated.to_mesh_clear()
+        expected = read_mesh(pair / "frames" / f"f{k:04d}.obj").vertices
+        # Blender converts Y-up to its Z-up on import: compare up to that rotation
+        assert points.shape == expected.shape
+        np.testing.assert_allclose(np.sort(np.abs(points), axis=0), np.sort(np.abs(expected), axis=0), atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "config, message",
+    [
+        (CONFIG + ["colour=blue"], "Additional properties are not allowed"),
+        (CONFIG + ["fps=fast"], "fps"),
+        (["demo=false", "captures_dir=nowhere", "targets_dir=in/targets"], "captures_dir 'nowhere' is not a folder"),
+    ],
+    ids=["unknown-key", "wrong-type", "missing-folder"],
+)
+def test_bad_configuration_fails_before_any_work_with_a_clear_message(finished_run, config, message):
+    run = snakemake(finished_run, "--dry-run", config=config)
+    assert run.returncode != 0
+    assert message in run.stdout + run.stderr
