@@ -23,6 +23,6 @@ up_axis: Y
 
 # Stages.
 frames_per_job: 50        # frames solved by one job (one Python start-up, one factorization)
-mesh_image_width: 1024    # pixels across the mesh image; the height follows the face's aspect
+mesh_image_width: 2048    # pixels across the mesh image; the height follows the aspect (2048: 1.8 s on llvmpipe)
 sampler: mesh_image       # mesh_image (the paper's) or exact (ray casting on the target)
 output_topology: target   # target: results on the target's own mesh; source: on the reduced source mesh

@@ -56,7 +56,7 @@ def correspond(
     source_landmarks: Landmarks,
     target: Mesh,
     target_landmarks: Landmarks,
-    width: int = 1024,
+    width: int = 2048,
     sampler: str = "mesh_image",
 ) -> Correspondence:
     names = shared_extras(source_landmarks, target_landmarks)

@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.mesh_image", description=__doc__.split("\n")[0])
     parser.add_argument("--cylindrical-mesh", required=True, type=Path)
     parser.add_argument("--frame", required=True, type=Path)
-    parser.add_argument("--width", type=int, default=1024, help="pixels across; height follows the aspect")
+    parser.add_argument("--width", type=int, default=2048, help="pixels across; height follows the aspect")
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--coverage", type=Path, help="also write the coverage mask as an 8-bit PNG")
     args = parser.parse_args(argv)

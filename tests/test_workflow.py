@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,11 +17,26 @@ from stages.synthetic_face import write_demo
 
 ROOT = Path(__file__).resolve().parents[1]
 N_FRAMES, FRAMES_PER_JOB = 6, 2
-CONFIG = ["demo=false", "captures_dir=in/captures", "targets_dir=in/targets", f"frames_per_job={FRAMES_PER_JOB}"]
+CONFIG = [
+    "demo=false",
+    "captures_dir=in/captures",
+    "targets_dir=in/targets",
+    f"frames_per_job={FRAMES_PER_JOB}",
+]
 
 
 def snakemake(workdir: Path, *args: str, config: list[str] = CONFIG) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir), "--cores", "2"]
+    command = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "-s",
+        str(ROOT / "Snakefile"),
+        "-d",
+        str(workdir),
+        "--cores",
+        "2",
+    ]
     return subprocess.run(command + list(args) + ["--config", *config], capture_output=True, text=True)
 
 
@@ -81,8 +97,8 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
     original = landmarks.read_text()
     try:
         landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
-        expected = {"target_landmarks": 1, "align": 1, "cylindrical_target": 1, "mesh_image": 1, "resample": 1,
-                    "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
+        expected = {"target_landmarks": 1, "align": 1, "cylindrical_target": 1, "mesh_image": 1,
+                    "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
         expected.update({f"transfer_actor_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)})
         assert planned_jobs(finished_run) == expected
     finally:
@@ -107,24 +123,47 @@ def test_usd_is_valid_and_holds_the_frames(finished_run):
         np.testing.assert_allclose(points, read_mesh(pair / "frames" / f"f{k:04d}.obj").vertices, atol=1e-5)
 
 
-def test_blender_reads_the_animation(finished_run, tmp_path):
-    bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+BLENDER_CHECK = """
+import sys, json
+import bpy
+path, frames = sys.argv[1], json.loads(sys.argv[2])
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.wm.usd_import(filepath=path)
+scene = bpy.context.scene
+obj = next(o for o in scene.objects if o.type == "MESH")
+out = {}
+for k in frames:
+    scene.frame_set(k)
+    evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = evaluated.to_mesh()
+    local = [v.co[:] for v in mesh.vertices]
+    out[k] = {"local": local, "world": [(obj.matrix_world @ v.co)[:] for v in mesh.vertices]}
+    evaluated.to_mesh_clear()
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_blender_reads_the_animation(finished_run):
+    # bpy bundles its own USD libraries, which clash with usd-core in one process: ask a fresh interpreter
+    if importlib.util.find_spec("bpy") is None:
+        pytest.skip("bpy (Blender as a Python module, pip install bpy==4.2.0) is not installed")
     pair = finished_run / "results" / "actor" / "broad"
-    shutil.copy(pair / "animation.usdc", tmp_path / "animation.usdc")
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    bpy.ops.wm.usd_import(filepath=str(tmp_path / "animation.usdc"))
-    scene = bpy.context.scene
-    obj = next(o for o in scene.objects if o.type == "MESH")
-    for k in (0, N_FRAMES - 1):
-        scene.frame_set(k)
-        evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-        mesh = evaluated.to_mesh()
-        points = np.array([obj.matrix_world @ v.co for v in mesh.vertices])
-        evaluated.to_mesh_clear()
+    frames = [0, N_FRAMES - 1]
+    run = subprocess.run(
+        [sys.executable, "-c", BLENDER_CHECK, str(pair / "animation.usdc"), json.dumps(frames)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    evaluated = json.loads(run.stdout.split("RESULT", 1)[1])
+    for k in frames:
         expected = read_mesh(pair / "frames" / f"f{k:04d}.obj").vertices
-        # Blender converts Y-up to its Z-up on import: compare up to that rotation
-        assert points.shape == expected.shape
-        np.testing.assert_allclose(np.sort(np.abs(points), axis=0), np.sort(np.abs(expected), axis=0), atol=1e-4)
+        # the mesh Blender evaluates at frame k is our frame k, vertex for vertex
+        np.testing.assert_allclose(np.array(evaluated[str(k)]["local"]), expected, atol=1e-5)
+        # and Blender (4.2) stands it up in its Z-up world: our Y-up (x, y, z) is its (x, -z, y)
+        world = np.array(evaluated[str(k)]["world"])
+        np.testing.assert_allclose(world, expected[:, [0, 2, 1]] * [1, -1, 1], atol=1e-4)
 
 
 @pytest.mark.parametrize(
@@ -132,7 +171,10 @@ def test_blender_reads_the_animation(finished_run, tmp_path):
     [
         (CONFIG + ["colour=blue"], "Additional properties are not allowed"),
         (CONFIG + ["fps=fast"], "fps"),
-        (["demo=false", "captures_dir=nowhere", "targets_dir=in/targets"], "captures_dir 'nowhere' is not a folder"),
+        (
+            ["demo=false", "captures_dir=nowhere", "targets_dir=in/targets"],
+            "captures_dir 'nowhere' is not a folder",
+        ),
     ],
     ids=["unknown-key", "wrong-type", "missing-folder"],
 )

@@ -92,7 +92,7 @@ rule mesh_image:
     log:
         pair_file("logs/mesh_image.log"),
     params:
-        width=config.get("mesh_image_width", 1024),
+        width=config.get("mesh_image_width", 2048),
     resources:
         mem_mb=2000,
     shell:
