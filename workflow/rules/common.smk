@@ -18,6 +18,7 @@ ROOT = Path(workflow.basedir)
 sys.path.insert(0, str(ROOT))
 CONDA_ENV = "../envs/stages.yaml"
 
+from stages import ict_capture  # noqa: E402
 from stages.synthetic_face import DEMO_CAPTURE, DEMO_TARGETS, demo_frame_names  # noqa: E402
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
@@ -38,11 +39,27 @@ def find_neutral(folder):
     return found[0] if found else None
 
 
+def built_inputs():
+    """Captures and targets that rules of demo.smk write: the synthetic demo or the ICT capture."""
+    if config.get("demo"):
+        folder = CAPTURES_DIR / DEMO_CAPTURE
+        frames = [folder / "frames" / f"{n}.obj" for n in demo_frame_names(DEMO_FRAMES)]
+        targets = {t: TARGETS_DIR / t / f"neutral{s}" for t, s in DEMO_TARGETS.items()}
+        return {DEMO_CAPTURE: (folder / "neutral.obj", frames)}, targets
+    if config.get("ict_capture"):
+        folder = CAPTURES_DIR / ict_capture.CAPTURE
+        names = ict_capture.frame_names(config["ict_capture"].get("frames", 300))
+        frames = [folder / "frames" / f"{n}.ply" for n in names]
+        targets = {t: TARGETS_DIR / t / "neutral.obj" for t in ict_capture.TARGETS}
+        return {ict_capture.CAPTURE: (folder / "neutral.obj", frames)}, targets
+    return None, None
+
+
 def discover_captures():
     """{capture: (neutral path, [frame paths in time order])}."""
-    if config.get("demo") and not (CAPTURES_DIR / DEMO_CAPTURE / "neutral.obj").exists():
-        folder = CAPTURES_DIR / DEMO_CAPTURE
-        return {DEMO_CAPTURE: (folder / "neutral.obj", [folder / "frames" / f"{n}.obj" for n in demo_frame_names(DEMO_FRAMES)])}
+    built, _ = built_inputs()
+    if built and not all(n.exists() and all(f.exists() for f in fs) for n, fs in built.values()):
+        return built
     if not CAPTURES_DIR.is_dir():
         raise ConfigError(f"captures_dir {str(CAPTURES_DIR)!r} is not a folder")
     captures = {}
@@ -61,8 +78,9 @@ def discover_captures():
 
 def discover_targets():
     """{target: neutral path}."""
-    if config.get("demo") and not all((TARGETS_DIR / t / f"neutral{s}").exists() for t, s in DEMO_TARGETS.items()):
-        return {t: TARGETS_DIR / t / f"neutral{s}" for t, s in DEMO_TARGETS.items()}
+    _, built = built_inputs()
+    if built and not all(p.exists() for p in built.values()):
+        return built
     if not TARGETS_DIR.is_dir():
         raise ConfigError(f"targets_dir {str(TARGETS_DIR)!r} is not a folder")
     targets = {}
@@ -157,9 +175,8 @@ def usd_template(wildcards):
 def check_landmarks():
     """Until automatic 3D landmark detection lands, every mesh needs its landmarks.json."""
     meshes = [neutral for neutral, _ in CAPTURES.values()] + list(TARGETS.values())
-    demo_made = config.get("demo") and not all(p.exists() for p in meshes)
-    if demo_made:
-        return
+    if built_inputs()[0] and not all(p.exists() for p in meshes):
+        return  # rules write them, landmarks included
     missing = [str(landmarks_beside(m)) for m in meshes if not landmarks_beside(m).is_file()]
     if missing:
         raise WorkflowError(

@@ -7,6 +7,14 @@ properties:
   targets_dir: {type: string, minLength: 1, description: folder of target folders}
   results_dir: {type: string, minLength: 1, description: where results are written}
   demo: {type: boolean, default: false, description: write the synthetic demo inputs first}
+  ict_capture:
+    description: build the capture and targets from the ICT FaceKit model first
+    type: object
+    additionalProperties: false
+    required: [dir]
+    properties:
+      dir: {type: string, minLength: 1, description: the ICT FaceKit folder (holding FaceXModel/)}
+      frames: {type: integer, minimum: 2, maximum: 100000, default: 300}
   pairs:
     description: '"all" or a list of {capture, target}'
     default: all

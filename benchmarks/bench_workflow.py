@@ -1,0 +1,75 @@
+"""The workflow's wall times on the ICT configuration: cold, no-op rerun, one edited frame.
+
+    python benchmarks/bench_workflow.py [--ict ../shared/data/ict-facekit] [--frames 300] [--cores 2]
+
+Builds the ICT capture (300 frames of the 9.4k-vertex face region; two target
+identities, one remeshed) in a temporary working directory, then times
+``snakemake --cores 2`` from empty results, a rerun with nothing changed, and
+a rerun after changing the content of one frame, each for one target and for
+both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from stages.ict_capture import CAPTURE, TARGETS  # noqa: E402
+from stages.mesh_io import read_mesh, write_mesh  # noqa: E402
+
+
+def run(workdir: Path, cores: int, config: Path, extra: list[str]) -> float:
+    command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir)]
+    command += ["--cores", str(cores), "--configfile", str(config), "--quiet", "all", *extra]
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    elapsed = time.perf_counter() - start
+    if done.returncode:
+        sys.exit(f"snakemake failed:\n{done.stderr[-3000:]}")
+    return elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--cores", type=int, default=2)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        workdir = Path(tmp)
+        config = workdir / "ict.yaml"
+        config.write_text(
+            f"demo: false\nict_capture: {{dir: '{args.ict.resolve()}', frames: {args.frames}}}\n"
+            "captures_dir: ict/captures\ntargets_dir: ict/targets\nresults_dir: results\n"
+        )
+        start = time.perf_counter()
+        inputs = [str(workdir / "ict" / "captures" / CAPTURE / "neutral.obj")]
+        inputs += [str(workdir / "ict" / "targets" / t / "neutral.obj") for t in TARGETS]
+        run(workdir, args.cores, config, ["--until", "ict_capture", "ict_targets"])
+        print(f"building the ICT inputs ({args.frames} frames, {len(TARGETS)} targets): "
+              f"{time.perf_counter() - start:.1f} s (not counted below)")  # fmt: skip
+        frame = workdir / "ict" / "captures" / CAPTURE / "frames" / "f0150.ply"
+        for targets in ([next(iter(TARGETS))], list(TARGETS)):
+            pairs = "[" + ", ".join(f"{{capture: {CAPTURE}, target: {t}}}" for t in targets) + "]"
+            pair_config = workdir / f"pairs{len(targets)}.yaml"
+            pair_config.write_text(config.read_text() + f"pairs: {pairs}\n")
+            cold = run(workdir, args.cores, pair_config, [])
+            noop = run(workdir, args.cores, pair_config, [])
+            mesh = read_mesh(frame)
+            write_mesh(mesh.with_vertices(mesh.vertices * 1.0001), frame)
+            edit = run(workdir, args.cores, pair_config, [])
+            print(f"{len(targets)} target(s), {args.frames} frames, --cores {args.cores}: cold {cold:.1f} s, "
+                  f"no-op rerun {noop:.1f} s, one frame edited {edit:.1f} s")  # fmt: skip
+            for path in (workdir / "results").glob("*"):
+                subprocess.run(["rm", "-rf", str(path)], check=True)
+
+
+if __name__ == "__main__":
+    main()
