@@ -101,7 +101,7 @@ def write_targets(kit: ICTFaceKit, targets_dir: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.ict_capture", description=__doc__.split("\n")[0])
-    parser.add_argument("--ict", required=True, type=Path, help="the ICT FaceKit folder (holding FaceXModel/)")
+    parser.add_argument("--ict", required=True, type=Path, help="the ICT FaceKit folder (with FaceXModel/)")
     parser.add_argument("--captures-dir", type=Path)
     parser.add_argument("--targets-dir", type=Path)
     parser.add_argument("--frames", type=int, default=300)
