@@ -125,6 +125,12 @@ def landmarks_beside(mesh_path):
     return mesh_path.with_name("landmarks.json")
 
 
+def given_landmarks(mesh_path):
+    """The landmarks.json beside a mesh as an input when there is one (else they are detected)."""
+    path = landmarks_beside(mesh_path)
+    return [path] if path.is_file() or built_inputs()[0] else []
+
+
 def pair_dir(capture, target):
     return RESULTS / capture / target
 
@@ -170,22 +176,6 @@ def usd_template(wildcards):
     if config.get("output_topology", "target") == "target":
         return TARGETS[wildcards.target]
     return RESULTS / wildcards.capture / wildcards.target / "topology" / "source_reduced.obj"
-
-
-def check_landmarks():
-    """Until automatic 3D landmark detection lands, every mesh needs its landmarks.json."""
-    meshes = [neutral for neutral, _ in CAPTURES.values()] + list(TARGETS.values())
-    if built_inputs()[0] and not all(p.exists() for p in meshes):
-        return  # rules write them, landmarks included
-    missing = [str(landmarks_beside(m)) for m in meshes if not landmarks_beside(m).is_file()]
-    if missing:
-        raise WorkflowError(
-            "configuration: no landmarks.json for " + ", ".join(missing)
-            + " (68 iBUG points in the mesh's frame; schema in the README)"
-        )
-
-
-check_landmarks()
 
 
 wildcard_constraints:

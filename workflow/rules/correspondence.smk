@@ -1,32 +1,40 @@
-# Per (capture, target): landmarks -> alignment -> cylindrical projection ->
+# Per (capture, target): landmarks (landmarks.json, else detected) -> alignment -> cylindrical projection ->
 # mesh image -> resampling -> topology correction (paper Sect. V-A).
 
 rule source_landmarks:
     input:
         mesh=source_neutral,
-        landmarks=lambda w: landmarks_beside(CAPTURES[w.capture][0]),
+        landmarks=lambda w: given_landmarks(CAPTURES[w.capture][0]),
     output:
-        pair_file("landmarks/source.json"),
+        landmarks=pair_file("landmarks/source.json"),
+        picture=pair_file("landmarks/source.png"),
     conda:
         CONDA_ENV
     log:
         pair_file("logs/source_landmarks.log"),
+    params:
+        landmarks=lambda w: landmarks_beside(CAPTURES[w.capture][0]),
     shell:
-        "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {input.landmarks:q} --out {output:q} 2> {log:q}"
+        "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {params.landmarks:q}"
+        " --out {output.landmarks:q} --picture {output.picture:q} > {log:q} 2>&1"
 
 
 rule target_landmarks:
     input:
         mesh=target_neutral,
-        landmarks=lambda w: landmarks_beside(TARGETS[w.target]),
+        landmarks=lambda w: given_landmarks(TARGETS[w.target]),
     output:
-        pair_file("landmarks/target.json"),
+        landmarks=pair_file("landmarks/target.json"),
+        picture=pair_file("landmarks/target.png"),
     conda:
         CONDA_ENV
     log:
         pair_file("logs/target_landmarks.log"),
+    params:
+        landmarks=lambda w: landmarks_beside(TARGETS[w.target]),
     shell:
-        "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {input.landmarks:q} --out {output:q} 2> {log:q}"
+        "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {params.landmarks:q}"
+        " --out {output.landmarks:q} --picture {output.picture:q} > {log:q} 2>&1"
 
 
 rule align:
