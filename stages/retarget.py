@@ -39,7 +39,7 @@ from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, fac
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
 
 
-def bind_to_surface(target: Mesh, points: np.ndarray, surface: Mesh):
+def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents):
     """Bind each target vertex to the surface: (corners (N, 3), weights (N, 3), offsets (N, 3)).
 
     The closest surface point, unless the surface there faces another way than
@@ -50,8 +50,8 @@ def bind_to_surface(target: Mesh, points: np.ndarray, surface: Mesh):
     from scipy.spatial import cKDTree
 
     snapped, corners, weights = closest_points(surface, points)
-    target_normals = Tents.of(target).vertex_normals(points)
-    surface_normals = Tents.of(surface).vertex_normals(surface.vertices)
+    target_normals = target.vertex_normals(points)
+    surface_normals = surface_tents.vertex_normals(surface.vertices)
     at_binding = np.einsum("nk,nkd->nd", weights, surface_normals[corners])
     at_binding /= np.maximum(np.linalg.norm(at_binding, axis=1, keepdims=True), 1e-300)
     wrong = np.flatnonzero((target_normals * at_binding).sum(1) < NORMAL_AGREEMENT)
@@ -80,12 +80,11 @@ class HiddenMotion:
     parts with no visible neighbour at all keep their surface binding.
     """
 
-    def __init__(self, target: Mesh, hidden: np.ndarray):
+    def __init__(self, tents: Tents, hidden: np.ndarray):
         import scipy.sparse as sp
         from scipy.sparse.csgraph import connected_components
 
-        tents = Tents.of(target)
-        n = target.n_vertices
+        n = len(hidden)
         adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
         hidden_graph = adjacency[hidden][:, hidden]
         _, labels = connected_components(hidden_graph, directed=False)
@@ -128,10 +127,11 @@ class Retargeter:
         self.binding = None
         self.hidden_motion = None
         if aligned_target is not None:
-            self.binding = bind_to_surface(target_topology, aligned_target, resampled_target)
+            target_tents = Tents.of(target_topology)
+            self.binding = bind_to_surface(target_tents, aligned_target, resampled_target, self.solver.tents)
             self.aligned_target = aligned_target
             if hidden is not None and hidden.any():
-                self.hidden_motion = HiddenMotion(target_topology, hidden)
+                self.hidden_motion = HiddenMotion(target_tents, hidden)
 
     def frame(self, source_frame: np.ndarray) -> np.ndarray:
         """Deformed resampled target (reduced source topology), or the target's own vertices."""

@@ -219,9 +219,11 @@ class VTCSolver:
     column c of Q_s. The same M serves x, y and z, so a frame is one solve with
     three right-hand sides.
 
-    M's null directions are the translations of each connected part: one
-    vertex per part is pinned by a diagonal term in the normal equations, and
-    solve() then puts each part's centroid exactly where it belongs. Perfectly
+    The normal equations are reduced to the vertices by eliminating the tips
+    (their block is diagonal), then factored. M's null directions are the
+    translations of each connected part: one vertex per part is pinned by a
+    diagonal term, and solve() then puts each part's centroid exactly where it
+    belongs. Perfectly
     regular lattices (a symmetric sphere, a flat patch of identical quads) have
     further "checkerboard" null modes that the free tips absorb; such a target
     is refused with a clear error, since any choice there would be arbitrary
@@ -235,19 +237,29 @@ class VTCSolver:
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
         self.n_vertices = len(self.neutral)
         self.matrix = self._assemble(*tent_inverse(self.tents, self.neutral, "target neutral"))
-        normal = (self.matrix.T @ self.matrix).tocsc()
-        # Pin one vertex per part, and give the unused columns of isolated
-        # vertices and their tips a unit diagonal, so the system is definite.
+        normal = (self.matrix.T @ self.matrix).tocsr()
+        # Each tip appears only in its own vertex's three rows, so the tips'
+        # block of the normal equations is diagonal: eliminate the tips exactly
+        # (Schur complement), which halves the unknowns of the factorization
+        # and keeps its sparsity (ring-mates are coupled already).
+        n = self.n_vertices
+        vertex_block = normal[:n, :n]
+        self._coupling = normal[:n, n:].tocsr()  # vertices x tips
+        tip_diagonal = normal.diagonal()[n:].copy()
+        tip_diagonal[tip_diagonal == 0] = 1.0  # tips of isolated vertices: unused
+        self._tip_inverse = 1.0 / tip_diagonal
+        reduced = vertex_block - self._coupling @ sp.diags(self._tip_inverse) @ self._coupling.T
+        # Pin one vertex per part, and give the unused rows of isolated
+        # vertices a unit diagonal, so the system is definite.
         part = self.tents.part
         active = self.tents.active
         anchors = np.flatnonzero(active)[np.unique(part[active], return_index=True)[1]]
-        unused = np.flatnonzero(np.concatenate([~active, ~active]))
-        scale = normal.diagonal().mean()
-        diagonal = np.zeros(normal.shape[0])
+        scale = vertex_block.diagonal().mean()
+        diagonal = np.zeros(n)
         diagonal[anchors] = scale
-        diagonal[unused] = scale
+        diagonal[~active] = scale
         try:
-            self._factor = factorize_spd(normal + sp.diags(diagonal, format="csc"))
+            self._factor = factorize_spd((reduced + sp.diags(diagonal)).tocsc())
         except (ValueError, RuntimeError) as error:
             raise DegenerateMeshError(
                 "target neutral: the VTC system is singular beyond translation "
@@ -286,7 +298,9 @@ class VTCSolver:
         tents = self.tents
         # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q.
         rhs = self.matrix.T @ transforms.transpose(0, 2, 1).reshape(-1, 3)
-        solution = self._factor(rhs)[: self.n_vertices]
+        n = self.n_vertices
+        reduced_rhs = rhs[:n] - self._coupling @ (self._tip_inverse[:, None] * rhs[n:])
+        solution = self._factor(reduced_rhs)
         goal = tents.part_means(self.neutral) + part_displacement
         active = tents.active
         solution[active] += (goal - tents.part_means(solution))[tents.part[active]]

@@ -1,0 +1,98 @@
+"""Time of each 3D correspondence stage on ~20k-vertex meshes (ICT FaceKit, remeshed).
+
+    python benchmarks/bench_correspondence.py [--ict ../shared/data/ict-facekit] [--width 2048]
+
+Source: the ICT face region of one identity, remeshed to ~20k vertices; target:
+another identity, remeshed likewise (another topology). Prints each stage's
+time in-process (files not counted; the landmark render is not part of it),
+the sum from alignment through the factored system, and the per-frame cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from stages.align import apply_transform, similarity_transform  # noqa: E402
+from stages.correspond import align_landmarks  # noqa: E402
+from stages.cylindrical import cylindrical_mesh, face_frame  # noqa: E402
+from stages.ict_facekit import ICTFaceKit  # noqa: E402
+from stages.landmarks3d import Landmarks, closest_points  # noqa: E402
+from stages.mesh_image import ImageExtent, mesh_image  # noqa: E402
+from stages.remesh import remesh  # noqa: E402
+from stages.resample import hidden_vertices, resample, sample_exact, sample_mesh_image  # noqa: E402
+from stages.retarget import Retargeter  # noqa: E402
+from stages.topology import correct_topology  # noqa: E402
+
+
+def timed(times: dict, name: str, function):
+    start = time.perf_counter()
+    result = function()
+    times[name] = time.perf_counter() - start
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
+    parser.add_argument("--width", type=int, default=2048)
+    args = parser.parse_args()
+    kit = ICTFaceKit(args.ict)
+    indices = kit.info["idx_to_landmark_verts"]
+
+    def person(weights):
+        face = kit.face_region(kit.vertices(identity=weights))
+        fine = remesh(face, edge_fraction=0.7)
+        return fine, Landmarks(closest_points(fine, face.vertices[indices])[0])
+
+    source, source_landmarks = person({"identity000": 1.0, "identity004": -0.7})
+    target, target_landmarks = person({"identity002": 1.4, "identity005": -1.0})
+    print(f"source {source.n_vertices} vertices, target {target.n_vertices} vertices")
+    times = {}
+    to_source = timed(
+        times, "alignment", lambda: similarity_transform(target_landmarks.points, source_landmarks.points)
+    )
+    aligned = target.with_vertices(apply_transform(to_source, target.vertices))
+    aligned_landmarks = align_landmarks(target_landmarks, to_source)
+    frame = timed(times, "cylindrical projection", lambda: face_frame(source_landmarks))
+    unrolled = timed(times, "cylindrical projection", lambda: cylindrical_mesh(aligned, frame))
+    extent = ImageExtent.around(unrolled.vertices, args.width)
+    xyz, covered = timed(
+        times, f"mesh image render ({args.width} px)", lambda: mesh_image(unrolled, frame, extent)
+    )
+    points, matched = timed(times, "resampling (mesh image)", lambda: resample(
+        source, source_landmarks, aligned, aligned_landmarks, frame,
+        lambda sv: sample_mesh_image(xyz, covered, extent, sv)))  # fmt: skip
+    timed(times, "resampling (exact, ray casting)", lambda: resample(
+        source, source_landmarks, aligned, aligned_landmarks, frame,
+        lambda sv: sample_exact(unrolled, aligned.vertices, sv)))  # fmt: skip
+    reduced, kept = timed(times, "topology correction", lambda: correct_topology(source, matched))
+    resampled = reduced.with_vertices(points[kept])
+    hidden = hidden_vertices(aligned, frame)
+    retarget = timed(times, "factored system + binding", lambda: Retargeter(
+        reduced, kept, resampled, aligned.vertices, target, hidden))  # fmt: skip
+    frames = [source.vertices + 0.01 * k * np.sin(source.vertices) for k in range(20)]
+    start = time.perf_counter()
+    for f in frames:
+        retarget.frame(f)
+    per_frame = (time.perf_counter() - start) / len(frames)
+    for name, seconds in times.items():
+        print(f"  {name:<36} {seconds * 1e3:8.0f} ms")
+    chain = [k for k in times if "exact" not in k]
+    without_render = sum(times[k] for k in chain if "render" not in k)
+    print(f"alignment through factored system, mesh image path: {sum(times[k] for k in chain):.2f} s "
+          f"({without_render:.2f} s without the render)")  # fmt: skip
+    exact_chain = sum(times[k] for k in times if "mesh image" not in k and "render" not in k)
+    print(f"alignment through factored system, exact path: {exact_chain:.2f} s")
+    print(f"per frame (VTC solve + carrying back onto the target): {per_frame * 1e3:.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
