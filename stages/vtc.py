@@ -232,32 +232,49 @@ class VTCSolver:
     sphere's expression by 20 %).
     """
 
-    def __init__(self, target_neutral: Mesh, tents: Tents | None = None):
+    def __init__(self, target_neutral: Mesh, tents: Tents | None = None, fixed: np.ndarray | None = None):
+        """Assemble and factor; ``fixed`` (V,) marks vertices whose positions solve() is given.
+
+        Fixed vertices are the boundary condition of the 2D appearance transfer
+        (the picture outside the face stays as it is); a part that holds one
+        has no free translation.
+        """
         self.tents = tents if tents is not None else Tents.of(target_neutral)
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
-        self.n_vertices = len(self.neutral)
+        self.n_vertices = n_v = len(self.neutral)
         self.matrix = self._assemble(*tent_inverse(self.tents, self.neutral, "target neutral"))
-        normal = (self.matrix.T @ self.matrix).tocsr()
+        self.fixed = np.zeros(n_v, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+        self._free = np.flatnonzero(~self.fixed)
+        by_column = self.matrix.tocsc()
+        self._free_columns = by_column[:, np.concatenate([self._free, n_v + np.arange(n_v)])].tocsr()
+        self._fixed_columns = by_column[:, np.flatnonzero(self.fixed)].tocsr()
+        normal = (self._free_columns.T @ self._free_columns).tocsr()
         # Each tip appears only in its own vertex's three rows, so the tips'
         # block of the normal equations is diagonal: eliminate the tips exactly
         # (Schur complement), which halves the unknowns of the factorization
         # and keeps its sparsity (ring-mates are coupled already).
-        n = self.n_vertices
+        n = len(self._free)
         vertex_block = normal[:n, :n]
-        self._coupling = normal[:n, n:].tocsr()  # vertices x tips
+        self._coupling = normal[:n, n:].tocsr()  # free vertices x tips
         tip_diagonal = normal.diagonal()[n:].copy()
         tip_diagonal[tip_diagonal == 0] = 1.0  # tips of isolated vertices: unused
         self._tip_inverse = 1.0 / tip_diagonal
         reduced = vertex_block - self._coupling @ sp.diags(self._tip_inverse) @ self._coupling.T
-        # Pin one vertex per part, and give the unused rows of isolated
-        # vertices a unit diagonal, so the system is definite.
+        # Pin one vertex per part that nothing else holds in place, and give
+        # the unused rows of isolated vertices a unit diagonal: the system is
+        # then definite.
         part = self.tents.part
         active = self.tents.active
-        anchors = np.flatnonzero(active)[np.unique(part[active], return_index=True)[1]]
-        scale = vertex_block.diagonal().mean()
+        held = np.zeros(self.tents.n_parts, dtype=bool)
+        held[part[self.fixed & active]] = True
+        self._floating = active & ~held[np.maximum(part, 0)]
+        anchors = np.flatnonzero(self._floating)[np.unique(part[self._floating], return_index=True)[1]]
+        position = np.full(n_v, -1)
+        position[self._free] = np.arange(n)
+        scale = vertex_block.diagonal().mean() if n else 1.0
         diagonal = np.zeros(n)
-        diagonal[anchors] = scale
-        diagonal[~active] = scale
+        diagonal[position[anchors]] = scale
+        diagonal[position[np.flatnonzero(~active & ~self.fixed)]] = scale
         try:
             self._factor = factorize_spd((reduced + sp.diags(diagonal)).tocsc())
         except (ValueError, RuntimeError) as error:
@@ -288,23 +305,41 @@ class VTCSolver:
             shape=(3 * n_v, 2 * n_v),
         )
 
-    def solve(self, transforms: np.ndarray, part_displacement: np.ndarray) -> np.ndarray:
+    def solve(
+        self,
+        transforms: np.ndarray,
+        part_displacement: np.ndarray | None = None,
+        fixed_positions: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Deformed target vertices (V, 3) for per-vertex transforms (V, 3, 3).
 
-        The pinned translation: each connected part's centroid ends at the
-        target neutral's centroid of that part plus ``part_displacement`` (P, 3).
+        The pinned translation: each floating connected part's centroid ends at
+        the target neutral's centroid of that part plus ``part_displacement``
+        (P, 3; default none). Fixed vertices go to ``fixed_positions`` (F, 3).
         Isolated vertices (no tent) keep their place, moved by the mean displacement.
         """
         tents = self.tents
+        if part_displacement is None:
+            part_displacement = np.zeros((tents.n_parts, 3))
         # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q.
-        rhs = self.matrix.T @ transforms.transpose(0, 2, 1).reshape(-1, 3)
-        n = self.n_vertices
+        targets = transforms.transpose(0, 2, 1).reshape(-1, 3)
+        solution = np.empty((self.n_vertices, 3))
+        if self.fixed.any():
+            if fixed_positions is None:
+                raise ValueError("this solver has fixed vertices: pass their fixed_positions")
+            targets = targets - self._fixed_columns @ fixed_positions
+            solution[self.fixed] = fixed_positions
+        rhs = self._free_columns.T @ targets
+        n = len(self._free)
         reduced_rhs = rhs[:n] - self._coupling @ (self._tip_inverse[:, None] * rhs[n:])
-        solution = self._factor(reduced_rhs)
-        goal = tents.part_means(self.neutral) + part_displacement
-        active = tents.active
-        solution[active] += (goal - tents.part_means(solution))[tents.part[active]]
-        solution[~active] = self.neutral[~active] + part_displacement.mean(axis=0)
+        solution[self._free] = self._factor(reduced_rhs)
+        floating = self._floating
+        if floating.any():
+            goal = tents.part_means(self.neutral) + part_displacement
+            shift = goal - tents.part_means(solution)
+            solution[floating] += shift[tents.part[floating]]
+        loose = ~tents.active & ~self.fixed
+        solution[loose] = self.neutral[loose] + part_displacement.mean(axis=0)
         return solution
 
 

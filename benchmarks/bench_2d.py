@@ -1,0 +1,87 @@
+"""2D analogy on the Face Research Lab London Set: the paper's robustness check and timings.
+
+    python benchmarks/bench_2d.py [--london ../shared/data/london-face-set] [--people 001 004 ...]
+
+For each person, A's neutral -> smile is mapped onto A's own neutral photo
+(paper Fig. 15): the result should reproduce A's smiling photo (aligned into
+the neutral's frame). Prints PSNR and SSIM of the luminance inside the face
+region for VTC, for ERI and for the geometric warp alone, at 311 x 419 (the
+paper's size) and the time of each method's appearance step; then the same
+timing at the full 1350 x 1350. Photos: DeBruine & Jones (2017), CC BY 4.0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from stages.analogy2d import detect_landmarks_2d, eri_appearance, frame_geometry, vtc_appearance  # noqa: E402
+from stages.image_io import read_image, rgb_to_yuv  # noqa: E402
+
+
+def load(path: Path, size: tuple[int, int] | None):
+    import cv2
+
+    rgb, _ = read_image(path)
+    if size is not None:  # crop the square photo to the paper's aspect, then scale
+        h, w = rgb.shape[:2]
+        crop_w = int(h * size[0] / size[1])
+        rgb = rgb[:, (w - crop_w) // 2 : (w + crop_w) // 2]
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    return rgb
+
+
+def scores(result, truth, mask):
+    import cv2
+
+    a, b = rgb_to_yuv(result)[..., 0], rgb_to_yuv(truth)[..., 0]
+    psnr = 10 * np.log10(1.0 / ((a - b)[mask] ** 2).mean())
+    # OpenCV's SSIM constants assume 8-bit values
+    ssim_map = cv2.quality.QualitySSIM_compute(255.0 * a.astype(np.float64), 255.0 * b.astype(np.float64))[1]
+    return psnr, float(np.asarray(ssim_map)[mask].mean())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--london", type=Path, default=ROOT.parent / "shared" / "data" / "london-face-set")
+    parser.add_argument("--people", nargs="+", default=["001", "002", "004", "006", "009", "012"])
+    parser.add_argument("--full-size", action="store_true", help="also time 1350 x 1350")
+    args = parser.parse_args()
+    sizes = [(311, 419)] + ([None] if args.full_size else [])
+    for size in sizes:
+        label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"
+        print(f"-- {label}: person: VTC psnr/ssim (time) | ERI psnr/ssim (time) | warp only psnr/ssim")
+        totals = {"vtc": [], "eri": [], "warp": []}
+        for person in args.people:
+            neutral = load(args.london / "neutral_front" / f"{person}_03.jpg", size)
+            smile = load(args.london / "smiling_front" / f"{person}_08.jpg", size)
+            try:
+                n_marks, s_marks = detect_landmarks_2d(neutral, person), detect_landmarks_2d(smile, person)
+            except ValueError as error:
+                print(f"{person}: skipped ({error})")
+                continue
+            geometry = frame_geometry(neutral, n_marks, smile, s_marks, neutral, n_marks)
+            row = []
+            for name, method in (("vtc", vtc_appearance), ("eri", eri_appearance)):
+                start = time.perf_counter()
+                result = method(geometry)
+                elapsed = time.perf_counter() - start
+                psnr, ssim = scores(result, geometry.source_expressive, geometry.face)
+                totals[name].append((psnr, ssim))
+                row.append(f"{psnr:5.1f} dB / {ssim:.3f} ({elapsed:.2f} s)")
+            psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.face)
+            totals["warp"].append((psnr, ssim))
+            print(f"{person}: " + " | ".join(row) + f" | {psnr:5.1f} dB / {ssim:.3f}")
+        means = {k: np.mean(v, axis=0) for k, v in totals.items() if v}
+        print("mean: " + ", ".join(f"{k} {m[0]:.1f} dB / {m[1]:.3f}" for k, m in means.items()))
+
+
+if __name__ == "__main__":
+    main()

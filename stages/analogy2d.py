@@ -1,0 +1,341 @@
+"""2D expression analogy between photographs (paper Sect. VI), on the same VTC solver as 3D.
+
+Given a source neutral photo S, source expressive photos S', and a target
+neutral photo T:
+
+1. landmarks on S, S', T (68 iBUG points, pixels, x right, y down): a
+   ``landmarks.json`` beside the photo, else MediaPipe FaceMesh;
+2. alignment: S' onto S by the similarity of their landmarks (removes head
+   motion); S onto T, to carry the feature motion into T's face frame;
+3. geometric warp: T's landmarks plus points on the image border, moved by the
+   source's feature motion, warp T piecewise-affinely (Delaunay triangles,
+   OpenCV remap); the jaw-line points are pulled slightly inwards first, as the
+   paper does, so the face contour is not dragged;
+4. image grids: each picture's luminance Y (of YUV) as a height field on the
+   pixel grid, a quad mesh whose rings are the four pixel neighbours
+   (``stages.vtc`` encodes it like any mesh);
+5. appearance transfer: S warped to S''s shape and S' give a VTC transform per
+   pixel (Eq. 2); each face pixel of the warped target takes the transform of
+   its corresponding source pixel (through the landmark triangulation), and
+   the VTC system of the warped target is solved for luminance only, with the
+   pixels outside the face held at the warped target's values (no seam); the
+   warped target's chroma completes the colour.
+
+``method="eri"`` replaces step 5 by expression ratio images (Liu et al. 2001):
+the target is multiplied by the source's per-channel ratio S' / S_warped, on
+the same landmarks and warp (without the original's adaptive filter).
+
+    python -m stages.analogy2d --source-neutral S.png --source-frames F1.png [...] \\
+        --target-neutral T.png --out-dir DIR [--method vtc|eri]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+from stages.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
+from stages.landmarks3d import (
+    JAW,
+    LandmarkError,
+    Landmarks,
+    facemesh_landmarks,
+    facemesh_points,
+    parse_landmarks,
+    shared_extras,
+)
+from stages.mesh_io import Mesh
+from stages.vtc import SourceNeutral, Tents, VTCSolver
+
+HEIGHT_SCALE = 255.0  # luminance units per pixel spacing: Y in 8-bit steps
+CONTOUR_PULL = 0.04  # jaw-line points move this fraction towards the face centre
+FACE_MARGIN = 8  # pixels around the landmarks' hull solved for; the rest is held fixed
+
+
+# -- landmarks -----------------------------------------------------------------------------------
+
+
+def detect_landmarks_2d(rgb: np.ndarray, source: str) -> Landmarks:
+    """68 iBUG points (+ forehead, cheeks) in pixels, by FaceMesh."""
+    image = (np.clip(rgb, 0, 1) * 255).astype(np.uint8)
+    pixels = facemesh_points(image)
+    if pixels is None:
+        raise LandmarkError(
+            f"{source}: no face found; write a landmarks.json beside the photo (schema in the README)"
+        )
+    in_pixels = pixels * [image.shape[1], image.shape[0]]
+    return facemesh_landmarks(pixels, in_pixels)
+
+
+def landmarks_2d(photo: Path, rgb: np.ndarray) -> Landmarks:
+    """``<photo stem>.landmarks.json`` or ``landmarks.json`` beside the photo, else detected; checked."""
+    for candidate in (photo.with_suffix(".landmarks.json"), photo.with_name("landmarks.json")):
+        if candidate.is_file() and (candidate.name != "landmarks.json" or photo.stem == "neutral"):
+            data = json.loads(candidate.read_text())
+            landmarks = parse_landmarks(data, 2, str(candidate))
+            break
+    else:
+        landmarks = detect_landmarks_2d(rgb, str(photo))
+    everything = landmarks.feature_points(sorted(landmarks.extra))
+    h, w = rgb.shape[:2]
+    if (everything < 0).any() or (everything[:, 0] >= w).any() or (everything[:, 1] >= h).any():
+        raise LandmarkError(f"{photo}: landmarks lie outside the {w} x {h} image")
+    return landmarks
+
+
+# -- geometry ------------------------------------------------------------------------------------
+
+
+def similarity_2d(moving: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    """3 x 3 least-squares similarity taking ``moving`` points onto ``fixed`` (no reflection)."""
+    mu_m, mu_f = moving.mean(0), fixed.mean(0)
+    a, b = moving - mu_m, fixed - mu_f
+    u, sigma, vt = np.linalg.svd(b.T @ a)
+    d = np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    rotation = u @ d @ vt
+    scale = np.trace(np.diag(sigma) @ d) / (a**2).sum()
+    matrix = np.eye(3)
+    matrix[:2, :2] = scale * rotation
+    matrix[:2, 2] = mu_f - scale * rotation @ mu_m
+    return matrix
+
+
+def apply_2d(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ matrix[:2, :2].T + matrix[:2, 2]
+
+
+def border_points(width: int, height: int, per_side: int = 4) -> np.ndarray:
+    t = np.linspace(0, 1, per_side + 1)[:-1]
+    w, h = width - 1, height - 1
+    return np.concatenate([
+        np.stack([t * w, np.zeros_like(t)], 1), np.stack([np.full_like(t, w), t * h], 1),
+        np.stack([(1 - t) * w, np.full_like(t, h)], 1), np.stack([np.zeros_like(t), (1 - t) * h], 1),
+    ])  # fmt: skip
+
+
+def pull_contour_inwards(points: np.ndarray) -> np.ndarray:
+    """The jaw-line points moved a little towards the face centre (the paper's contour adjustment)."""
+    out = points.copy()
+    centre = points.mean(0)
+    out[JAW] += CONTOUR_PULL * (centre - points[JAW])
+    return out
+
+
+def backward_map(to_points: np.ndarray, from_points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """For each output pixel, where to read: piecewise affine over Delaunay triangles of ``to_points``."""
+    triangulation = Delaunay(to_points)
+    ys, xs = np.mgrid[0:height, 0:width]
+    pixels = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
+    simplex = triangulation.find_simplex(pixels)
+    inside = simplex >= 0
+    affine = triangulation.transform[simplex[inside]]
+    partial = np.einsum("nij,nj->ni", affine[:, :2], pixels[inside] - affine[:, 2])
+    bary = np.concatenate([partial, 1 - partial.sum(1, keepdims=True)], axis=1)
+    source = pixels.copy()
+    source[inside] = np.einsum("nk,nkd->nd", bary, from_points[triangulation.simplices[simplex[inside]]])
+    return source.reshape(height, width, 2).astype(np.float32)
+
+
+def remap(image: np.ndarray, where: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.remap(image, where[..., 0], where[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def warp(image: np.ndarray, from_points: np.ndarray, to_points: np.ndarray) -> np.ndarray:
+    """The image warped so that ``from_points`` land on ``to_points`` (image borders stay)."""
+    h, w = image.shape[:2]
+    border = border_points(w, h)
+    return remap(
+        image, backward_map(np.concatenate([to_points, border]), np.concatenate([from_points, border]), w, h)
+    )
+
+
+def face_mask(points: np.ndarray, shape: tuple[int, int], margin: int = FACE_MARGIN) -> np.ndarray:
+    """Pixels inside the landmarks' convex hull, grown by ``margin``."""
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillConvexPoly(mask, cv2.convexHull(points.astype(np.float32)).astype(np.int32), 1)
+    if margin:
+        mask = cv2.dilate(mask, np.ones((2 * margin + 1, 2 * margin + 1), np.uint8))
+    return mask.astype(bool)
+
+
+# -- image grids (paper Sect. VI-A) --------------------------------------------------------------
+
+
+def grid_mesh(height: int, width: int) -> Mesh:
+    """The pixel grid as a quad mesh: vertex (row i, column j) = i * width + j at (j, i, 0)."""
+    i, j = np.mgrid[0 : height - 1, 0 : width - 1]
+    v00 = (i * width + j).ravel()
+    quads = np.stack([v00, v00 + 1, v00 + width + 1, v00 + width], 1)
+    ys, xs = np.mgrid[0:height, 0:width]
+    vertices = np.stack([xs.ravel(), ys.ravel(), np.zeros(height * width)], 1).astype(np.float64)
+    return Mesh(vertices, np.full(len(quads), 4), quads.ravel())
+
+
+def height_field(grid: Mesh, luminance: np.ndarray) -> np.ndarray:
+    vertices = grid.vertices.copy()
+    vertices[:, 2] = HEIGHT_SCALE * luminance.ravel()
+    return vertices
+
+
+# -- appearance transfer ---------------------------------------------------------------------------
+
+
+@dataclass
+class FrameGeometry:
+    """Everything the appearance step needs about one source frame and the target."""
+
+    source_warped: np.ndarray  # S warped to S''s shape, in S's frame (H_s, W_s, 3)
+    source_expressive: np.ndarray  # S' aligned into S's frame
+    target_warped: np.ndarray  # T warped by the feature motion (H_t, W_t, 3)
+    target_to_source: np.ndarray  # per target pixel, the source pixel it corresponds to (H_t, W_t, 2)
+    face: np.ndarray  # target pixels that are solved for (H_t, W_t) bool
+
+
+def frame_geometry(
+    source: np.ndarray,
+    source_landmarks: Landmarks,
+    expressive: np.ndarray,
+    expressive_landmarks: Landmarks,
+    target: np.ndarray,
+    target_landmarks: Landmarks,
+) -> FrameGeometry:
+    """Steps 2-4: alignment, the warps, and the target-to-source pixel correspondence."""
+    import cv2
+
+    names = sorted(set(shared_extras(source_landmarks, target_landmarks)) & set(expressive_landmarks.extra))
+    s = source_landmarks.feature_points(names)
+    e = expressive_landmarks.feature_points(names)
+    t = target_landmarks.feature_points(names)
+    hs, ws = source.shape[:2]
+    ht, wt = target.shape[:2]
+    # S' into S's frame, then S warped onto that shape: both now share S''s geometry
+    e_to_s = similarity_2d(e, s)
+    expressive_aligned = cv2.warpAffine(expressive, e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
+                                        borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+    e_in_s = apply_2d(e_to_s, e)
+    s_pulled, e_pulled = pull_contour_inwards(s), pull_contour_inwards(e_in_s)
+    source_warped = warp(source, s_pulled, e_pulled)
+    # the feature motion, carried into T's face frame by the S -> T similarity's linear part
+    s_to_t = similarity_2d(s, t)
+    t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
+    t_pulled, t_moved_pulled = pull_contour_inwards(t), pull_contour_inwards(t_moved)
+    target_warped = warp(target, t_pulled, t_moved_pulled)
+    # each warped-target pixel reads the source pixel with the same barycentrics among the moved features
+    correspondence = backward_map(
+        np.concatenate([t_moved_pulled, border_points(wt, ht)]),
+        np.concatenate([e_pulled, apply_2d(similarity_2d(t, s), border_points(wt, ht))]),
+        wt,
+        ht,
+    )
+    face = face_mask(t_moved_pulled, (ht, wt))
+    return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face)
+
+
+def crop_box(mask: np.ndarray, pad: int) -> tuple[slice, slice]:
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    top, bottom = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, mask.shape[0])
+    left, right = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, mask.shape[1])
+    return slice(top, bottom), slice(left, right)
+
+
+def vtc_appearance(geometry: FrameGeometry) -> np.ndarray:
+    """Step 5: the warped target's luminance solved with the source's per-pixel VTC transforms."""
+    source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
+    expressive_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
+    # per-pixel source transforms, on a crop around the pixels the face will read
+    where = geometry.target_to_source[geometry.face]
+    hs, ws = source_y.shape
+    read = np.zeros((hs, ws), bool)
+    read[np.clip(where[:, 1].astype(int), 0, hs - 1), np.clip(where[:, 0].astype(int), 0, ws - 1)] = True
+    rows, cols = crop_box(read, 3)
+    grid = grid_mesh(rows.stop - rows.start, cols.stop - cols.start)
+    source = SourceNeutral(Tents.of(grid), height_field(grid, source_y[rows, cols]))
+    transforms = source.transforms(height_field(grid, expressive_y[rows, cols]))
+    transforms = transforms.reshape(rows.stop - rows.start, cols.stop - cols.start, 9).astype(np.float32)
+    # the target: its face pixels (on a crop) take the transform of their source pixel
+    target_yuv = rgb_to_yuv(geometry.target_warped)
+    t_rows, t_cols = crop_box(geometry.face, FACE_MARGIN)
+    face = geometry.face[t_rows, t_cols]
+    lookup = geometry.target_to_source[t_rows, t_cols] - [cols.start, rows.start]
+    sampled = remap(transforms, lookup.astype(np.float32)).reshape(-1, 3, 3).astype(np.float64)
+    sampled[~face.ravel()] = np.eye(3)
+    target_grid = grid_mesh(*face.shape)
+    heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
+    solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel())
+    solved = solver.solve(sampled, fixed_positions=heights[~face.ravel()])
+    out = target_yuv.copy()
+    out[t_rows, t_cols, 0] = solved[:, 2].reshape(face.shape) / HEIGHT_SCALE
+    return yuv_to_rgb(out)
+
+
+def eri_appearance(geometry: FrameGeometry, blur: float = 1.0) -> np.ndarray:
+    """Expression ratio image: the target times the source's S' / S_warped ratio, per channel."""
+    import cv2
+
+    ratio = (geometry.source_expressive + 1e-3) / (geometry.source_warped + 1e-3)
+    if blur:
+        ratio = cv2.GaussianBlur(ratio, (0, 0), blur)
+    read = remap(ratio.astype(np.float32), geometry.target_to_source)
+    out = geometry.target_warped.copy()
+    out[geometry.face] = np.clip(geometry.target_warped[geometry.face] * read[geometry.face], 0, None)
+    return out
+
+
+def analogy_2d(
+    source, source_landmarks, expressive, expressive_landmarks, target, target_landmarks, method="vtc"
+):
+    """The target photo making the expressive photo's expression (float RGB, the target's size)."""
+    geometry = frame_geometry(
+        source, source_landmarks, expressive, expressive_landmarks, target, target_landmarks
+    )
+    return vtc_appearance(geometry) if method == "vtc" else eri_appearance(geometry)
+
+
+# -- command line ----------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.analogy2d", description=__doc__.split("\n")[0])
+    parser.add_argument("--source-neutral", required=True, type=Path)
+    parser.add_argument("--source-frames", required=True, nargs="+", type=Path)
+    parser.add_argument("--target-neutral", required=True, type=Path)
+    parser.add_argument("--out-dir", required=True, type=Path)
+    parser.add_argument("--method", choices=["vtc", "eri"], default="vtc")
+    parser.add_argument(
+        "--suffix", default=".png", help="output format (extension); bit depth follows the target"
+    )
+    args = parser.parse_args(argv)
+    try:
+        source, _ = read_image(args.source_neutral)
+        target, target_info = read_image(args.target_neutral)
+        source_landmarks = landmarks_2d(args.source_neutral, source)
+        target_landmarks = landmarks_2d(args.target_neutral, target)
+        frames = []
+        for path in args.source_frames:
+            image, _ = read_image(path)
+            frames.append((path, image, landmarks_2d(path, image)))
+        info = ImageInfo(target_info.format, target_info.channels, target_info.alpha)
+        for path, image, landmarks in frames:
+            result = analogy_2d(
+                source, source_landmarks, image, landmarks, target, target_landmarks, args.method
+            )
+            write_image(args.out_dir / f"{path.stem}{args.suffix}", result, info)
+    except (ImageError, LandmarkError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"{args.method}: {len(frames)} frames to {args.out_dir}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""2D expression analogy on the shared VTC solver: synthetic photos whose answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stages import analogy2d
+from stages.analogy2d import eri_appearance, frame_geometry, vtc_appearance, warp
+from stages.image_io import read_image, rgb_to_yuv, write_image
+from stages.landmarks3d import Landmarks, render_front
+from stages.synthetic_face import actor
+
+
+@pytest.fixture(scope="module")
+def photo():
+    """A rendered synthetic face as a photo, with its landmarks projected into it (pixels)."""
+    face = actor()
+    front, up = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    image, (centre, right, up, front, span) = render_front(face.mesh, front, up, 320)
+    rgb = image.astype(np.float32) / 255
+
+    def to_pixels(points):
+        offset = points - centre
+        return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * 320
+
+    landmarks = face.landmarks()
+    return rgb, Landmarks(
+        to_pixels(landmarks.points), {k: to_pixels(v[None])[0] for k, v in landmarks.extra.items()}
+    )
+
+
+def expressive_version(rgb, landmarks):
+    """The photo smiling and frowning: landmarks moved smoothly, plus forehead-like furrows in the face."""
+    moved = landmarks.points.copy()
+    moved[[48, 54]] += [[-3.0, -4.0], [3.0, -4.0]]  # mouth corners up and out
+    moved[17:27, 1] -= 3.0  # brows up
+    expressive_landmarks = Landmarks(moved, dict(landmarks.extra))
+    warped = warp(
+        rgb, analogy2d.pull_contour_inwards(landmarks.points), analogy2d.pull_contour_inwards(moved)
+    )
+    face = analogy2d.face_mask(moved, rgb.shape[:2], 0)
+    ys, xs = np.mgrid[0 : rgb.shape[0], 0 : rgb.shape[1]]
+    between = (ys > moved[30, 1]) & (ys < moved[57, 1])  # nose to lower lip: smile folds
+    furrows = 0.06 * np.sin(xs / 2.5) * np.exp(-(((xs - 160) / 40.0) ** 2)) * between
+    return np.clip(warped + (furrows * face)[..., None], 0, 1), expressive_landmarks
+
+
+def psnr(a, b, mask):
+    return 10 * np.log10(1.0 / ((a - b)[mask] ** 2).mean())
+
+
+def test_mapping_a_synthetic_expression_onto_its_own_neutral_reproduces_it(photo):
+    rgb, landmarks = photo
+    expressive, expressive_landmarks = expressive_version(rgb, landmarks)
+    geometry = frame_geometry(rgb, landmarks, expressive, expressive_landmarks, rgb, landmarks)
+    truth_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
+    vtc = rgb_to_yuv(vtc_appearance(geometry))[..., 0]
+    eri = rgb_to_yuv(eri_appearance(geometry))[..., 0]
+    warp_only = rgb_to_yuv(geometry.target_warped)[..., 0]
+    assert psnr(vtc, truth_y, geometry.face) >= 40.0
+    # measured: VTC 44.9 dB, the warp alone 38.0 dB
+    assert psnr(vtc, truth_y, geometry.face) > psnr(warp_only, truth_y, geometry.face) + 5
+    assert psnr(eri, truth_y, geometry.face) > psnr(warp_only, truth_y, geometry.face)
+
+
+def test_no_expression_returns_the_target_unchanged(photo):
+    rgb, landmarks = photo
+    geometry = frame_geometry(rgb, landmarks, rgb, landmarks, rgb, landmarks)
+    np.testing.assert_allclose(vtc_appearance(geometry), rgb, atol=2e-4)
+
+
+def test_the_stage_writes_the_targets_size_and_bit_depth(photo, tmp_path):
+    rgb, landmarks = photo
+    expressive, expressive_landmarks = expressive_version(rgb, landmarks)
+    import json
+
+    from stages.image_io import ImageInfo
+
+    write_image(tmp_path / "neutral.png", rgb, ImageInfo("uint16", 3))
+    (tmp_path / "frames").mkdir()
+    write_image(tmp_path / "frames" / "smile.png", expressive, ImageInfo("uint8", 3))
+    for path, marks in [
+        (tmp_path / "neutral.png", landmarks),
+        (tmp_path / "frames" / "smile.png", expressive_landmarks),
+    ]:
+        data = {
+            "layout": "ibug68",
+            "points": marks.points.tolist(),
+            "extra": {k: v.tolist() for k, v in marks.extra.items()},
+        }
+        path.with_suffix(".landmarks.json").write_text(json.dumps(data))
+    neutral, frame = str(tmp_path / "neutral.png"), str(tmp_path / "frames" / "smile.png")
+    code = analogy2d.main(["--source-neutral", neutral, "--source-frames", frame, "--target-neutral", neutral,
+                           "--out-dir", str(tmp_path / "out")])  # fmt: skip
+    assert code == 0
+    result, info = read_image(tmp_path / "out" / "smile.png")
+    assert result.shape == rgb.shape and info.format == "uint16"
+
+
+def test_landmarks_outside_the_image_are_refused(photo, tmp_path):
+    rgb, landmarks = photo
+    write_image(tmp_path / "neutral.png", rgb)
+    import json
+
+    points = landmarks.points.copy()
+    points[0] = [-50.0, 10.0]
+    (tmp_path / "neutral.landmarks.json").write_text(
+        json.dumps({"layout": "ibug68", "points": points.tolist()})
+    )
+    with pytest.raises(ValueError, match="outside the 320 x 320 image"):
+        analogy2d.landmarks_2d(tmp_path / "neutral.png", rgb)
