@@ -188,14 +188,19 @@ def snap_to_surface(mesh: Mesh, landmarks: Landmarks, source: str) -> Landmarks:
     return Landmarks(snapped[:N_IBUG], {n: snapped[N_IBUG + i] for i, n in enumerate(names)})
 
 
-def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int):
-    """A shaded orthographic picture of the mesh from ``front``; returns (RGB image, camera)."""
+def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, framing=None):
+    """A shaded orthographic picture of the mesh from ``front``; returns (RGB image, camera).
+
+    ``framing`` (centre, span) keeps one camera for several meshes (a sequence).
+    """
     import open3d as o3d
 
     rendering = o3d.visualization.rendering
     right = np.cross(up, front)
     centre = mesh.vertices.mean(0)
     span = 1.05 * max(np.ptp(mesh.vertices @ right), np.ptp(mesh.vertices @ up))
+    if framing is not None:
+        centre, span = framing
     renderer = rendering.OffscreenRenderer(size, size)
     try:
         geometry = o3d.t.geometry.TriangleMesh()

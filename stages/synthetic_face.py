@@ -252,6 +252,78 @@ def write_demo_capture(captures_dir: Path, n_frames: int) -> None:
         writer.write(source.expression(weights), capture / "frames" / f"{name}.obj")
 
 
+DEMO_PHOTO_CAPTURE = "actor_photos"
+DEMO_PHOTO_TARGET = "broad_photo"
+DEMO_PHOTO_FRAMES = 4
+PHOTO_SIZE = 320
+
+
+def photo_frame_names(n_frames: int) -> list[str]:
+    return [f"p{k:04d}" for k in range(n_frames)]
+
+
+def _photo(mesh: Mesh, framing) -> tuple[np.ndarray, tuple]:
+    from stages.landmarks3d import render_front
+
+    front, up = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    image, camera = render_front(mesh, front, up, PHOTO_SIZE, framing)
+    return image.astype(np.float32) / 255, camera
+
+
+def _pixels(points: np.ndarray, camera) -> np.ndarray:
+    centre, right, up, _, span = camera
+    offset = points - centre
+    return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * PHOTO_SIZE
+
+
+def _write_photo(path: Path, image: np.ndarray, landmarks: Landmarks, camera, landmarks_path: Path) -> None:
+    import json
+
+    from stages.image_io import write_image
+
+    write_image(path, image)
+    data = {
+        "layout": "ibug68",
+        "points": _pixels(landmarks.points, camera).tolist(),
+        "extra": {name: _pixels(value[None], camera)[0].tolist() for name, value in landmarks.extra.items()},
+    }
+    landmarks_path.write_text(json.dumps(data, indent=1) + "\n")
+
+
+def expression_landmarks(face: SyntheticFace, weights: dict[str, float]) -> Landmarks:
+    """The landmarks carried along by an expression (the same field on their parameters)."""
+    points, extra = landmark_parameters(face.person)
+    d_theta, d_h, d_r = expression_field(face.person, points[:, 0], points[:, 1], weights)
+    moved = surface(face.person, points[:, 0] + d_theta, points[:, 1] + d_h, d_r)
+    moved_extra = {}
+    for name, (t, h) in extra.items():
+        dt, dh, dr = expression_field(face.person, np.array([t]), np.array([h]), weights)
+        moved_extra[name] = surface(face.person, t + dt, h + dh, dr)[0]
+    return Landmarks(moved, moved_extra)
+
+
+def write_demo_photos(captures_dir: Path, targets_dir: Path, n_frames: int = DEMO_PHOTO_FRAMES) -> None:
+    """The 2D demo: photos rendered from the synthetic faces, landmarks beside them."""
+    source = actor()
+    neutral, camera = _photo(source.mesh, None)
+    framing = (camera[0], camera[4])
+    folder = captures_dir / DEMO_PHOTO_CAPTURE
+    (folder / "frames").mkdir(parents=True, exist_ok=True)
+    _write_photo(folder / "neutral.png", neutral, source.landmarks(), camera, folder / "landmarks.json")
+    weights = demo_weights(n_frames + 2)[1:-1]  # the middle of the performance
+    for name, w in zip(photo_frame_names(n_frames), weights, strict=True):
+        image, frame_camera = _photo(source.mesh.with_vertices(source.expression(w)), framing)
+        frame = folder / "frames" / f"{name}.png"
+        _write_photo(
+            frame, image, expression_landmarks(source, w), frame_camera, frame.with_suffix(".landmarks.json")
+        )
+    target = grid_face(BROAD, 44, 50, seed=2)
+    image, target_camera = _photo(target.mesh, None)
+    folder = targets_dir / DEMO_PHOTO_TARGET
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_photo(folder / "neutral.png", image, target.landmarks(), target_camera, folder / "landmarks.json")
+
+
 def write_demo_targets(targets_dir: Path) -> None:
     faces = {
         "broad": grid_face(BROAD, 44, 50, seed=2),
@@ -273,7 +345,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--captures-dir", type=Path, help="write only the capture, into this folder")
     parser.add_argument("--targets-dir", type=Path, help="write only the targets, into this folder")
     parser.add_argument("--frames", type=int, default=30)
+    parser.add_argument("--photos", action="store_true", help="write the 2D demo (photos) instead")
     args = parser.parse_args(argv)
+    if args.photos:
+        write_demo_photos(args.captures_dir, args.targets_dir)
+        return 0
     if args.out:
         write_demo(args.out, args.frames)
     if args.captures_dir:

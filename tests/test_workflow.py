@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stages.image_io import read_image
 from stages.mesh_io import read_mesh, write_mesh
-from stages.synthetic_face import write_demo
+from stages.synthetic_face import write_demo, write_demo_photos
 
 ROOT = Path(__file__).resolve().parents[1]
 N_FRAMES, FRAMES_PER_JOB = 6, 2
@@ -55,6 +56,7 @@ def planned_jobs(workdir: Path) -> dict[str, int]:
 def finished_run(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("workflow")
     write_demo(workdir / "in", n_frames=N_FRAMES)
+    write_demo_photos(workdir / "in" / "captures", workdir / "in" / "targets", n_frames=3)
     run = snakemake(workdir)
     assert run.returncode == 0, run.stderr[-3000:]
     return workdir
@@ -73,6 +75,17 @@ def test_results_and_every_intermediate_are_on_disk(finished_run):
         assert [f.name for f in frames] == [f"f{k:04d}{suffix}" for k in range(N_FRAMES)]
         for frame in frames:
             assert read_mesh(frame).same_topology(target_mesh)  # the target's own mesh
+
+
+def test_photos_pair_with_photos_and_results_have_the_targets_size(finished_run):
+    pair = finished_run / "results" / "actor_photos" / "broad_photo"
+    target, _ = read_image(finished_run / "in" / "targets" / "broad_photo" / "neutral.png")
+    frames = sorted((pair / "frames").iterdir())
+    assert [f.name for f in frames] == ["p0000.png", "p0001.png", "p0002.png"]
+    for frame in frames:
+        assert read_image(frame)[0].shape == target.shape
+    assert not (finished_run / "results" / "actor_photos" / "broad").exists()  # no 2D capture onto a mesh
+    assert not (finished_run / "results" / "actor" / "broad_photo").exists()
 
 
 def test_nothing_edited_means_nothing_rerun(finished_run):
@@ -175,8 +188,9 @@ def test_blender_reads_the_animation(finished_run):
             ["demo=false", "captures_dir=nowhere", "targets_dir=in/targets"],
             "captures_dir 'nowhere' is not a folder",
         ),
+        (CONFIG + ["pairs=[{capture: actor_photos, target: broad}]"], "photos pair with photos"),
     ],
-    ids=["unknown-key", "wrong-type", "missing-folder"],
+    ids=["unknown-key", "wrong-type", "missing-folder", "2d-onto-3d"],
 )
 def test_bad_configuration_fails_before_any_work_with_a_clear_message(finished_run, config, message):
     run = snakemake(finished_run, "--dry-run", config=config)

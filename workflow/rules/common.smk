@@ -19,9 +19,18 @@ sys.path.insert(0, str(ROOT))
 CONDA_ENV = "../envs/stages.yaml"
 
 from stages import ict_capture  # noqa: E402
-from stages.synthetic_face import DEMO_CAPTURE, DEMO_TARGETS, demo_frame_names  # noqa: E402
+from stages.synthetic_face import (  # noqa: E402
+    DEMO_CAPTURE,
+    DEMO_PHOTO_CAPTURE,
+    DEMO_PHOTO_FRAMES,
+    DEMO_PHOTO_TARGET,
+    DEMO_TARGETS,
+    demo_frame_names,
+    photo_frame_names,
+)
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
 CAPTURES_DIR = Path(config["captures_dir"])
 TARGETS_DIR = Path(config["targets_dir"])
 RESULTS = Path(config["results_dir"])
@@ -32,8 +41,14 @@ class ConfigError(Exception):
     pass
 
 
+def is_photo(path):
+    """2D inputs are photos; 3D inputs are meshes."""
+    return Path(path).suffix.lower() in IMAGE_SUFFIXES
+
+
 def find_neutral(folder):
-    found = [folder / f"neutral{s}" for s in MESH_SUFFIXES if (folder / f"neutral{s}").is_file()]
+    suffixes = MESH_SUFFIXES + IMAGE_SUFFIXES
+    found = [folder / f"neutral{s}" for s in suffixes if (folder / f"neutral{s}").is_file()]
     if len(found) > 1:
         raise ConfigError(f"{folder}: several neutral meshes ({', '.join(p.name for p in found)}); keep one")
     return found[0] if found else None
@@ -45,7 +60,11 @@ def built_inputs():
         folder = CAPTURES_DIR / DEMO_CAPTURE
         frames = [folder / "frames" / f"{n}.obj" for n in demo_frame_names(DEMO_FRAMES)]
         targets = {t: TARGETS_DIR / t / f"neutral{s}" for t, s in DEMO_TARGETS.items()}
-        return {DEMO_CAPTURE: (folder / "neutral.obj", frames)}, targets
+        photos = CAPTURES_DIR / DEMO_PHOTO_CAPTURE
+        photo_frames = [photos / "frames" / f"{n}.png" for n in photo_frame_names(DEMO_PHOTO_FRAMES)]
+        targets[DEMO_PHOTO_TARGET] = TARGETS_DIR / DEMO_PHOTO_TARGET / "neutral.png"
+        captures = {DEMO_CAPTURE: (folder / "neutral.obj", frames), DEMO_PHOTO_CAPTURE: (photos / "neutral.png", photo_frames)}
+        return captures, targets
     if config.get("ict_capture"):
         folder = CAPTURES_DIR / ict_capture.CAPTURE
         names = ict_capture.frame_names(config["ict_capture"].get("frames", 300))
@@ -67,7 +86,8 @@ def discover_captures():
         neutral = find_neutral(folder)
         if neutral is None:
             continue
-        frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in MESH_SUFFIXES)
+        kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
+        frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
         if not frames:
             raise ConfigError(f"{folder}: no frames (expected meshes in {folder / 'frames'})")
         captures[folder.name] = (neutral, frames)
@@ -94,14 +114,21 @@ def discover_targets():
 
 
 def select_pairs(captures, targets):
+    """The (capture, target) pairs; photos pair with photos, meshes with meshes."""
     if config.get("pairs", "all") == "all":
-        return [(c, t) for c in captures for t in targets]
+        return [(c, t) for c in captures for t in targets if is_photo(captures[c][0]) == is_photo(targets[t])]
     pairs = []
     for pair in config["pairs"]:
         if pair["capture"] not in captures:
             raise ConfigError(f"pairs: no capture {pair['capture']!r} in {str(CAPTURES_DIR)!r}")
         if pair["target"] not in targets:
             raise ConfigError(f"pairs: no target {pair['target']!r} in {str(TARGETS_DIR)!r}")
+        if is_photo(captures[pair["capture"]][0]) != is_photo(targets[pair["target"]]):
+            kinds = {True: "a 2D capture (photos)", False: "a 3D capture (meshes)"}
+            raise ConfigError(
+                f"pairs: {pair['capture']!r} is {kinds[is_photo(captures[pair['capture']][0])]} and "
+                f"{pair['target']!r} is not of the same kind; photos pair with photos, meshes with meshes"
+            )
         pairs.append((pair["capture"], pair["target"]))
     return pairs
 
@@ -149,6 +176,9 @@ def all_results():
     files = []
     for capture, target in PAIRS:
         out = pair_dir(capture, target)
+        if is_photo(TARGETS[target]):
+            files += [out / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
+            continue
         files.append(out / "animation.usdc")
         files += [out / "frames" / f"{f.stem}{result_suffix(target)}" for f in CAPTURES[capture][1]]
     return files

@@ -32,6 +32,26 @@ if config.get("demo"):
             "python -m stages.synthetic_face --targets-dir {params.folder:q} 2> {log:q}"
 
 
+    rule demo_photos:
+        output:
+            CAPTURES_DIR / DEMO_PHOTO_CAPTURE / "neutral.png",
+            CAPTURES_DIR / DEMO_PHOTO_CAPTURE / "landmarks.json",
+            CAPTURES[DEMO_PHOTO_CAPTURE][1] if DEMO_PHOTO_CAPTURE in CAPTURES else [],
+            [f.with_suffix(".landmarks.json") for f in CAPTURES.get(DEMO_PHOTO_CAPTURE, (None, []))[1]],
+            TARGETS_DIR / DEMO_PHOTO_TARGET / "neutral.png",
+            TARGETS_DIR / DEMO_PHOTO_TARGET / "landmarks.json",
+        conda:
+            CONDA_ENV
+        log:
+            RESULTS / "logs" / "demo_photos.log",
+        params:
+            captures=CAPTURES_DIR,
+            targets=TARGETS_DIR,
+        shell:
+            "python -m stages.synthetic_face --photos --captures-dir {params.captures:q}"
+            " --targets-dir {params.targets:q} > {log:q} 2>&1"
+
+
 if config.get("ict_capture") and not config.get("demo"):
 
     rule ict_capture:

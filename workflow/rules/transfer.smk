@@ -4,7 +4,7 @@
 # defined; the target stays a wildcard.
 
 
-for _capture in CAPTURES:
+for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
     for _k, _chunk in enumerate(chunks(_capture)):
         _base = str(RESULTS / _capture / "{target}")
 
@@ -40,4 +40,36 @@ for _capture in CAPTURES:
                 " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
                 " --frame {input.frame:q}"
                 " --out-dir {params.out_dir:q} --topology {params.topology} --points-out {output.points:q}"
+                " 2> {log:q}"
+
+
+# 2D (paper Sect. VI): photos of the capture onto a target photo, a job per chunk of frames.
+for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
+    for _k, _chunk in enumerate(chunks(_capture)):
+        _base = str(RESULTS / _capture / "{target}")
+
+        rule:
+            name:
+                f"analogy2d_{''.join(ch if ch.isalnum() else '_' for ch in _capture)}_{_k:03d}"
+            input:
+                neutral=CAPTURES[_capture][0],
+                frames=_chunk,
+                target=target_neutral,
+                landmarks=[p for p in [landmarks_beside(CAPTURES[_capture][0])]
+                           + [f.with_suffix(".landmarks.json") for f in _chunk] if p.is_file() or built_inputs()[0]],
+                target_landmarks=lambda w: given_landmarks(TARGETS[w.target]),
+            output:
+                frames=[f"{_base}/frames/{f.stem}.png" for f in _chunk],
+            conda:
+                CONDA_ENV
+            log:
+                f"{_base}/logs/analogy2d_{chunk_name(_k)}.log",
+            params:
+                out_dir=lambda w, output: str(Path(output.frames[0]).parent),
+                method=config.get("method", "vtc"),
+            resources:
+                mem_mb=2000,
+            shell:
+                "python -m stages.analogy2d --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
+                " --target-neutral {input.target:q} --out-dir {params.out_dir:q} --method {params.method}"
                 " 2> {log:q}"

@@ -36,4 +36,5 @@ properties:
   mesh_image_width: {type: integer, minimum: 64, maximum: 16384, default: 2048}
   sampler: {enum: [mesh_image, exact], default: mesh_image}
   output_topology: {enum: [target, source], default: target}
+  method: {enum: [vtc, eri], default: vtc, description: "2D appearance: vtc (the paper's) or eri (expression ratio images)"}
 required: [captures_dir, targets_dir, results_dir]
