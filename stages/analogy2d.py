@@ -291,17 +291,12 @@ def eri_appearance(geometry: FrameGeometry, blur: float = 1.0) -> np.ndarray:
     return out
 
 
-def analogy_2d(
-    source, source_landmarks, expressive, expressive_landmarks, target, target_landmarks, method="vtc"
-):
-    """The target photo making the expressive photo's expression (float RGB, the target's size)."""
-    geometry = frame_geometry(
-        source, source_landmarks, expressive, expressive_landmarks, target, target_landmarks
-    )
-    return vtc_appearance(geometry) if method == "vtc" else eri_appearance(geometry)
-
-
 # -- command line ----------------------------------------------------------------------------------
+
+
+def write_landmarks_json(path: Path, landmarks: Landmarks) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(landmarks.to_json(), indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -311,8 +306,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target-neutral", required=True, type=Path)
     parser.add_argument("--out-dir", required=True, type=Path)
     parser.add_argument("--method", choices=["vtc", "eri"], default="vtc")
+    parser.add_argument("--suffix", default=".png", help="output format; the bit depth follows the target")
     parser.add_argument(
-        "--suffix", default=".png", help="output format (extension); bit depth follows the target"
+        "--intermediates",
+        type=Path,
+        help="also write the landmarks used (the landmarks.json schema: correct them and put them beside the "
+        "photos to override) and, per frame, the warped target and the source warped to the expression",
     )
     args = parser.parse_args(argv)
     try:
@@ -325,11 +324,18 @@ def main(argv: list[str] | None = None) -> int:
             image, _ = read_image(path)
             frames.append((path, image, landmarks_2d(path, image)))
         info = ImageInfo(target_info.format, target_info.channels, target_info.alpha)
+        keep = args.intermediates
+        if keep:
+            write_landmarks_json(keep / "landmarks" / "source.json", source_landmarks)
+            write_landmarks_json(keep / "landmarks" / "target.json", target_landmarks)
         for path, image, landmarks in frames:
-            result = analogy_2d(
-                source, source_landmarks, image, landmarks, target, target_landmarks, args.method
-            )
+            geometry = frame_geometry(source, source_landmarks, image, landmarks, target, target_landmarks)
+            result = vtc_appearance(geometry) if args.method == "vtc" else eri_appearance(geometry)
             write_image(args.out_dir / f"{path.stem}{args.suffix}", result, info)
+            if keep:
+                write_landmarks_json(keep / "landmarks" / f"{path.stem}.json", landmarks)
+                write_image(keep / f"{path.stem}_target_warped.png", geometry.target_warped)
+                write_image(keep / f"{path.stem}_source_warped.png", geometry.source_warped)
     except (ImageError, LandmarkError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -66,10 +66,11 @@ for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
                 f"{_base}/logs/analogy2d_{chunk_name(_k)}.log",
             params:
                 out_dir=lambda w, output: str(Path(output.frames[0]).parent),
+                intermediates=lambda w, output: str(Path(output.frames[0]).parent.parent / "intermediates"),
                 method=config.get("method", "vtc"),
             resources:
                 mem_mb=2000,
             shell:
                 "python -m stages.analogy2d --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
                 " --target-neutral {input.target:q} --out-dir {params.out_dir:q} --method {params.method}"
-                " 2> {log:q}"
+                " --intermediates {params.intermediates:q} 2> {log:q}"
