@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from stages.analogy2d import detect_landmarks_2d, eri_appearance, frame_geometry, vtc_appearance  # noqa: E402
-from stages.image_io import read_image, rgb_to_yuv  # noqa: E402
+from stages.image_io import read_image, rgb_to_yuv, write_image  # noqa: E402
 
 
 def load(path: Path, size: tuple[int, int] | None):
@@ -48,12 +48,77 @@ def scores(result, truth, mask):
     return psnr, float(np.asarray(ssim_map)[mask].mean())
 
 
+def lighting_experiment() -> None:
+    """The paper's claim against ERI, with a known answer: one synthetic person, the source pair
+    lit from the side and darker, the target lit from the front; the truth is the expression
+    rendered under the target's light."""
+    from stages.landmarks3d import Landmarks, render_front
+    from stages.synthetic_face import _pixels, actor, demo_weights, expression_landmarks
+
+    face, weights = actor(), demo_weights(30)[12]  # smile and brow raise
+    front, up = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+
+    def photo(mesh, framing, light):
+        image, camera = render_front(mesh, front, up, 320, framing, light)
+        return image.astype(np.float32) / 255, camera
+
+    target, camera = photo(face.mesh, None, [0, 0, -1])
+    framing = (camera[0], camera[4])
+    expressive_mesh = face.mesh.with_vertices(face.expression(weights))
+    side = [0.9, 0.0, -0.45]
+    source, _ = photo(face.mesh, framing, side)
+    expressive, _ = photo(expressive_mesh, framing, side)
+    truth, _ = photo(expressive_mesh, framing, [0, 0, -1])
+
+    def pixels(marks):
+        return Landmarks(
+            _pixels(marks.points, camera), {k: _pixels(v[None], camera)[0] for k, v in marks.extra.items()}
+        )
+
+    neutral_marks = pixels(face.landmarks())
+    geometry = frame_geometry(
+        source, neutral_marks, expressive, pixels(expression_landmarks(face, weights)), target, neutral_marks
+    )
+    rows = [
+        ("vtc", vtc_appearance(geometry)),
+        ("eri", eri_appearance(geometry)),
+        ("warp", geometry.target_warped),
+    ]
+    print(
+        "-- different lighting (synthetic; source side-lit, target front-lit), PSNR / SSIM against the truth:"
+    )
+    print("   " + ", ".join(f"{name} {' / '.join(f'{x:.3g}' for x in scores(out, truth, geometry.face))}"
+                           for name, out in rows))  # fmt: skip
+
+
+def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> None:
+    """Side-by-side pictures: source neutral, source smiling, target, VTC, ERI."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for a, b in pairs:
+        neutral = load(london / "neutral_front" / f"{a}_03.jpg", (311, 419))
+        smile = load(london / "smiling_front" / f"{a}_08.jpg", (311, 419))
+        target = load(london / "neutral_front" / f"{b}_03.jpg", (311, 419))
+        marks = [detect_landmarks_2d(x, name) for x, name in ((neutral, a), (smile, a), (target, b))]
+        geometry = frame_geometry(neutral, marks[0], smile, marks[1], target, marks[2])
+        sheet = np.concatenate(
+            [neutral, smile, target, vtc_appearance(geometry), eri_appearance(geometry)], 1
+        )
+        write_image(folder / f"{a}_smile_onto_{b}.png", sheet)
+    print(f"-- cross-person sheets (source neutral, source smile, target, VTC, ERI) in {folder}")
+    print("   photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--london", type=Path, default=ROOT.parent / "shared" / "data" / "london-face-set")
     parser.add_argument("--people", nargs="+", default=["001", "002", "004", "006", "009", "012"])
     parser.add_argument("--full-size", action="store_true", help="also time 1350 x 1350")
+    parser.add_argument(
+        "--sheets", type=Path, default=ROOT / "results" / "bench_2d", help="where pictures go"
+    )
     args = parser.parse_args()
+    lighting_experiment()
+    save_sheets(args.london, [("001", "004"), ("004", "001"), ("002", "009"), ("012", "006")], args.sheets)
     sizes = [(311, 419)] + ([None] if args.full_size else [])
     for size in sizes:
         label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"

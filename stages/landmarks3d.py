@@ -188,10 +188,11 @@ def snap_to_surface(mesh: Mesh, landmarks: Landmarks, source: str) -> Landmarks:
     return Landmarks(snapped[:N_IBUG], {n: snapped[N_IBUG + i] for i, n in enumerate(names)})
 
 
-def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, framing=None):
+def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, framing=None, light=None):
     """A shaded orthographic picture of the mesh from ``front``; returns (RGB image, camera).
 
-    ``framing`` (centre, span) keeps one camera for several meshes (a sequence).
+    ``framing`` (centre, span) keeps one camera for several meshes (a sequence);
+    ``light`` is a sun direction (the light travels along it) instead of the default lighting.
     """
     import open3d as o3d
 
@@ -211,6 +212,10 @@ def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, frami
         material.shader = "defaultLit"
         renderer.scene.add_geometry("face", geometry, material)
         renderer.scene.set_background([0.2, 0.2, 0.2, 1.0])
+        if light is not None:
+            renderer.scene.scene.set_indirect_light_intensity(5000)
+            renderer.scene.scene.set_sun_light(np.asarray(light, dtype=np.float32), [1.0, 1.0, 1.0], 100000)
+            renderer.scene.scene.enable_sun_light(True)
         renderer.scene.camera.set_projection(
             rendering.Camera.Projection.Ortho,
             -span / 2,
