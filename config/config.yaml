@@ -26,4 +26,4 @@ frames_per_job: 50        # frames solved by one job (one Python start-up, one f
 mesh_image_width: 2048    # pixels across the mesh image; the height follows the aspect (2048: 1.8 s on llvmpipe)
 sampler: mesh_image       # mesh_image (the paper's) or exact (ray casting on the target)
 output_topology: target   # target: results on the target's own mesh; source: on the reduced source mesh
-method: vtc               # 2D appearance transfer: vtc (the paper's) or eri (expression ratio images, a baseline)
+method: vtc               # vtc (the paper's); baselines: deformation_transfer or expression_cloning (3D), eri (2D)

@@ -30,14 +30,14 @@ class Correspondence:
     kept: np.ndarray
     resampled_target: Mesh
 
-    def retargeter(self, target: Mesh | None) -> Retargeter:
+    def retargeter(self, target: Mesh | None, method: str = "vtc") -> Retargeter:
         """Frames onto the target's own mesh (or, with None, the reduced source topology)."""
         if target is None:
-            return Retargeter(self.reduced_source, self.kept, self.resampled_target)
+            return Retargeter(self.reduced_source, self.kept, self.resampled_target, method=method)
         aligned = target.with_vertices(apply_transform(self.to_source, target.vertices))
         hidden = hidden_vertices(aligned, self.frame)
         return Retargeter(
-            self.reduced_source, self.kept, self.resampled_target, aligned.vertices, target, hidden
+            self.reduced_source, self.kept, self.resampled_target, aligned.vertices, target, hidden, method
         )
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:

@@ -17,8 +17,9 @@ results go back to the target's own frame through the inverse alignment.
 
     python -m stages.retarget --source-neutral S.obj --source-frames F1.obj [...] \\
         --reduced-source S_reduced.obj --resampled-target T_resampled.obj --index-map kept.npy \\
-        --target-neutral T.obj --alignment alignment.json --frame frame.json --out-dir DIR \
-        [--topology target|source] [--points-out chunk.npz]
+        --target-neutral T.obj --alignment alignment.json --frame frame.json --out-dir DIR \\
+        [--topology target|source] [--points-out chunk.npz] \\
+        [--method vtc|deformation_transfer|expression_cloning]
 """
 
 from __future__ import annotations
@@ -31,11 +32,15 @@ from pathlib import Path
 import numpy as np
 
 from stages.align import apply_transform
+from stages.baselines3d import DeformationTransfer, expression_cloning
+from stages.cylindrical import CylinderFrame
 from stages.landmarks3d import closest_points
 from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
+from stages.resample import hidden_vertices
 from stages.transfer import output_paths, read_frames
 from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd
 
+METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
 
 
@@ -118,12 +123,18 @@ class Retargeter:
         aligned_target: np.ndarray | None = None,
         target_topology: Mesh | None = None,
         hidden: np.ndarray | None = None,
+        method: str = "vtc",
     ):
         if not reduced_source.same_topology(resampled_target):
             raise MeshError("the reduced source and the resampled target do not share one topology")
+        if method not in METHODS:
+            raise ValueError(f"unknown 3D method {method!r}; choose one of {', '.join(METHODS)}")
         self.kept = kept
+        self.method = method
         self.solver = VTCSolver(resampled_target)
         self.source = SourceNeutral(self.solver.tents, reduced_source.vertices)
+        self.resampled = resampled_target
+        self.baseline = DeformationTransfer(resampled_target) if method == "deformation_transfer" else None
         self.binding = None
         self.hidden_motion = None
         if aligned_target is not None:
@@ -136,7 +147,13 @@ class Retargeter:
     def frame(self, source_frame: np.ndarray) -> np.ndarray:
         """Deformed resampled target (reduced source topology), or the target's own vertices."""
         deformed = source_frame[self.kept]
-        result = self.solver.solve(self.source.transforms(deformed), self.source.part_displacement(deformed))
+        if self.method == "vtc":
+            source = self.source
+            result = self.solver.solve(source.transforms(deformed), source.part_displacement(deformed))
+        elif self.method == "deformation_transfer":
+            result = self.baseline.transfer(self.source.vertices, deformed)
+        else:
+            result = expression_cloning(self.source.vertices, deformed, self.resampled, self.solver.tents)
         if self.binding is None:
             return result
         corners, weights, offsets = self.binding
@@ -165,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--points-out", type=Path, help="also write the frames' points (.npz, for USD export)"
     )
+    parser.add_argument(
+        "--method", choices=METHODS, default="vtc", help="VTC or a baseline (paper Sect. VII)"
+    )
     args = parser.parse_args(argv)
     try:
         source_neutral = read_mesh(args.source_neutral)
@@ -176,10 +196,15 @@ def main(argv: list[str] | None = None) -> int:
         suffix = args.target_neutral.suffix if args.topology == "target" else args.resampled_target.suffix
         outputs = output_paths(args.source_frames, args.out_dir, suffix)
         frames = read_frames(source_neutral, args.source_frames)
-        aligned_target = (
-            apply_transform(to_source, target_neutral.vertices) if args.topology == "target" else None
-        )
-        retarget = Retargeter(reduced, np.load(args.index_map), resampled, aligned_target, target_neutral)
+        kept = np.load(args.index_map)
+        if args.topology == "target":
+            aligned = target_neutral.with_vertices(apply_transform(to_source, target_neutral.vertices))
+            hidden = hidden_vertices(aligned, CylinderFrame.from_json(json.loads(args.frame.read_text())))
+            retarget = Retargeter(
+                reduced, kept, resampled, aligned.vertices, target_neutral, hidden, args.method
+            )
+        else:
+            retarget = Retargeter(reduced, kept, resampled, method=args.method)
         to_target = np.linalg.inv(to_source)
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)

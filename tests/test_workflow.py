@@ -189,8 +189,9 @@ def test_blender_reads_the_animation(finished_run):
             "captures_dir 'nowhere' is not a folder",
         ),
         (CONFIG + ["pairs=[{capture: actor_photos, target: broad}]"], "photos pair with photos"),
+        (CONFIG + ["method=eri", "pairs=[{capture: actor, target: broad}]"], "3D pairs take one of"),
     ],
-    ids=["unknown-key", "wrong-type", "missing-folder", "2d-onto-3d"],
+    ids=["unknown-key", "wrong-type", "missing-folder", "2d-onto-3d", "2d-method-on-meshes"],
 )
 def test_bad_configuration_fails_before_any_work_with_a_clear_message(finished_run, config, message):
     run = snakemake(finished_run, "--dry-run", config=config)

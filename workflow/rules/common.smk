@@ -133,10 +133,26 @@ def select_pairs(captures, targets):
     return pairs
 
 
+METHODS_3D = ("vtc", "deformation_transfer", "expression_cloning")
+METHODS_2D = ("vtc", "eri")
+
+
+def methods():
+    """The method for 3D pairs and for 2D pairs; one that fits neither kind present is an error."""
+    method = config.get("method", "vtc")
+    kinds = {is_photo(CAPTURES[c][0]) for c, _ in PAIRS}
+    if False in kinds and method not in METHODS_3D:
+        raise ConfigError(f"method {method!r} is for photos; 3D pairs take one of {', '.join(METHODS_3D)}")
+    if True in kinds and method not in METHODS_2D:
+        raise ConfigError(f"method {method!r} is for meshes; 2D pairs take one of {', '.join(METHODS_2D)}")
+    return method, method
+
+
 try:
     CAPTURES = discover_captures()
     TARGETS = discover_targets()
     PAIRS = select_pairs(CAPTURES, TARGETS)
+    METHOD_3D, METHOD_2D = methods()
 except ConfigError as error:
     raise WorkflowError(f"configuration: {error}") from None
 

@@ -30,6 +30,7 @@ for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
             params:
                 out_dir=lambda w, output: str(Path(output.points).parent.parent / "frames"),
                 topology=config.get("output_topology", "target"),
+                method=METHOD_3D,
             resources:
                 mem_mb=1500,
             group:
@@ -40,6 +41,7 @@ for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
                 " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
                 " --frame {input.frame:q}"
                 " --out-dir {params.out_dir:q} --topology {params.topology} --points-out {output.points:q}"
+                " --method {params.method}"
                 " 2> {log:q}"
 
 
@@ -67,7 +69,7 @@ for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
             params:
                 out_dir=lambda w, output: str(Path(output.frames[0]).parent),
                 intermediates=lambda w, output: str(Path(output.frames[0]).parent.parent / "intermediates"),
-                method=config.get("method", "vtc"),
+                method=METHOD_2D,
             resources:
                 mem_mb=2000,
             shell:

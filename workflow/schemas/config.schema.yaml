@@ -36,5 +36,8 @@ properties:
   mesh_image_width: {type: integer, minimum: 64, maximum: 16384, default: 2048}
   sampler: {enum: [mesh_image, exact], default: mesh_image}
   output_topology: {enum: [target, source], default: target}
-  method: {enum: [vtc, eri], default: vtc, description: "2D appearance: vtc (the paper's) or eri (expression ratio images)"}
+  method:
+    enum: [vtc, eri, deformation_transfer, expression_cloning]
+    default: vtc
+    description: "vtc (the paper's); baselines: 3D deformation_transfer, expression_cloning; 2D eri"
 required: [captures_dir, targets_dir, results_dir]

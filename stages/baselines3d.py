@@ -1,0 +1,117 @@
+"""3D baselines the paper compares with (Sect. VII), on the same correspondence as VTC.
+
+- :class:`DeformationTransfer`: Sumner & Popovic 2004. Per triangle, the
+  frame V = [v2 - v1, v3 - v1, v4 - v1] with the fourth vertex
+  v4 = v1 + n / sqrt(|n|) (n the unnormalised normal); source deformation
+  gradients S = V' V^-1; the target's vertices and per-triangle fourth
+  vertices minimise sum ||T - S||_F^2, one sparse system that depends only on
+  the target neutral and is factored once (like ours); translation pinned
+  per connected part exactly as in :mod:`stages.vtc`, so it does not drift.
+  Polygons are fanned into triangles.
+- :func:`expression_cloning`: Noh & Neumann 2001. Each source vertex's motion
+  vector is carried to its target partner, rotated by the rotation between
+  the two local frames (normal and first ring edge) and scaled by the ratio
+  of their local sizes (mean ring-edge length), the paper's adjustment of
+  direction and magnitude to the local geometry.
+
+Both take meshes in one topology (the reduced source and the resampled target
+after topology correction, or two meshes sharing a topology), aligned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from stages.mesh_io import Mesh
+from stages.vtc import DegenerateMeshError, Tents, check_finite, factorize_spd
+
+
+def _frames(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Per triangle [v2 - v1, v3 - v1, v4 - v1] as columns, (T, 3, 3)."""
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    e1, e2 = b - a, c - a
+    n = np.cross(e1, e2)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    if (length <= 1e-300).any():
+        raise DegenerateMeshError(f"{int((length <= 1e-300).sum())} zero-area triangles cannot be encoded")
+    return np.stack([e1, e2, n / np.sqrt(length)], axis=2)
+
+
+class DeformationTransfer:
+    """Sumner & Popovic's system for one target neutral, factored once."""
+
+    def __init__(self, target_neutral: Mesh):
+        self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
+        check_finite(self.neutral, "target neutral")
+        self.triangles = target_neutral.triangles()
+        self.tents = Tents.of(target_neutral)  # for the connected parts (translation) only
+        n_v, n_t = len(self.neutral), len(self.triangles)
+        inverse = np.linalg.inv(_frames(self.neutral, self.triangles))  # (T, 3, 3): V^-1
+        # T_j = [x_b - x_a, x_c - x_a, x_tip - x_a] V^-1: row (j, c) is column c of T_j.
+        heads = np.concatenate([self.triangles[:, 1:], (n_v + np.arange(n_t))[:, None]], axis=1)
+        rows, cols, vals = [], [], []
+        for c in range(3):
+            for k in range(3):
+                rows += [3 * np.arange(n_t) + c] * 2
+                cols += [heads[:, k], self.triangles[:, 0]]
+                vals += [inverse[:, k, c], -inverse[:, k, c]]
+        self.matrix = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n_t, n_v + n_t)
+        )
+        normal = (self.matrix.T @ self.matrix).tocsr()
+        # The fourth vertices appear only in their own triangle's rows: eliminate them exactly.
+        self._coupling = normal[:n_v, n_v:].tocsr()
+        self._tip_inverse = 1.0 / normal.diagonal()[n_v:]
+        reduced = normal[:n_v, :n_v] - self._coupling @ sp.diags(self._tip_inverse) @ self._coupling.T
+        part, active = self.tents.part, self.tents.active
+        anchors = np.flatnonzero(active)[np.unique(part[active], return_index=True)[1]]
+        diagonal = np.zeros(n_v)
+        diagonal[anchors] = reduced.diagonal().mean()
+        diagonal[~active] = 1.0
+        self._factor = factorize_spd((reduced + sp.diags(diagonal)).tocsc())
+
+    def source_gradients(self, neutral: np.ndarray, deformed: np.ndarray) -> np.ndarray:
+        """S = V' V^-1 per triangle, (T, 3, 3)."""
+        check_finite(deformed, "source frame")
+        return _frames(deformed, self.triangles) @ np.linalg.inv(_frames(neutral, self.triangles))
+
+    def transfer(self, source_neutral: np.ndarray, source_deformed: np.ndarray) -> np.ndarray:
+        gradients = self.source_gradients(source_neutral, source_deformed)
+        rhs = self.matrix.T @ gradients.transpose(0, 2, 1).reshape(-1, 3)
+        n_v = len(self.neutral)
+        solution = self._factor(rhs[:n_v] - self._coupling @ (self._tip_inverse[:, None] * rhs[n_v:]))
+        tents = self.tents
+        goal = tents.part_means(self.neutral) + tents.part_means(source_deformed - source_neutral)
+        active = tents.active
+        solution[active] += (goal - tents.part_means(solution))[tents.part[active]]
+        solution[~active] = self.neutral[~active]
+        return solution
+
+
+def _local_frames(tents: Tents, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex an orthonormal frame (normal, first ring edge made tangent) and its size."""
+    normals = tents.vertex_normals(vertices)
+    first = np.unique(tents.tail, return_index=True)
+    edge = np.zeros_like(vertices)
+    edge[first[0]] = vertices[tents.head[first[1]]] - vertices[first[0]]
+    tangent = edge - (edge * normals).sum(1, keepdims=True) * normals
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
+    frames = np.stack([tangent, np.cross(normals, tangent), normals], axis=2)  # columns
+    ring = np.linalg.norm(vertices[tents.head] - vertices[tents.tail], axis=1)
+    size = (tents.ring_sum @ ring) / np.maximum(tents.valence, 1)
+    return frames, size
+
+
+def expression_cloning(
+    source_neutral: np.ndarray, source_deformed: np.ndarray, target_neutral: Mesh, tents: Tents | None = None
+) -> np.ndarray:
+    """Noh & Neumann's motion vectors, adjusted in direction and magnitude to the target's geometry."""
+    tents = tents or Tents.of(target_neutral)
+    check_finite(source_deformed, "source frame")
+    source_frames, source_size = _local_frames(tents, source_neutral)
+    target_frames, target_size = _local_frames(tents, target_neutral.vertices)
+    motion = source_deformed - source_neutral
+    rotation = target_frames @ source_frames.transpose(0, 2, 1)  # source frame -> target frame
+    scale = np.where(source_size > 0, target_size / np.maximum(source_size, 1e-300), 1.0)
+    return target_neutral.vertices + scale[:, None] * np.einsum("vij,vj->vi", rotation, motion)
