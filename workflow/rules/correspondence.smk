@@ -1,8 +1,37 @@
-# Per (capture, target): landmarks (landmarks.json, else detected) -> alignment -> cylindrical projection ->
+# Per (capture, target): input checks -> landmarks (landmarks.json, else detected) -> alignment -> cylindrical projection ->
 # mesh image -> resampling -> topology correction (paper Sect. V-A).
+
+rule check_capture:
+    input:
+        neutral=source_neutral,
+        frames=lambda w: CAPTURES[w.capture][1],
+    output:
+        RESULTS / "{capture}" / "checked.json",
+    conda:
+        CONDA_ENV
+    log:
+        RESULTS / "{capture}" / "logs" / "check_capture.log",
+    shell:
+        "python -m stages.check_inputs --neutral {input.neutral:q} --frames {input.frames:q} --out {output:q}"
+        " 2> {log:q}"
+
+
+rule check_target:
+    input:
+        neutral=target_neutral,
+    output:
+        pair_file("checked_target.json"),
+    conda:
+        CONDA_ENV
+    log:
+        pair_file("logs/check_target.log"),
+    shell:
+        "python -m stages.check_inputs --neutral {input.neutral:q} --out {output:q} 2> {log:q}"
+
 
 rule source_landmarks:
     input:
+        checked=RESULTS / "{capture}" / "checked.json",
         mesh=source_neutral,
         landmarks=lambda w: given_landmarks(CAPTURES[w.capture][0]),
     output:
@@ -21,6 +50,7 @@ rule source_landmarks:
 
 rule target_landmarks:
     input:
+        checked=pair_file("checked_target.json"),
         mesh=target_neutral,
         landmarks=lambda w: given_landmarks(TARGETS[w.target]),
     output:

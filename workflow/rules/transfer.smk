@@ -54,6 +54,8 @@ for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
             name:
                 f"analogy2d_{''.join(ch if ch.isalnum() else '_' for ch in _capture)}_{_k:03d}"
             input:
+                checked=RESULTS / _capture / "checked.json",
+                checked_target=f"{_base}/checked_target.json",
                 neutral=CAPTURES[_capture][0],
                 frames=_chunk,
                 target=target_neutral,
