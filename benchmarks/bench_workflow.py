@@ -41,6 +41,7 @@ def main() -> None:
     parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--cores", type=int, default=2)
+    parser.add_argument("--frames-per-job", type=int, default=25)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
@@ -48,6 +49,7 @@ def main() -> None:
         config.write_text(
             f"demo: false\nict_capture: {{dir: '{args.ict.resolve()}', frames: {args.frames}}}\n"
             "captures_dir: ict/captures\ntargets_dir: ict/targets\nresults_dir: results\n"
+            f"frames_per_job: {args.frames_per_job}\n"
         )
         start = time.perf_counter()
         inputs = [str(workdir / "ict" / "captures" / CAPTURE / "neutral.obj")]
@@ -65,7 +67,8 @@ def main() -> None:
             mesh = read_mesh(frame)
             write_mesh(mesh.with_vertices(mesh.vertices * 1.0001), frame)
             edit = run(workdir, args.cores, pair_config, [])
-            print(f"{len(targets)} target(s), {args.frames} frames, --cores {args.cores}: cold {cold:.1f} s, "
+            print(f"{len(targets)} target(s), {args.frames} frames in jobs of {args.frames_per_job}, "
+                  f"--cores {args.cores}: cold {cold:.1f} s, "
                   f"no-op rerun {noop:.1f} s, one frame edited {edit:.1f} s")  # fmt: skip
             for path in (workdir / "results").glob("*"):
                 subprocess.run(["rm", "-rf", str(path)], check=True)

@@ -22,7 +22,7 @@ meters_per_unit: 0.01   # the inputs' unit in metres (0.01: centimetres)
 up_axis: Y
 
 # Stages.
-frames_per_job: 50        # frames solved by one job (one Python start-up, one factorization)
+frames_per_job: 25        # frames solved by one job (one Python start-up, one factorization)
 mesh_image_width: 2048    # pixels across the mesh image; the height follows the aspect (2048: 1.8 s on llvmpipe)
 sampler: mesh_image       # mesh_image (the paper's) or exact (ray casting on the target)
 output_topology: target   # target: results on the target's own mesh; source: on the reduced source mesh

@@ -9,4 +9,4 @@ ict_capture:
 captures_dir: ict/captures
 targets_dir: ict/targets
 results_dir: results_ict
-frames_per_job: 50
+frames_per_job: 25

@@ -99,7 +99,9 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
     try:
         write_mesh(mesh.with_vertices(mesh.vertices * 1.001), frame)
         # f0003 is in the second job of two frames; one such job per target, then their USD files
-        assert planned_jobs(finished_run) == {"transfer_actor_001": 2, "usd_export": 2, "all": 1}
+        # (and re-checks that chunk's frames: a second's reading)
+        expected = {"check_actor_001": 1, "transfer_actor_001": 2, "usd_export": 2, "all": 1}
+        assert planned_jobs(finished_run) == expected
     finally:
         frame.write_bytes(original)
     assert planned_jobs(finished_run) == {}

@@ -160,7 +160,7 @@ except ConfigError as error:
 def chunks(capture):
     """The capture's frames in jobs of frames_per_job, in time order."""
     frames = CAPTURES[capture][1]
-    size = config.get("frames_per_job", 50)
+    size = config.get("frames_per_job", 25)
     return [frames[i : i + size] for i in range(0, len(frames), size)]
 
 
@@ -210,6 +210,11 @@ def target_neutral(wildcards):
 
 def chunk_name(k):
     return f"chunk_{k:03d}"
+
+
+def capture_checks(capture):
+    """The check files of a capture's frame chunks (stages/check_inputs.py)."""
+    return [RESULTS / capture / "checks" / f"{chunk_name(k)}.json" for k in range(len(chunks(capture)))]
 
 
 def pair_points(wildcards):

@@ -1,21 +1,6 @@
 # Per (capture, target): input checks -> landmarks (landmarks.json, else detected) -> alignment -> cylindrical projection ->
 # mesh image -> resampling -> topology correction (paper Sect. V-A).
 
-rule check_capture:
-    input:
-        neutral=source_neutral,
-        frames=lambda w: CAPTURES[w.capture][1],
-    output:
-        RESULTS / "{capture}" / "checked.json",
-    conda:
-        CONDA_ENV
-    log:
-        RESULTS / "{capture}" / "logs" / "check_capture.log",
-    shell:
-        "python -m stages.check_inputs --neutral {input.neutral:q} --frames {input.frames:q} --out {output:q}"
-        " 2> {log:q}"
-
-
 rule check_target:
     input:
         neutral=target_neutral,
@@ -31,7 +16,9 @@ rule check_target:
 
 rule source_landmarks:
     input:
-        checked=RESULTS / "{capture}" / "checked.json",
+        # Every frame is checked before any heavy work; ancient: a frame edit re-checks its
+        # chunk without rerunning the correspondence, which depends on the neutral only.
+        checked=lambda w: [ancient(p) for p in capture_checks(w.capture)],
         mesh=source_neutral,
         landmarks=lambda w: given_landmarks(CAPTURES[w.capture][0]),
     output:

@@ -1,7 +1,28 @@
-# Frames fan out in jobs of `frames_per_job`: each job factors the pair's VTC
+# Each chunk of frames is checked first (stages/check_inputs.py), then fans out
+# in jobs of `frames_per_job`: each job factors the pair's VTC
 # system once and solves its frames (paper Sect. IV). The rules are made per
 # capture and chunk because a rule's output list must be known when it is
 # defined; the target stays a wildcard.
+
+
+for _capture in CAPTURES:
+    for _k, _chunk in enumerate(chunks(_capture)):
+
+        rule:
+            name:
+                f"check_{''.join(ch if ch.isalnum() else '_' for ch in _capture)}_{_k:03d}"
+            input:
+                neutral=CAPTURES[_capture][0],
+                frames=_chunk,
+            output:
+                capture_checks(_capture)[_k],
+            conda:
+                CONDA_ENV
+            log:
+                RESULTS / _capture / "logs" / f"check_{chunk_name(_k)}.log",
+            shell:
+                "python -m stages.check_inputs --neutral {input.neutral:q} --frames {input.frames:q}"
+                " --out {output:q} 2> {log:q}"
 
 
 for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
@@ -12,6 +33,7 @@ for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
             name:
                 f"transfer_{''.join(ch if ch.isalnum() else '_' for ch in _capture)}_{_k:03d}"
             input:
+                checked=capture_checks(_capture)[_k],
                 neutral=CAPTURES[_capture][0],
                 frames=_chunk,
                 reduced=f"{_base}/topology/source_reduced.obj",
@@ -54,7 +76,7 @@ for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
             name:
                 f"analogy2d_{''.join(ch if ch.isalnum() else '_' for ch in _capture)}_{_k:03d}"
             input:
-                checked=RESULTS / _capture / "checked.json",
+                checked=capture_checks(_capture)[_k],
                 checked_target=f"{_base}/checked_target.json",
                 neutral=CAPTURES[_capture][0],
                 frames=_chunk,

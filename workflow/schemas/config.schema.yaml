@@ -32,7 +32,7 @@ properties:
   fps: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 30}
   meters_per_unit: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 0.01}
   up_axis: {enum: [Y, Z], default: Y}
-  frames_per_job: {type: integer, minimum: 1, maximum: 10000, default: 50}
+  frames_per_job: {type: integer, minimum: 1, maximum: 10000, default: 25}
   mesh_image_width: {type: integer, minimum: 64, maximum: 16384, default: 2048}
   sampler: {enum: [mesh_image, exact], default: mesh_image}
   output_topology: {enum: [target, source], default: target}
