@@ -229,6 +229,16 @@ def usd_template(wildcards):
     return RESULTS / wildcards.capture / wildcards.target / "topology" / "source_reduced.obj"
 
 
+# On a cluster these run on the submitting host: they take seconds.
+localrules:
+    all,
+    check_target,
+    align,
+    cylindrical_source,
+    cylindrical_target,
+    topology,
+
+
 wildcard_constraints:
     capture=r"[^/]+",
     target=r"[^/]+",

@@ -120,6 +120,7 @@ rule mesh_image:
         width=config.get("mesh_image_width", 2048),
     resources:
         mem_mb=2000,
+        runtime=10,
     shell:
         "python -m stages.mesh_image --cylindrical-mesh {input.mesh:q} --frame {input.frame:q}"
         " --width {params.width} --out {output.image:q} --coverage {output.coverage:q} > {log:q} 2>&1"

@@ -17,6 +17,7 @@ rule usd_export:
         up_axis=config.get("up_axis", "Y"),
     resources:
         mem_mb=2000,
+        runtime=10,
     shell:
         "python -m stages.usd_export --template {input.template:q} --points {input.points:q} --out {output:q}"
         " --fps {params.fps} --meters-per-unit {params.meters_per_unit} --up-axis {params.up_axis}"

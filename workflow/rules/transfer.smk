@@ -55,6 +55,7 @@ for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
                 method=METHOD_3D,
             resources:
                 mem_mb=1500,
+                runtime=30,
             group:
                 "frames"
             shell:
@@ -96,6 +97,7 @@ for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
                 method=METHOD_2D,
             resources:
                 mem_mb=2000,
+                runtime=30,
             shell:
                 "python -m stages.analogy2d --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
                 " --target-neutral {input.target:q} --out-dir {params.out_dir:q} --method {params.method}"

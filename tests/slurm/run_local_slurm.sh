@@ -1,0 +1,153 @@
+#!/usr/bin/env bash
+# The workflow on a real SLURM: a single-node cluster on this machine, the
+# shipped profile (workflow/profiles/slurm), results compared with a local
+# run, and each job's peak memory (SLURM accounting) against what its rule
+# declares. Every daemon it starts is stopped on exit.
+#
+#   bash tests/slurm/run_local_slurm.sh          (as root, on Debian; installs slurm-wlm, munge,
+#                                                 slurmdbd, mariadb-server and the executor plugin)
+set -euo pipefail
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+WORK=$(mktemp -d /tmp/slurm-check.XXXXXX)
+# Job steps find the configuration only at the default place: put ours there for the
+# duration of the check, and give back whatever was there before.
+export SLURM_CONF=/etc/slurm/slurm.conf
+mkdir -p /etc/slurm
+for f in slurm.conf slurmdbd.conf; do [ -e "/etc/slurm/$f" ] && mv "/etc/slurm/$f" "$WORK/$f.before"; done
+started=()
+
+stop_all() {
+  scontrol shutdown >/dev/null 2>&1 || true
+  rm -f /etc/slurm/slurm.conf /etc/slurm/slurmdbd.conf
+  for f in slurm.conf slurmdbd.conf; do [ -e "$WORK/$f.before" ] && mv "$WORK/$f.before" "/etc/slurm/$f"; done
+  for pidfile in "$WORK"/slurmdbd.pid; do [ -f "$pidfile" ] && kill "$(cat "$pidfile")" 2>/dev/null || true; done
+  for pid in "${started[@]}"; do kill "$pid" 2>/dev/null || true; done
+  mysqladmin -u root shutdown >/dev/null 2>&1 || true
+  pkill -x munged >/dev/null 2>&1 || true
+}
+trap stop_all EXIT
+
+if ! command -v slurmctld >/dev/null || ! command -v mysqld_safe >/dev/null; then
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq slurm-wlm slurmdbd munge mariadb-server >/dev/null
+fi
+python3 -m pip install --quiet snakemake-executor-plugin-slurm
+
+mkdir -p "$WORK"/{state,spool,log} /run/munge /run/mysqld
+chown munge:munge /run/munge && chown mysql:mysql /run/mysqld
+su -s /bin/sh munge -c /usr/sbin/munged
+cat >"$SLURM_CONF" <<EOF
+ClusterName=local
+SlurmctldHost=localhost
+SlurmUser=root
+AuthType=auth/munge
+StateSaveLocation=$WORK/state
+SlurmdSpoolDir=$WORK/spool
+SlurmctldPidFile=$WORK/slurmctld.pid
+SlurmdPidFile=$WORK/slurmd.pid
+SlurmctldLogFile=$WORK/log/slurmctld.log
+SlurmdLogFile=$WORK/log/slurmd.log
+ProctrackType=proctrack/linuxproc
+TaskPlugin=task/none
+SelectType=select/cons_tres
+SelectTypeParameters=CR_Core_Memory
+ReturnToService=2
+MinJobAge=600
+JobAcctGatherType=jobacct_gather/linux
+JobAcctGatherFrequency=1
+AccountingStorageType=accounting_storage/slurmdbd
+AccountingStorageHost=localhost
+NodeName=localhost NodeHostname=localhost CPUs=$(nproc) RealMemory=$(( $(free -m | awk '/Mem:/ {print $2}') - 2000 )) State=UNKNOWN
+PartitionName=debug Nodes=localhost Default=YES MaxTime=INFINITE State=UP
+EOF
+cat >/etc/slurm/slurmdbd.conf <<EOF
+AuthType=auth/munge
+DbdHost=localhost
+SlurmUser=root
+LogFile=$WORK/log/slurmdbd.log
+PidFile=$WORK/slurmdbd.pid
+StorageType=accounting_storage/mysql
+StorageHost=localhost
+StorageUser=slurm_check
+StoragePass=slurm-check
+StorageLoc=slurm_check_db
+EOF
+chmod 600 /etc/slurm/slurmdbd.conf
+
+mysqld_safe --user=mysql >"$WORK/log/mysql.log" 2>&1 &
+started+=($!)
+for _ in $(seq 30); do mysqladmin -u root status >/dev/null 2>&1 && break; sleep 1; done
+mysql -u root -e "DROP DATABASE IF EXISTS slurm_check_db; CREATE DATABASE slurm_check_db; CREATE OR REPLACE USER 'slurm_check'@'localhost' IDENTIFIED BY 'slurm-check'; GRANT ALL ON slurm_check_db.* TO 'slurm_check'@'localhost'; FLUSH PRIVILEGES;"
+wait_for() {  # wait_for SECONDS DESCRIPTION COMMAND...: poll until the command succeeds, else fail
+  local seconds=$1 what=$2; shift 2
+  for _ in $(seq "$seconds"); do "$@" >/dev/null 2>&1 && return 0; sleep 1; done
+  echo "$what did not come up; see $WORK/log" >&2; exit 1
+}
+slurmdbd
+wait_for 60 slurmdbd sacctmgr -n list cluster
+sacctmgr -i add cluster local >/dev/null 2>&1 || true
+slurmctld
+wait_for 60 slurmctld scontrol ping
+slurmd -N localhost
+wait_for 60 "the compute node" bash -c "sinfo -h -o %T | grep -q idle"
+echo "cluster up: $(sinfo -h -o '%P %D %T')"
+
+# A demo pair (actor onto broad), on SLURM and locally, in two working directories.
+run() {
+  snakemake -s "$ROOT/Snakefile" -d "$1" "${@:2}" --config 'pairs=[{capture: actor, target: broad}]'
+}
+# A one-node cluster answers at once: poll it every 2 s (real clusters keep the gentler defaults).
+run "$WORK/cluster" --profile "$ROOT/workflow/profiles/slurm" --slurm-no-account --jobs 4 \
+  --slurm-init-seconds-before-status-checks 2 --seconds-between-status-checks 2
+run "$WORK/local" --cores 2
+
+python3 - "$WORK" <<'EOF'
+import subprocess, sys
+from pathlib import Path
+sys.path.insert(0, str(Path(sys.argv[0]).resolve().parent))
+work = Path(sys.argv[1])
+sys.path.insert(0, str(work))
+import numpy as np
+from stages.mesh_image import read_exr
+
+def files(root):
+    out = {}
+    for p in sorted((root / "results").rglob("*")):
+        if p.is_file() and "logs" not in p.parts:
+            data = p.read_bytes()
+            if p.suffix == ".exr":  # EXR headers carry the write time
+                xyz, covered, _ = read_exr(p)
+                data = xyz.tobytes() + covered.tobytes()
+            out[str(p.relative_to(root))] = data
+    return out
+
+cluster, local = files(work / "cluster"), files(work / "local")
+assert cluster.keys() == local.keys(), sorted(set(cluster) ^ set(local))
+different = [k for k in cluster if cluster[k] != local[k]]
+assert not different, different
+print(f"SLURM and local results identical: {len(cluster)} files")
+
+def mb(text):
+    text = text.strip()
+    if not text:
+        return 0.0
+    factor = {"K": 1 / 1024, "M": 1, "G": 1024}.get(text[-1], 1 / 2**20)
+    return float(text.rstrip("KMGc n")) * factor
+
+rows = subprocess.run(["sacct", "-n", "-P", "--format=JobID,JobName,ReqMem,MaxRSS,State"],
+                      capture_output=True, text=True, check=True).stdout.splitlines()
+jobs, worst = {}, 0.0
+for row in rows:
+    job_id, name, req, rss, state = row.split("|")
+    base = job_id.split(".")[0]
+    jobs.setdefault(base, {"req": 0.0, "rss": 0.0})
+    if req:
+        jobs[base]["req"] = max(jobs[base]["req"], mb(req))
+    jobs[base]["rss"] = max(jobs[base]["rss"], mb(rss))
+over = {j: v for j, v in jobs.items() if v["req"] and v["rss"] > v["req"]}
+for j, v in jobs.items():
+    if v["req"]:
+        worst = max(worst, v["rss"] / v["req"])
+print(f"{len(jobs)} SLURM jobs; peak memory at most {100 * worst:.0f} % of what each requested")
+assert not over, over
+EOF
+echo "SLURM check passed"
