@@ -52,7 +52,7 @@ def lighting_experiment() -> None:
     """The paper's claim against ERI, with a known answer: one synthetic person, the source pair
     lit from the side and darker, the target lit from the front; the truth is the expression
     rendered under the target's light."""
-    from stages.landmarks3d import Landmarks, render_front
+    from stages.landmarks3d import render_front
     from stages.synthetic_face import _pixels, actor, demo_weights, expression_landmarks
 
     face, weights = actor(), demo_weights(30)[12]  # smile and brow raise
@@ -71,9 +71,7 @@ def lighting_experiment() -> None:
     truth, _ = photo(expressive_mesh, framing, [0, 0, -1])
 
     def pixels(marks):
-        return Landmarks(
-            _pixels(marks.points, camera), {k: _pixels(v[None], camera)[0] for k, v in marks.extra.items()}
-        )
+        return marks.mapped(lambda p: _pixels(p, camera))
 
     neutral_marks = pixels(face.landmarks())
     geometry = frame_geometry(

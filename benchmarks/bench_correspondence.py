@@ -21,7 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from stages.align import apply_transform, similarity_transform  # noqa: E402
-from stages.correspond import align_landmarks  # noqa: E402
 from stages.cylindrical import cylindrical_mesh, face_frame  # noqa: E402
 from stages.ict_facekit import ICTFaceKit  # noqa: E402
 from stages.landmarks3d import Landmarks, closest_points  # noqa: E402
@@ -60,7 +59,7 @@ def main() -> None:
         times, "alignment", lambda: similarity_transform(target_landmarks.points, source_landmarks.points)
     )
     aligned = target.with_vertices(apply_transform(to_source, target.vertices))
-    aligned_landmarks = align_landmarks(target_landmarks, to_source)
+    aligned_landmarks = target_landmarks.mapped(lambda p: apply_transform(to_source, p))
     frame = timed(times, "cylindrical projection", lambda: face_frame(source_landmarks))
     unrolled = timed(times, "cylindrical projection", lambda: cylindrical_mesh(aligned, frame))
     extent = ImageExtent.around(unrolled.vertices, args.width)

@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     import sys
     from pathlib import Path
 
-    from stages.landmarks3d import LandmarkError, Landmarks, read_landmarks, shared_extras, write_landmarks
+    from stages.landmarks3d import LandmarkError, read_landmarks, shared_extras, write_landmarks
     from stages.mesh_io import MeshError, read_mesh, write_mesh
 
     parser = argparse.ArgumentParser(prog="python -m stages.align", description=__doc__.split("\n")[0])
@@ -83,11 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.out_transform.write_text(json.dumps(report, indent=1) + "\n")
     write_mesh(mesh.with_vertices(apply_transform(matrix, mesh.vertices)), args.out_mesh)
-    aligned = Landmarks(
-        apply_transform(matrix, target.points),
-        {name: apply_transform(matrix, value[None])[0] for name, value in target.extra.items()},
-    )
-    write_landmarks(aligned, args.out_landmarks)
+    write_landmarks(target.mapped(lambda p: apply_transform(matrix, p)), args.out_landmarks)
     return 0
 
 

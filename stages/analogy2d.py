@@ -49,6 +49,7 @@ from stages.landmarks3d import (
     facemesh_points,
     parse_landmarks,
     shared_extras,
+    write_landmarks,
 )
 from stages.mesh_io import Mesh
 from stages.vtc import SourceNeutral, Tents, VTCSolver
@@ -294,11 +295,6 @@ def eri_appearance(geometry: FrameGeometry, blur: float = 1.0) -> np.ndarray:
 # -- command line ----------------------------------------------------------------------------------
 
 
-def write_landmarks_json(path: Path, landmarks: Landmarks) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(landmarks.to_json(), indent=1) + "\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.analogy2d", description=__doc__.split("\n")[0])
     parser.add_argument("--source-neutral", required=True, type=Path)
@@ -326,14 +322,14 @@ def main(argv: list[str] | None = None) -> int:
         info = ImageInfo(target_info.format, target_info.channels, target_info.alpha)
         keep = args.intermediates
         if keep:
-            write_landmarks_json(keep / "landmarks" / "source.json", source_landmarks)
-            write_landmarks_json(keep / "landmarks" / "target.json", target_landmarks)
+            write_landmarks(source_landmarks, keep / "landmarks" / "source.json")
+            write_landmarks(target_landmarks, keep / "landmarks" / "target.json")
         for path, image, landmarks in frames:
             geometry = frame_geometry(source, source_landmarks, image, landmarks, target, target_landmarks)
             result = vtc_appearance(geometry) if args.method == "vtc" else eri_appearance(geometry)
             write_image(args.out_dir / f"{path.stem}{args.suffix}", result, info)
             if keep:
-                write_landmarks_json(keep / "landmarks" / f"{path.stem}.json", landmarks)
+                write_landmarks(landmarks, keep / "landmarks" / f"{path.stem}.json")
                 write_image(keep / f"{path.stem}_target_warped.png", geometry.target_warped)
                 write_image(keep / f"{path.stem}_source_warped.png", geometry.source_warped)
     except (ImageError, LandmarkError, ValueError) as error:

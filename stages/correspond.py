@@ -44,13 +44,6 @@ class Correspondence:
         return apply_transform(np.linalg.inv(self.to_source), points)
 
 
-def align_landmarks(target: Landmarks, matrix: np.ndarray) -> Landmarks:
-    return Landmarks(
-        apply_transform(matrix, target.points),
-        {name: apply_transform(matrix, value[None])[0] for name, value in target.extra.items()},
-    )
-
-
 def correspond(
     source: Mesh,
     source_landmarks: Landmarks,
@@ -64,7 +57,7 @@ def correspond(
         target_landmarks.feature_points(names), source_landmarks.feature_points(names)
     )
     aligned = target.with_vertices(apply_transform(to_source, target.vertices))
-    aligned_landmarks = align_landmarks(target_landmarks, to_source)
+    aligned_landmarks = target_landmarks.mapped(lambda p: apply_transform(to_source, p))
     frame = face_frame(source_landmarks)
     target_unrolled = cylindrical_mesh(aligned, frame)
     if sampler == "mesh_image":

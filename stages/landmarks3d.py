@@ -89,6 +89,10 @@ class Landmarks:
         """The 68 points followed by the named extras, in the order given."""
         return np.concatenate([self.points, *[self.extra[n][None] for n in extra_names]])
 
+    def mapped(self, function) -> Landmarks:
+        """The same landmarks with every point passed through ``function`` ((N, D) -> (N, D'))."""
+        return Landmarks(function(self.points), {k: function(v[None])[0] for k, v in self.extra.items()})
+
     def to_json(self) -> dict:
         return {
             "layout": self.layout,
@@ -146,6 +150,7 @@ def read_landmarks(path: str | Path, dims: int = 3) -> Landmarks:
 
 def write_landmarks(landmarks: Landmarks, path: str | Path) -> None:
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(landmarks.to_json(), indent=1) + "\n")
     tmp.replace(path)
@@ -186,6 +191,13 @@ def snap_to_surface(mesh: Mesh, landmarks: Landmarks, source: str) -> Landmarks:
             "are they in the mesh's units and frame?"
         )
     return Landmarks(snapped[:N_IBUG], {n: snapped[N_IBUG + i] for i, n in enumerate(names)})
+
+
+def view_axes(front, up) -> tuple[np.ndarray, np.ndarray]:
+    """Unit ``front`` and ``up`` made orthogonal to it: the camera axes of a front view."""
+    front = np.asarray(front, dtype=np.float64) / np.linalg.norm(front)
+    up = np.asarray(up, dtype=np.float64) - np.dot(up, front) * front
+    return front, up / np.linalg.norm(up)
 
 
 def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, framing=None, light=None):
@@ -240,11 +252,7 @@ def detect_landmarks(
     picture: Path | None = None,
 ) -> Landmarks:
     """68 iBUG points plus forehead and cheeks, found on a front render and lifted onto the mesh."""
-    front = np.asarray(front, dtype=np.float64) / np.linalg.norm(front)
-    up = np.asarray(up, dtype=np.float64)
-    up = up - np.dot(up, front) * front
-    up /= np.linalg.norm(up)
-    image, (centre, right, up, front, span) = render_front(mesh, front, up, size)
+    image, (centre, right, up, front, span) = render_front(mesh, *view_axes(front, up), size)
     pixels = facemesh_points(image)
     if pixels is None:
         raise LandmarkError(
@@ -329,9 +337,7 @@ def write_picture(path: Path, image: np.ndarray, pixels: np.ndarray) -> None:
 
 def picture_of(mesh: Mesh, landmarks: Landmarks, path: Path, front, up, size: int = 768) -> None:
     """Render the mesh from the front and mark given landmarks, for a user to check them."""
-    front = np.asarray(front, dtype=np.float64) / np.linalg.norm(front)
-    up = np.asarray(up, dtype=np.float64) - np.dot(up, front) * front
-    image, (centre, right, up, front, span) = render_front(mesh, front, up / np.linalg.norm(up), size)
+    image, (centre, right, up, front, span) = render_front(mesh, *view_axes(front, up), size)
     offset = landmarks.points - centre
     write_picture(path, image, np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], axis=1))
 

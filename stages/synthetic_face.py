@@ -277,17 +277,10 @@ def _pixels(points: np.ndarray, camera) -> np.ndarray:
 
 
 def _write_photo(path: Path, image: np.ndarray, landmarks: Landmarks, camera, landmarks_path: Path) -> None:
-    import json
-
     from stages.image_io import write_image
 
     write_image(path, image)
-    data = {
-        "layout": "ibug68",
-        "points": _pixels(landmarks.points, camera).tolist(),
-        "extra": {name: _pixels(value[None], camera)[0].tolist() for name, value in landmarks.extra.items()},
-    }
-    landmarks_path.write_text(json.dumps(data, indent=1) + "\n")
+    write_landmarks(landmarks.mapped(lambda p: _pixels(p, camera)), landmarks_path)
 
 
 def expression_landmarks(face: SyntheticFace, weights: dict[str, float]) -> Landmarks:

@@ -25,9 +25,7 @@ def photo():
         return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * 320
 
     landmarks = face.landmarks()
-    return rgb, Landmarks(
-        to_pixels(landmarks.points), {k: to_pixels(v[None])[0] for k, v in landmarks.extra.items()}
-    )
+    return rgb, landmarks.mapped(to_pixels)
 
 
 def expressive_version(rgb, landmarks):
