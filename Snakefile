@@ -9,11 +9,16 @@ from pathlib import Path
 configfile: str(Path(workflow.basedir) / "config" / "config.yaml")
 
 
+# `snakemake --report report.html`: the figures, pictures and tables of workflow/rules/evaluate.smk.
+report: "workflow/report/workflow.rst"
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/demo.smk"
 include: "workflow/rules/correspondence.smk"
 include: "workflow/rules/transfer.smk"
 include: "workflow/rules/export.smk"
+include: "workflow/rules/evaluate.smk"
 
 
 rule all:

@@ -26,4 +26,9 @@ frames_per_job: 25        # frames solved by one job (one Python start-up, one f
 mesh_image_width: 2048    # pixels across the mesh image; the height follows the aspect (2048: 1.8 s on llvmpipe)
 sampler: mesh_image       # mesh_image (the paper's) or exact (ray casting on the target)
 output_topology: target   # target: results on the target's own mesh; source: on the reduced source mesh
-method: vtc               # vtc (the paper's); baselines: deformation_transfer or expression_cloning (3D), eri (2D)
+method: vtc               # vtc (the paper's); baselines: deformation_transfer or expression_cloning (3D), eri (2D); or a list of them
+
+# Evaluation (stages/metrics.py, stages/pictures.py; `snakemake --report report.html` gathers them).
+metrics: true             # figures of every result per frame, and <results_dir>/evaluation.md over all pairs
+pictures: true            # shaded views, error heat maps and side-by-side sheets of the pictured frames
+picture_frames: auto      # auto: a quarter, half and three quarters into each capture; or a list of frame names

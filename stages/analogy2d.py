@@ -32,7 +32,6 @@ the same landmarks and warp (without the original's adaptive filter).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +46,7 @@ from stages.landmarks3d import (
     Landmarks,
     facemesh_landmarks,
     facemesh_points,
-    parse_landmarks,
+    read_landmarks,
     shared_extras,
     write_landmarks,
 )
@@ -74,19 +73,30 @@ def detect_landmarks_2d(rgb: np.ndarray, source: str) -> Landmarks:
     return facemesh_landmarks(pixels, in_pixels)
 
 
-def landmarks_2d(photo: Path, rgb: np.ndarray) -> Landmarks:
-    """``<photo stem>.landmarks.json`` or ``landmarks.json`` beside the photo, else detected; checked."""
+def given_landmarks_2d(photo: Path) -> Landmarks | None:
+    """``<photo stem>.landmarks.json``, or ``landmarks.json`` beside a neutral, checked; None if neither."""
     for candidate in (photo.with_suffix(".landmarks.json"), photo.with_name("landmarks.json")):
         if candidate.is_file() and (candidate.name != "landmarks.json" or photo.stem == "neutral"):
-            data = json.loads(candidate.read_text())
-            landmarks = parse_landmarks(data, 2, str(candidate))
-            break
-    else:
-        landmarks = detect_landmarks_2d(rgb, str(photo))
+            return read_landmarks(candidate, dims=2)
+    return None
+
+
+def check_inside_image(landmarks: Landmarks, photo: Path, rgb: np.ndarray) -> None:
     everything = landmarks.feature_points(sorted(landmarks.extra))
     h, w = rgb.shape[:2]
     if (everything < 0).any() or (everything[:, 0] >= w).any() or (everything[:, 1] >= h).any():
-        raise LandmarkError(f"{photo}: landmarks lie outside the {w} x {h} image")
+        raise LandmarkError(
+            f"{photo}: landmarks lie outside the {w} x {h} image; give them in this photo's pixels "
+            "(x right, y down from the top-left corner)"
+        )
+
+
+def landmarks_2d(photo: Path, rgb: np.ndarray) -> Landmarks:
+    """``<photo stem>.landmarks.json`` or ``landmarks.json`` beside the photo, else detected; checked."""
+    landmarks = given_landmarks_2d(photo)
+    if landmarks is None:
+        landmarks = detect_landmarks_2d(rgb, str(photo))
+    check_inside_image(landmarks, photo, rgb)
     return landmarks
 
 
@@ -309,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
         help="also write the landmarks used (the landmarks.json schema: correct them and put them beside the "
         "photos to override) and, per frame, the warped target and the source warped to the expression",
     )
+    parser.add_argument("--target-landmarks-out", type=Path, help="also write the target's landmarks used")
     args = parser.parse_args(argv)
     try:
         source, _ = read_image(args.source_neutral)
@@ -320,6 +331,8 @@ def main(argv: list[str] | None = None) -> int:
             image, _ = read_image(path)
             frames.append((path, image, landmarks_2d(path, image)))
         info = ImageInfo(target_info.format, target_info.channels, target_info.alpha)
+        if args.target_landmarks_out:
+            write_landmarks(target_landmarks, args.target_landmarks_out)
         keep = args.intermediates
         if keep:
             write_landmarks(source_landmarks, keep / "landmarks" / "source.json")

@@ -1,11 +1,19 @@
 """Check a capture or a target before any heavy work: every file readable and consistent.
 
-A capture's neutral and frames must be readable, free of NaN/infinite
-coordinates, and each frame must be the neutral's mesh with moved vertices
-(same vertex count and faces) at the neutral's scale (a frame several times
-larger or smaller is another unit, not an expression). Photos must be
-readable images. A problem stops the workflow with one message naming the
-file and saying what to do; inputs are only read, never modified.
+A capture's neutral and frames must be readable, complete (not cut off),
+free of NaN/infinite coordinates, and each frame must be the neutral's mesh
+with moved vertices (same vertex count and faces) at the neutral's scale (a
+frame several times larger or smaller is another unit, not an expression).
+Photos must be readable, complete images, a capture's frames of its
+neutral's size, and any landmark file beside them (``landmarks.json`` beside
+a neutral, ``<frame>.landmarks.json`` beside a frame) valid. A problem stops
+the workflow with one message naming the file and saying what to do; inputs
+are only read, never modified.
+
+pymeshlab drops vertices with NaN or infinite coordinates (and their faces)
+without a word, and reads an OBJ cut off in its face list as a smaller mesh;
+so a mesh's vertex count is compared with the count its file declares, and an
+OBJ whose last line is cut off is refused.
 
     python -m stages.check_inputs --neutral N.obj [--frames F1.obj ...] --out checked.json
 """
@@ -14,45 +22,193 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from stages.image_io import ImageError, read_image
-from stages.mesh_io import MeshError, read_mesh
-from stages.transfer import read_frames
+from stages.landmarks3d import LandmarkError
+from stages.mesh_io import Mesh, MeshError, read_mesh
 from stages.vtc import DegenerateMeshError, check_finite
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
 SCALE_LIMIT = 2.0  # a frame's size against the neutral's, either way
+REEXPORT = "export or copy the file again"
+
+
+# -- meshes ----------------------------------------------------------------------------------------
+
+
+def _obj_cut_off(data: bytes) -> str | None:
+    """The last line of an OBJ when it is visibly cut off (an incomplete statement), else None."""
+    if not data or data.endswith((b"\n", b"\r")):
+        return None
+    line = data.rsplit(b"\n", 1)[-1].decode("latin-1").strip()
+    words = line.split()
+    needed = {"v": 3, "vt": 1, "vn": 3, "f": 3}
+    if not words or words[0] not in needed:
+        return None
+    values = words[1:]
+    if len(values) < needed[words[0]]:
+        return line
+    if words[0] == "f":
+        if any(v.endswith("/") for v in values) or len({v.count("/") for v in values}) > 1:
+            return line
+        return None
+    try:
+        [float(v) for v in values]
+    except ValueError:
+        return line
+    return None
+
+
+def _ply_header(data: bytes) -> tuple[str, int, list[tuple[str, str]], int] | None:
+    """(format, vertex count, vertex properties (name, type), offset of the data) of a PLY file."""
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        return None
+    body = data.index(b"\n", end) + 1
+    fmt, count, properties, element = "", 0, [], None
+    for line in data[:end].decode("latin-1").splitlines():
+        words = line.split()
+        if words[:1] == ["format"]:
+            fmt = words[1]
+        elif words[:1] == ["element"]:
+            element = words[1]
+            if element == "vertex":
+                count = int(words[2])
+            elif count == 0:
+                return None  # vertices after another element: not worth decoding here
+        elif words[:1] == ["property"] and element == "vertex":
+            properties.append((words[-1], words[1]))
+    return fmt, count, properties, body
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}  # fmt: skip
+
+
+def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray | None]:
+    """The vertex count the file declares and its raw coordinates, where the format makes that cheap."""
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        lines = re.findall(rb"(?m)^[ \t]*v[ \t]+([^\r\n]*)", data)
+        rows = []
+        for values in lines:
+            try:
+                rows.append([float(v) for v in values.split()[:3]])
+            except ValueError:
+                rows.append([math.nan] * 3)
+        coordinates = np.array([r + [math.nan] * (3 - len(r)) for r in rows], dtype=np.float64)
+        return len(lines), coordinates.reshape(-1, 3)
+    if suffix == ".off":
+        words = re.sub(rb"#[^\n]*", b"", data).split()
+        if words[:1] != [b"OFF"]:
+            return None, None  # COFF, NOFF, ...: other columns per vertex
+        try:
+            count = int(words[1])
+            values = np.array([float(w) for w in words[4 : 4 + 3 * count]])
+        except (IndexError, ValueError):
+            return None, None
+        return count, values.reshape(-1, 3) if len(values) == 3 * count else None
+    if suffix == ".ply":
+        header = _ply_header(data)
+        if header is None:
+            return None, None
+        fmt, count, properties, body = header
+        names = [name for name, _ in properties]
+        if not {"x", "y", "z"} <= set(names) or any(t == "list" for _, t in properties):
+            return count, None
+        columns = [names.index(axis) for axis in "xyz"]
+        try:
+            if fmt == "ascii":
+                rows = data[body:].decode("latin-1").splitlines()[:count]
+                table = np.array([[float(v) for v in row.split()[: len(names)]] for row in rows])
+            else:
+                order = "<" if fmt == "binary_little_endian" else ">"
+                dtype = np.dtype([(f"p{k}", order + _PLY_TYPES[t]) for k, (_, t) in enumerate(properties)])
+                raw = np.frombuffer(data, dtype=dtype, count=count, offset=body)
+                table = np.stack([raw[f"p{k}"].astype(np.float64) for k in range(len(names))], axis=1)
+        except (KeyError, ValueError):
+            return count, None
+        return count, table[:, columns] if len(table) == count else None
+    return None, None
+
+
+def read_checked_mesh(path: Path) -> Mesh:
+    """read_mesh, plus what it lets through: a cut-off OBJ, vertices dropped for NaN/inf coordinates."""
+    data = path.read_bytes() if path.is_file() else b""
+    if path.suffix.lower() == ".obj" and (line := _obj_cut_off(data)) is not None:
+        raise MeshError(f"{path}: the file is cut off (truncated) at its last line {line[:40]!r}; {REEXPORT}")
+    declared, coordinates = _declared_vertices(path, data) if data else (None, None)
+    try:
+        if coordinates is not None and len(coordinates):
+            check_finite(coordinates, str(path))
+        mesh = read_mesh(path)
+        check_finite(mesh.vertices, str(path))
+    except (MeshError, DegenerateMeshError) as error:
+        raise MeshError(f"{error}; {REEXPORT}") from None
+    if declared is not None and declared != mesh.n_vertices:
+        raise MeshError(
+            f"{path}: the file declares {declared} vertices but {mesh.n_vertices} could be read "
+            f"(invalid or cut-off vertices?); {REEXPORT}"
+        )
+    return mesh
 
 
 def check_meshes(neutral_path: Path, frame_paths: list[Path]) -> dict:
-    neutral = read_mesh(neutral_path)
-    check_finite(neutral.vertices, str(neutral_path))
-    frames = read_frames(neutral, frame_paths)
+    neutral = read_checked_mesh(neutral_path)
     size = np.linalg.norm(np.ptp(neutral.vertices, axis=0))
-    for path, vertices in zip(frame_paths, frames, strict=True):
-        ratio = np.linalg.norm(np.ptp(vertices, axis=0)) / size
+    for path in frame_paths:
+        frame = read_checked_mesh(path)
+        if not frame.same_topology(neutral):
+            raise MeshError(
+                f"{path}: frame does not have the source neutral's topology "
+                f"({frame.n_vertices} vertices, {frame.n_faces} faces; neutral has "
+                f"{neutral.n_vertices} and {neutral.n_faces}); frames must be the "
+                "neutral mesh with moved vertices"
+            )
+        ratio = np.linalg.norm(np.ptp(frame.vertices, axis=0)) / size
         if not 1 / SCALE_LIMIT <= ratio <= SCALE_LIMIT:
             raise MeshError(
                 f"{path}: the frame is {ratio:.3g} times the neutral's size; frames must be in the "
                 "neutral's units and place (convert its units, or export it from the same scene)"
             )
-    return {"kind": "mesh", "vertices": neutral.n_vertices, "faces": neutral.n_faces, "frames": len(frames)}
+    return {
+        "kind": "mesh",
+        "vertices": neutral.n_vertices,
+        "faces": neutral.n_faces,
+        "frames": len(frame_paths),
+    }
+
+
+# -- photos ----------------------------------------------------------------------------------------
 
 
 def check_photos(neutral_path: Path, frame_paths: list[Path]) -> dict:
+    from stages.analogy2d import check_inside_image, given_landmarks_2d
+
     neutral, _ = read_image(neutral_path)
+    height, width = neutral.shape[:2]
+    landmarks = given_landmarks_2d(neutral_path)
+    if landmarks is not None:
+        check_inside_image(landmarks, neutral_path, neutral)
     for path in frame_paths:
-        read_image(path)
-    return {
-        "kind": "photo",
-        "width": neutral.shape[1],
-        "height": neutral.shape[0],
-        "frames": len(frame_paths),
-    }
+        frame, _ = read_image(path)
+        if frame.shape[:2] != (height, width):
+            raise ImageError(
+                f"{path}: the frame is {frame.shape[1]} x {frame.shape[0]} pixels and the capture's neutral "
+                f"{neutral_path.name} is {width} x {height}; a capture's photos must all have one size "
+                "(they are not resized): crop or scale the frame to the neutral's size"
+            )
+        landmarks = given_landmarks_2d(path)
+        if landmarks is not None:
+            check_inside_image(landmarks, path, frame)
+    return {"kind": "photo", "width": width, "height": height, "frames": len(frame_paths)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,11 +222,13 @@ def main(argv: list[str] | None = None) -> int:
             report = check_photos(args.neutral, args.frames)
         else:
             report = check_meshes(args.neutral, args.frames)
-    except (MeshError, ImageError, DegenerateMeshError) as error:
+    except (MeshError, ImageError, DegenerateMeshError, LandmarkError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n")
+    tmp = args.out.with_name(f".{args.out.name}.tmp")
+    tmp.write_text(json.dumps(report, indent=1) + "\n")
+    tmp.replace(args.out)
     return 0
 
 

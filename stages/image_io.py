@@ -1,7 +1,8 @@
 """Images in and out through OpenImageIO (PNG, JPEG, TIFF, EXR, ...), keeping their bit depth.
 
 Pictures are handled as float32 RGB in [0, 1] (grayscale is spread to three
-channels; an alpha channel is kept aside and written back); ``ImageInfo``
+channels; an alpha channel is kept aside and written back; a CMYK JPEG is
+converted to RGB by OpenImageIO, without colour management); ``ImageInfo``
 remembers what the file was so a result is written the same way. Luminance
 and chroma are YUV with BT.601 weights (the paper's Y of YUV).
 """
@@ -38,12 +39,21 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
         raise ImageError(f"{path}: cannot be read as an image ({' '.join(oiio.geterror().split())})")
     spec = image.spec()
     pixels = image.read_image(oiio.FLOAT)
+    # libjpeg fills a cut-off JPEG with grey and only warns: OpenImageIO keeps that as an error
+    problem = " ".join(image.geterror().split())
     image.close()
-    if pixels is None:
-        raise ImageError(f"{path}: the image data cannot be read (truncated?)")
+    if pixels is None or problem:
+        detail = f" ({problem})" if problem else ""
+        raise ImageError(
+            f"{path}: the image data cannot be read, the file is cut off (truncated) or damaged{detail}; "
+            "export or copy the file again"
+        )
     pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
-    if spec.get_string_attribute("jpeg:ColorSpace") == "CMYK" or spec.nchannels > 4:
-        raise ImageError(f"{path}: CMYK or multi-channel images are not supported; convert it to RGB")
+    # A CMYK JPEG arrives as RGB (OpenImageIO converts it, without colour management)
+    if spec.nchannels > 4:
+        raise ImageError(
+            f"{path}: {spec.nchannels}-channel images are not supported; save it as RGB, RGBA or grayscale"
+        )
     alpha = None
     if spec.nchannels in (2, 4):
         alpha = pixels[..., -1].copy()

@@ -109,7 +109,9 @@ def shared_extras(a: Landmarks, b: Landmarks) -> list[str]:
 def parse_landmarks(data: dict, dims: int, source: str) -> Landmarks:
     """Check the schema; raise LandmarkError naming ``source`` and the problem."""
     if not isinstance(data, dict):
-        raise LandmarkError(f"{source}: expected a JSON object with 'layout' and 'points'")
+        raise LandmarkError(
+            f"{source}: expected a JSON object with 'layout' and 'points' (schema in the README)"
+        )
     if data.get("layout", IBUG68) != IBUG68:
         raise LandmarkError(f"{source}: layout {data.get('layout')!r} is not supported; use 'ibug68'")
     try:
@@ -117,24 +119,49 @@ def parse_landmarks(data: dict, dims: int, source: str) -> Landmarks:
     except KeyError:
         raise LandmarkError(f"{source}: no 'points' list") from None
     except (TypeError, ValueError):
-        raise LandmarkError(f"{source}: 'points' must be a list of [x, y, z] numbers") from None
+        raise LandmarkError(f"{source}: 'points' must be a list of {_point(dims)} numbers") from None
     if points.ndim != 2 or points.shape[1] != dims:
-        raise LandmarkError(f"{source}: points must each have {dims} coordinates, got shape {points.shape}")
+        raise LandmarkError(
+            f"{source}: points must each have {dims} coordinates ({_point(dims)}, {_units(dims)}), "
+            f"got shape {points.shape}"
+        )
     if len(points) != N_IBUG:
-        raise LandmarkError(f"{source}: the ibug68 layout needs 68 points, the file has {len(points)}")
+        raise LandmarkError(
+            f"{source}: the ibug68 layout needs 68 points, the file has {len(points)}; "
+            "give all 68 in iBUG order (schema in the README)"
+        )
     extra = {}
     for name, value in (data.get("extra") or {}).items():
         value = np.asarray(value, dtype=np.float64)
         if value.shape != (dims,):
-            raise LandmarkError(f"{source}: extra point {name!r} must have {dims} coordinates")
+            raise LandmarkError(
+                f"{source}: extra point {name!r} must have {dims} coordinates ({_point(dims)})"
+            )
         extra[str(name)] = value
     everything = np.concatenate([points, *[v[None] for v in extra.values()]])
-    if not np.isfinite(everything).all():
-        raise LandmarkError(f"{source}: landmarks contain NaN or infinite values")
-    _, first, counts = np.unique(everything, axis=0, return_index=True, return_counts=True)
-    if (counts > 1).any():
-        raise LandmarkError(f"{source}: several landmarks lie at exactly the same place (duplicates)")
+    labels = [str(i) for i in range(len(points))] + list(extra)
+    bad = np.flatnonzero(~np.isfinite(everything).all(axis=1))
+    if len(bad):
+        raise LandmarkError(
+            f"{source}: landmarks {', '.join(labels[i] for i in bad[:5])} contain NaN or infinite values; "
+            "give every point real coordinates"
+        )
+    _, inverse, counts = np.unique(everything, axis=0, return_inverse=True, return_counts=True)
+    same = np.flatnonzero(counts[inverse.ravel()] > 1)
+    if len(same):
+        raise LandmarkError(
+            f"{source}: several landmarks lie at exactly the same place (duplicates: "
+            f"{', '.join(labels[i] for i in same[:5])}); each must mark its own feature"
+        )
     return Landmarks(points, extra)
+
+
+def _point(dims: int) -> str:
+    return "[x, y, z]" if dims == 3 else "[x, y]"
+
+
+def _units(dims: int) -> str:
+    return "in the mesh's units" if dims == 3 else "in pixels"
 
 
 def read_landmarks(path: str | Path, dims: int = 3) -> Landmarks:
@@ -144,7 +171,7 @@ def read_landmarks(path: str | Path, dims: int = 3) -> Landmarks:
     except FileNotFoundError:
         raise LandmarkError(f"{path}: no such landmark file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise LandmarkError(f"{path}: not valid JSON ({error})") from None
+        raise LandmarkError(f"{path}: not valid JSON ({error}); fix it (schema in the README)") from None
     return parse_landmarks(data, dims, str(path))
 
 
@@ -200,11 +227,14 @@ def view_axes(front, up) -> tuple[np.ndarray, np.ndarray]:
     return front, up / np.linalg.norm(up)
 
 
-def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, framing=None, light=None):
+def render_front(
+    mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, framing=None, light=None, colours=None
+):
     """A shaded orthographic picture of the mesh from ``front``; returns (RGB image, camera).
 
     ``framing`` (centre, span) keeps one camera for several meshes (a sequence);
-    ``light`` is a sun direction (the light travels along it) instead of the default lighting.
+    ``light`` is a sun direction (the light travels along it) instead of the default lighting;
+    ``colours`` are per-vertex RGB in [0, 1] (a heat map).
     """
     import open3d as o3d
 
@@ -220,6 +250,8 @@ def render_front(mesh: Mesh, front: np.ndarray, up: np.ndarray, size: int, frami
         geometry.vertex.positions = o3d.core.Tensor(mesh.vertices.astype(np.float32))
         geometry.triangle.indices = o3d.core.Tensor(mesh.triangles().astype(np.int32))
         geometry.compute_vertex_normals()
+        if colours is not None:
+            geometry.vertex.colors = o3d.core.Tensor(np.asarray(colours, dtype=np.float32))
         material = rendering.MaterialRecord()
         material.shader = "defaultLit"
         renderer.scene.add_geometry("face", geometry, material)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -183,6 +184,11 @@ def main(argv: list[str] | None = None) -> int:
         "--points-out", type=Path, help="also write the frames' points (.npz, for USD export)"
     )
     parser.add_argument(
+        "--timing-out",
+        type=Path,
+        help="also write each frame's solve time in seconds (JSON; file I/O excluded)",
+    )
+    parser.add_argument(
         "--method", choices=METHODS, default="vtc", help="VTC or a baseline (paper Sect. VII)"
     )
     args = parser.parse_args(argv)
@@ -208,14 +214,20 @@ def main(argv: list[str] | None = None) -> int:
         to_target = np.linalg.inv(to_source)
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)
-        results = []
+        results, seconds = [], []
         for frame, path in zip(frames, outputs, strict=True):
+            start = time.perf_counter()
             results.append(apply_transform(to_target, retarget.frame(frame)))
+            seconds.append(time.perf_counter() - start)  # the solve and carry-back, not the file I/O
             writer.write(results[-1], path)
         if args.points_out:
             tmp = args.points_out.with_name(f".{args.points_out.stem}.tmp.npz")
             np.savez(tmp, names=np.array([p.stem for p in args.source_frames]), points=np.stack(results))
             tmp.replace(args.points_out)
+        if args.timing_out:
+            timing = {"frames": [p.stem for p in args.source_frames], "seconds": seconds}
+            args.timing_out.parent.mkdir(parents=True, exist_ok=True)
+            args.timing_out.write_text(json.dumps(timing, indent=1) + "\n")
     except (MeshError, DegenerateMeshError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

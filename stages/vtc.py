@@ -41,6 +41,7 @@ displacement over that part. Self-mapping is then exact, and no frame drifts.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -131,30 +132,66 @@ class Tents:
         sums = np.stack([np.bincount(part, values[self.active, k], self.n_parts) for k in range(3)], 1)
         return sums / sizes[:, None]
 
+    # Per-frame sums as sparse products (x, y and z in one pass) rather than
+    # per-coordinate bincounts: the same additions in the same order, so the same
+    # numbers, at a fraction of the time and temporaries on large meshes.
+    @cached_property
+    def _face_sum(self) -> sp.csr_matrix:
+        """(F, C) ones: adds per-corner values into their polygon, in corner order."""
+        n_c = len(self.corner_face)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.corner_face, minlength=self.face_count))])
+        return sp.csr_matrix((np.ones(n_c), np.arange(n_c), indptr), shape=(self.face_count, n_c))
+
+    @cached_property
+    def _vertex_face_sum(self) -> sp.csr_matrix:
+        """(V, F): adds per-polygon values into each of its corners' vertices, in corner order.
+
+        Built directly in CSR form so that a polygon repeating a vertex adds twice,
+        one entry per corner, as a per-corner sum would.
+        """
+        n_v = len(self.valence)
+        order = np.argsort(self.corner_vertex, kind="stable")
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.corner_vertex, minlength=n_v))])
+        return sp.csr_matrix(
+            (np.ones(len(order)), self.corner_face[order], indptr), shape=(n_v, self.face_count)
+        )
+
     def vertex_normals(self, vertices: np.ndarray) -> np.ndarray:
         """Unit area-weighted vertex normals (Newell's polygon area vectors)."""
-        corner_cross = np.cross(vertices[self.corner_vertex], vertices[self.next_corner_vertex])
-        face_area2 = np.stack(
-            [np.bincount(self.corner_face, corner_cross[:, k], self.face_count) for k in range(3)], 1
-        )
-        per_corner = face_area2[self.corner_face]
-        summed = np.stack(
-            [np.bincount(self.corner_vertex, per_corner[:, k], len(vertices)) for k in range(3)], 1
-        )
-        length = np.linalg.norm(summed, axis=1, keepdims=True)
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if len(vertices) != len(self.valence):
+            raise ValueError(f"need one position per vertex ({len(self.valence)}), got {len(vertices)}")
+        a = np.take(vertices, self.corner_vertex, axis=0)  # np.take: faster than a[i] for rows
+        b = np.take(vertices, self.next_corner_vertex, axis=0)
+        # a x b, written out (np.cross computes the same products and differences)
+        corner_cross = np.empty_like(a)
+        np.multiply(a[:, 1], b[:, 2], out=corner_cross[:, 0])
+        corner_cross[:, 0] -= a[:, 2] * b[:, 1]
+        np.multiply(a[:, 2], b[:, 0], out=corner_cross[:, 1])
+        corner_cross[:, 1] -= a[:, 0] * b[:, 2]
+        np.multiply(a[:, 0], b[:, 1], out=corner_cross[:, 2])
+        corner_cross[:, 2] -= a[:, 1] * b[:, 0]
+        summed = self._vertex_face_sum @ (self._face_sum @ corner_cross)
+        length = _row_norms(summed)[:, None]
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(length > 0, summed / length, 0.0)
 
     def tent_vectors(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The VTC vectors: ring edge vectors (E, 3) and tip vectors (V, 3)."""
-        ring = vertices[self.head] - vertices[self.tail]
-        mean_edge = (self.ring_sum @ np.linalg.norm(ring, axis=1)) / np.maximum(self.valence, 1)
+        ring = np.take(vertices, self.head, axis=0) - np.take(vertices, self.tail, axis=0)
+        mean_edge = (self.ring_sum @ _row_norms(ring)) / np.maximum(self.valence, 1)
         return ring, self.vertex_normals(vertices) * mean_edge[:, None]
 
     def sum_outer(self, a_ring, b_ring, a_tip, b_tip) -> np.ndarray:
         """Per vertex sum_k a_k b_k^T over its ring and tip, (V, 3, 3): w' w^T-type products."""
         ring = (a_ring[:, :, None] * b_ring[:, None, :]).reshape(-1, 9)
         return (self.ring_sum @ ring).reshape(-1, 3, 3) + a_tip[:, :, None] * b_tip[:, None, :]
+
+
+def _row_norms(rows: np.ndarray) -> np.ndarray:
+    """Euclidean norms of the rows of an (N, 3) array: np.linalg.norm(rows, axis=1), same sums, faster."""
+    squared = rows * rows
+    return np.sqrt(squared[:, 0] + squared[:, 1] + squared[:, 2])
 
 
 def tent_inverse(tents: Tents, vertices: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -196,12 +233,26 @@ class SourceNeutral:
         self.tents = tents
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self._ring_rows, self._tip_rows = tent_inverse(tents, self.vertices, "source neutral")
+        # Q's ring part as one sparse product: row (v, c) holds W[k, c] of v's ring edges,
+        # so (operator @ ring edge vectors)[(v, c), r] = sum_k w'_k[r] W[k, c] = Q[v][r, c],
+        # the products and sums of sum_outer, in its order.
+        n_v, n_e = len(tents.valence), len(tents.tail)
+        entry_row = (3 * tents.tail[:, None] + np.arange(3)).ravel()
+        order = np.lexsort((np.repeat(np.arange(n_e), 3), entry_row))
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(entry_row, minlength=3 * n_v))])
+        columns = np.repeat(np.arange(n_e), 3)[order]
+        self._ring_operator = sp.csr_matrix(
+            (self._ring_rows.ravel()[order], columns, indptr), shape=(3 * n_v, n_e)
+        )
 
     def transforms(self, deformed: np.ndarray) -> np.ndarray:
         """Q_s = w' w^T (w w^T)^-1 for every vertex (Eq. 2), (V, 3, 3); isolated vertices get I."""
         check_finite(deformed, "source frame")
         ring, tip = self.tents.tent_vectors(deformed)
-        transforms = self.tents.sum_outer(ring, self._ring_rows, tip, self._tip_rows)
+        # by_column[v, c, r] = Q[v][r, c], the layout VTCSolver.solve reads
+        by_column = (self._ring_operator @ ring).reshape(-1, 3, 3)
+        by_column += self._tip_rows[:, :, None] * tip[:, None, :]
+        transforms = by_column.transpose(0, 2, 1)
         transforms[~self.tents.active] = np.eye(3)
         return transforms
 
@@ -249,6 +300,10 @@ class VTCSolver:
         self._free_columns = by_column[:, np.concatenate([self._free, n_v + np.arange(n_v)])].tocsr()
         self._fixed_columns = by_column[:, np.flatnonzero(self.fixed)].tocsr()
         normal = (self._free_columns.T @ self._free_columns).tocsr()
+        # M^T as its own CSR matrix: a frame's M^T b is then a row-wise product (the
+        # same sums in the same order as through the transposed view, without its scatter)
+        self._free_columns_t = self._free_columns.T.tocsr()
+        self._neutral_part_means = self.tents.part_means(self.neutral)
         # Each tip appears only in its own vertex's three rows, so the tips'
         # block of the normal equations is diagonal: eliminate the tips exactly
         # (Schur complement), which halves the unknowns of the factorization
@@ -329,13 +384,13 @@ class VTCSolver:
                 raise ValueError("this solver has fixed vertices: pass their fixed_positions")
             targets = targets - self._fixed_columns @ fixed_positions
             solution[self.fixed] = fixed_positions
-        rhs = self._free_columns.T @ targets
+        rhs = self._free_columns_t @ targets
         n = len(self._free)
         reduced_rhs = rhs[:n] - self._coupling @ (self._tip_inverse[:, None] * rhs[n:])
         solution[self._free] = self._factor(reduced_rhs)
         floating = self._floating
         if floating.any():
-            goal = tents.part_means(self.neutral) + part_displacement
+            goal = self._neutral_part_means + part_displacement
             shift = goal - tents.part_means(solution)
             solution[floating] += shift[tents.part[floating]]
         loose = ~tents.active & ~self.fixed

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import hashlib
+import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from stages.image_io import ImageInfo, read_image, write_image
 from stages.mesh_io import read_mesh, write_mesh
-from stages.synthetic_face import write_demo
+from stages.synthetic_face import write_demo, write_demo_photos
 from tests.meshes import quad_grid
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,3 +74,290 @@ def test_spaces_non_ascii_names_and_stray_files_just_work(tmp_path):
     pair = tmp_path / "results" / "acteur café" / "broad"
     assert sorted(f.name for f in (pair / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
     assert (pair / "animation.usdc").is_file()
+
+
+# -- meshes -------------------------------------------------------------------------------------------
+
+MESHES = {
+    "neutral": "in/captures/actor/neutral.obj",
+    "frame": "in/captures/actor/frames/f0001.obj",
+    "target": "in/targets/broad/neutral.obj",
+}
+
+
+def spoil_mesh(path: Path, problem: str) -> None:
+    data = path.read_bytes()
+    if problem == "empty":
+        path.write_bytes(b"")
+    elif problem == "truncated":  # cut in the middle of the last face line, as a failed copy leaves it
+        last = data.rstrip(b"\n").rfind(b"\n")
+        path.write_bytes(data[: last + (len(data) - last) // 2])
+    else:  # one vertex's coordinates not finite
+        lines = data.decode().splitlines(keepends=True)
+        k = next(i for i, line in enumerate(lines) if line.startswith("v ")) + 7
+        lines[k] = "v 1.0 nan 2.0\n" if problem == "nan" else "v inf 1.0 -inf\n"
+        path.write_text("".join(lines))
+
+
+def assert_stopped_before_heavy_work(tmp_path, result, named: Path, message: str, pair="actor/broad"):
+    assert result.returncode != 0
+    output = result.stdout + result.stderr
+    assert message in output, output[-3000:]
+    assert str(named.name) in output
+    results = tmp_path / "results" / pair
+    for heavy in ("alignment.json", "mesh_image.exr", "correspondence.npz", "frames", "animation.usdc"):
+        assert not (results / heavy).exists(), heavy  # stopped before the correspondence work
+
+
+@pytest.mark.parametrize(
+    "where, problem, message",
+    [
+        ("neutral", "empty", "the file is empty"),
+        ("frame", "empty", "the file is empty"),
+        ("neutral", "truncated", "cut off (truncated)"),
+        ("frame", "truncated", "cut off (truncated)"),
+        ("target", "truncated", "cut off (truncated)"),
+        ("neutral", "nan", "have NaN or infinite coordinates"),
+        ("frame", "nan", "have NaN or infinite coordinates"),
+        ("target", "inf", "have NaN or infinite coordinates"),
+    ],
+)
+def test_an_unusable_mesh_stops_the_run_at_the_input_checks(tmp_path, where, problem, message):
+    write_demo(tmp_path / "in", n_frames=2)
+    path = tmp_path / MESHES[where]
+    spoil_mesh(path, problem)
+    before = checksums(tmp_path / "in")
+    result = run(tmp_path)
+    assert_stopped_before_heavy_work(tmp_path, result, path, message)
+    assert "export or copy the file again" in result.stdout + result.stderr  # what to do
+    side = "target" if where == "target" else "source"
+    assert not (tmp_path / "results" / "actor" / "broad" / "landmarks" / f"{side}.json").exists()
+    assert checksums(tmp_path / "in") == before
+
+
+def test_a_capture_without_frames_is_a_configuration_error(tmp_path):
+    write_demo(tmp_path / "in", n_frames=2)
+    for frame in (tmp_path / "in" / "captures" / "actor" / "frames").iterdir():
+        frame.unlink()
+    before = checksums(tmp_path / "in")
+    result = run(tmp_path)
+    assert result.returncode != 0
+    assert "actor: no frames (expected meshes in" in result.stdout + result.stderr
+    assert not (tmp_path / "results").exists()  # nothing at all ran
+    assert checksums(tmp_path / "in") == before
+
+
+# -- landmark files beside a mesh ---------------------------------------------------------------------
+
+
+def spoil_landmarks(path: Path, problem: str) -> None:
+    data = json.loads(path.read_text())
+    points = data["points"]
+    if problem == "count":
+        data["points"] = points[:67]
+    elif problem == "duplicates":
+        points[40] = list(points[39])
+    elif problem == "nan":
+        points[30][2] = float("nan")
+    elif problem == "far":  # millimetres given for a mesh in centimetres
+        data["points"] = [[10 * c for c in p] for p in points]
+        data["extra"] = {k: [10 * c for c in v] for k, v in data["extra"].items()}
+    elif problem == "2d":
+        data["points"] = [p[:2] for p in points]
+    if problem == "invalid-json":
+        path.write_text(json.dumps(data)[:-40])
+    else:
+        path.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize(
+    "whose, problem, message",
+    [
+        ("target", "count", "needs 68 points, the file has 67; give all 68"),
+        ("target", "duplicates", "same place (duplicates: 39, 40)"),
+        ("target", "nan", "landmarks 30 contain NaN or infinite values"),
+        ("target", "far", "units off the mesh surface"),
+        ("target", "2d", "must each have 3 coordinates ([x, y, z], in the mesh's units)"),
+        ("target", "invalid-json", "not valid JSON"),
+        # the capture's landmarks.json goes through the same stage: two cases show it
+        ("capture", "count", "needs 68 points, the file has 67; give all 68"),
+        ("capture", "far", "units off the mesh surface"),
+    ],
+)
+def test_a_bad_landmark_file_stops_the_run_before_the_correspondence(tmp_path, whose, problem, message):
+    write_demo(tmp_path / "in", n_frames=2)
+    path = tmp_path / ("in/captures/actor" if whose == "capture" else "in/targets/broad") / "landmarks.json"
+    spoil_landmarks(path, problem)
+    before = checksums(tmp_path / "in")
+    result = run(tmp_path)
+    assert_stopped_before_heavy_work(tmp_path, result, path, message)
+    used = (
+        tmp_path
+        / "results"
+        / "actor"
+        / "broad"
+        / "landmarks"
+        / f"{'source' if whose == 'capture' else 'target'}.json"
+    )
+    assert not used.exists()  # no landmarks written from the bad file
+    assert checksums(tmp_path / "in") == before
+
+
+# -- photos -------------------------------------------------------------------------------------------
+
+PHOTO_PAIR = "{capture: actor_photos, target: broad_photo}"
+
+
+@pytest.fixture(scope="module")
+def demo_photos(tmp_path_factory) -> Path:
+    """The 2D demo with two frames, rendered once for the module."""
+    root = tmp_path_factory.mktemp("photos")
+    write_demo_photos(root / "captures", root / "targets", n_frames=2)
+    return root
+
+
+def write_photos(root: Path, demo_photos: Path) -> tuple[Path, Path]:
+    """A copy of the 2D demo: (capture folder, target photo)."""
+    shutil.copytree(demo_photos, root)
+    return root / "captures" / "actor_photos", root / "targets" / "broad_photo" / "neutral.png"
+
+
+def photos_of(capture: Path, target: Path) -> list[Path]:
+    return [capture / "neutral.png", *sorted((capture / "frames").glob("*.png")), target]
+
+
+def rewrite(path: Path, info: ImageInfo | None = None, alpha: bool = False) -> None:
+    rgb, _ = read_image(path)
+    if alpha:  # a soft vignette, so the alpha written back can be compared
+        ys, xs = np.mgrid[0 : rgb.shape[0], 0 : rgb.shape[1]]
+        fade = 1 - ((xs - rgb.shape[1] / 2) ** 2 + (ys - rgb.shape[0] / 2) ** 2) / (rgb.shape[0] ** 2)
+        info = ImageInfo("uint8", 4, np.clip(fade, 0, 1).astype(np.float32))
+    write_image(path, rgb, info)
+
+
+def write_cmyk_jpeg(png: Path) -> Path:
+    image = pytest.importorskip("PIL.Image")
+    rgb, _ = read_image(png)
+    jpeg = png.with_suffix(".jpg")
+    image.fromarray((rgb * 255).round().astype(np.uint8)).convert("CMYK").save(jpeg, quality=95)
+    with image.open(jpeg) as written:
+        assert written.mode == "CMYK"
+    png.unlink()
+    return jpeg
+
+
+@pytest.mark.parametrize("kind", ["grayscale", "16-bit", "rgba", "cmyk-jpeg"])
+def test_grayscale_16_bit_alpha_and_cmyk_photos_just_work(tmp_path, demo_photos, kind):
+    capture, target = write_photos(tmp_path / "in", demo_photos)
+    if kind == "cmyk-jpeg":  # OpenImageIO reads a CMYK JPEG as RGB (no colour management)
+        write_cmyk_jpeg(capture / "frames" / "p0001.png")
+    else:
+        info = {"grayscale": ImageInfo("uint8", 1), "16-bit": ImageInfo("uint16", 3), "rgba": None}[kind]
+        for photo in photos_of(capture, target):
+            rewrite(photo, info, alpha=kind == "rgba")
+    before = checksums(tmp_path / "in")
+    result = run(tmp_path, pair=PHOTO_PAIR)
+    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    frames = tmp_path / "results" / "actor_photos" / "broad_photo" / "frames"
+    assert sorted(f.name for f in frames.iterdir()) == ["p0000.png", "p0001.png"]
+    expected, target_info = read_image(target)
+    for frame in frames.iterdir():
+        image, info = read_image(frame)  # the target photo's size, bit depth, channels and alpha
+        assert image.shape == expected.shape
+        assert (info.format, info.channels) == (target_info.format, target_info.channels)
+        if kind == "rgba":
+            np.testing.assert_allclose(info.alpha, target_info.alpha, atol=1 / 255)
+    assert checksums(tmp_path / "in") == before
+
+
+@pytest.mark.parametrize(
+    "problem, message",
+    [
+        ("frame-size", "a capture's photos must all have one size"),
+        ("truncated-png", "cut off (truncated)"),
+        ("truncated-jpeg", "cut off (truncated)"),
+        ("truncated-target", "cut off (truncated)"),
+        ("landmarks-count", "needs 68 points, the file has 67"),
+        ("landmarks-invalid-json", "not valid JSON"),
+    ],
+)
+def test_an_unusable_photo_or_its_landmarks_stop_the_run_at_the_input_checks(
+    tmp_path, demo_photos, problem, message
+):
+    capture, target = write_photos(tmp_path / "in", demo_photos)
+    frame = capture / "frames" / "p0001.png"
+    named = frame
+    if problem == "frame-size":  # not resized: a frame of another size is refused
+        rgb, _ = read_image(frame)
+        write_image(frame, rgb[10:-10, 20:])
+    elif problem in ("truncated-png", "truncated-target"):
+        named = target if problem == "truncated-target" else frame
+        data = named.read_bytes()
+        named.write_bytes(data[: len(data) // 2])
+    elif problem == "truncated-jpeg":
+        rgb, _ = read_image(frame)
+        frame.unlink()
+        named = frame.with_suffix(".jpg")
+        write_image(named, rgb)
+        data = named.read_bytes()
+        named.write_bytes(data[: len(data) // 2])
+    elif problem == "landmarks-count":
+        named = frame.with_suffix(".landmarks.json")
+        spoil_landmarks(named, "count")
+    else:
+        named = capture / "landmarks.json"
+        spoil_landmarks(named, "invalid-json")
+    before = checksums(tmp_path / "in")
+    result = run(tmp_path, pair=PHOTO_PAIR)
+    assert result.returncode != 0
+    output = result.stdout + result.stderr
+    assert message in output and named.name in output, output[-3000:]
+    results = tmp_path / "results" / "actor_photos" / "broad_photo"
+    assert not (results / "frames").exists() and not (results / "intermediates").exists()
+    assert checksums(tmp_path / "in") == before
+
+
+# -- configuration (unknown keys, wrong types, a missing captures_dir: tests/test_workflow.py) ---------
+
+
+@pytest.mark.parametrize(
+    "config, message",
+    [
+        (["targets_dir=nowhere"], "targets_dir 'nowhere' is not a folder"),
+        (["frames_per_job=0"], "frames_per_job"),
+        (["pairs=[{capture: nobody, target: broad}]"], "pairs: no capture 'nobody'"),
+    ],
+    ids=["missing-targets-folder", "out-of-range", "unknown-capture"],
+)
+def test_a_bad_configuration_stops_before_any_job(tmp_path, config, message):
+    write_demo(tmp_path / "in", n_frames=2)
+    command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path)]
+    command += [
+        "--cores",
+        "2",
+        "--config",
+        "demo=false",
+        "captures_dir=in/captures",
+        "targets_dir=in/targets",
+    ]
+    result = subprocess.run(command + config, capture_output=True, text=True)
+    assert result.returncode != 0
+    assert message in result.stdout + result.stderr
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".off", ".obj"])
+def test_nan_coordinates_that_pymeshlab_would_drop_are_found_in_every_text_and_binary_format(
+    tmp_path, capsys, suffix
+):
+    from stages import check_inputs
+
+    mesh = quad_grid()
+    vertices = mesh.vertices.copy()
+    vertices[[7, 9]] = [[np.nan, 0.0, 0.0], [0.0, np.inf, 0.0]]
+    write_mesh(mesh.with_vertices(vertices), tmp_path / f"neutral{suffix}")
+    code = check_inputs.main(
+        ["--neutral", str(tmp_path / f"neutral{suffix}"), "--out", str(tmp_path / "c.json")]
+    )
+    assert code == 2 and not (tmp_path / "c.json").exists()
+    assert f"neutral{suffix}: 2 vertices (7, 9) have NaN or infinite coordinates" in capsys.readouterr().err

@@ -18,6 +18,7 @@ from stages.synthetic_face import write_demo, write_demo_photos
 
 ROOT = Path(__file__).resolve().parents[1]
 N_FRAMES, FRAMES_PER_JOB = 6, 2
+PICTURED = ["f0001", "f0003", "f0004"]  # picture_frames auto: a quarter, half, three quarters in
 CONFIG = [
     "demo=false",
     "captures_dir=in/captures",
@@ -88,6 +89,61 @@ def test_photos_pair_with_photos_and_results_have_the_targets_size(finished_run)
     assert not (finished_run / "results" / "actor" / "broad_photo").exists()
 
 
+def test_every_result_is_scored_and_pictured(finished_run):
+    from stages.image_io import read_image
+
+    for target in ("broad", "narrow", "broad_photo"):
+        capture = "actor_photos" if target == "broad_photo" else "actor"
+        pair = finished_run / "results" / capture / target
+        document = json.loads((pair / "metrics.json").read_text())
+        assert document["method"] == "vtc" and len(document["frames"]) == (
+            3 if capture == "actor_photos" else N_FRAMES
+        )
+        assert (pair / "metrics.csv").read_text().count("\n") == len(document["frames"]) + 1
+        sheets = sorted(p.name for p in (pair / "sheets").iterdir())
+        assert sheets == (
+            [f"p000{k}.png" for k in range(3)]
+            if capture == "actor_photos"
+            else [f"{f}.png" for f in PICTURED]
+        )
+        sheet = read_image(pair / "sheets" / sheets[0])[0]
+        assert sheet.shape[1] > 3 * sheet.shape[0] and sheet.std() > 0.05  # four pictures side by side
+    summary = json.loads((finished_run / "results" / "actor" / "broad" / "metrics.json").read_text())[
+        "summary"
+    ]
+    assert summary["flipped_faces"] == 0 and summary["collapsed_faces"] == 0
+    views = sorted(p.name for p in (finished_run / "results" / "actor" / "broad" / "pictures").iterdir())
+    assert views == sorted(f"{f}_{v}.png" for f in PICTURED for v in ("front", "three_quarter"))
+    table = (finished_run / "results" / "evaluation.md").read_text().splitlines()
+    assert [line.split(" | ")[:3] for line in table[2:]] == [
+        ["| actor", "broad", "vtc"], ["| actor", "narrow", "vtc"], ["| actor_photos", "broad_photo", "vtc"]
+    ]  # fmt: skip
+
+
+def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_path):
+    write_demo(tmp_path / "in", n_frames=2)
+    methods = "method=[vtc, deformation_transfer, expression_cloning]"
+    config = CONFIG + ["pairs=[{capture: actor, target: broad}]", methods, "picture_frames=[f0001]"]
+    run = snakemake(tmp_path, config=config)
+    assert run.returncode == 0, run.stderr[-3000:]
+    pair = tmp_path / "results" / "actor" / "broad"
+    for folder in (pair, pair / "deformation_transfer", pair / "expression_cloning"):
+        assert sorted(p.name for p in (folder / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
+        assert (folder / "animation.usdc").is_file() and (folder / "pictures" / "f0001_front.png").is_file()
+        assert json.loads((folder / "metrics.json").read_text())["method"] in folder.name + "vtc"
+    frames = [read_mesh(folder / "frames" / "f0001.obj").vertices for folder in
+              (pair, pair / "deformation_transfer", pair / "expression_cloning")]  # fmt: skip
+    assert not np.allclose(frames[0], frames[1]) and not np.allclose(frames[0], frames[2])  # three methods
+    rows = (tmp_path / "results" / "evaluation.md").read_text().splitlines()[2:]
+    assert [r.split(" | ")[2] for r in rows] == ["deformation_transfer", "expression_cloning", "vtc"]
+    report = snakemake(tmp_path, "--report", "report.html", config=config)
+    assert report.returncode == 0, report.stderr[-3000:]
+    html = (tmp_path / "report.html").read_text()
+    for caption in ("side by side", "shaded, from the front", "One row per capture"):
+        assert caption in html
+    assert html.count("f0001_front.png") >= 3  # each method's view
+
+
 def test_nothing_edited_means_nothing_rerun(finished_run):
     assert planned_jobs(finished_run) == {}
 
@@ -101,6 +157,11 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
         # f0003 is in the second job of two frames; one such job per target, then their USD files
         # (and re-checks that chunk's frames: a second's reading)
         expected = {"check_actor_001": 1, "transfer_actor_001": 2, "usd_export": 2, "all": 1}
+        # ... and the figures and pictures over the sequence, the sheet of that frame, the table
+        expected |= {
+            f"{rule}_actor_{t}_vtc": 1 for rule in ("metrics", "pictures") for t in ("broad", "narrow")
+        }
+        expected |= {"sheet_actor_broad_f0003": 1, "sheet_actor_narrow_f0003": 1, "evaluation": 1}
         assert planned_jobs(finished_run) == expected
     finally:
         frame.write_bytes(original)
@@ -115,6 +176,8 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
         expected = {"target_landmarks": 1, "align": 1, "cylindrical_target": 1, "mesh_image": 1,
                     "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
         expected.update({f"transfer_actor_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)})
+        expected |= {"metrics_actor_broad_vtc": 1, "pictures_actor_broad_vtc": 1, "evaluation": 1}
+        expected |= {f"sheet_actor_broad_{f}": 1 for f in PICTURED}
         assert planned_jobs(finished_run) == expected
     finally:
         landmarks.write_text(original)
@@ -191,9 +254,21 @@ def test_blender_reads_the_animation(finished_run):
             "captures_dir 'nowhere' is not a folder",
         ),
         (CONFIG + ["pairs=[{capture: actor_photos, target: broad}]"], "photos pair with photos"),
-        (CONFIG + ["method=eri", "pairs=[{capture: actor, target: broad}]"], "3D pairs take one of"),
+        (CONFIG + ["method=eri", "pairs=[{capture: actor, target: broad}]"], "none is for meshes"),
+        (CONFIG + ["method=[eri]"], "meshes take vtc, deformation_transfer, expression_cloning"),
+        (CONFIG + ["method=[vtc, vtc]"], "['vtc', 'vtc'] is not valid"),
+        (CONFIG + ["picture_frames=[]"], "picture_frames"),
     ],
-    ids=["unknown-key", "wrong-type", "missing-folder", "2d-onto-3d", "2d-method-on-meshes"],
+    ids=[
+        "unknown-key",
+        "wrong-type",
+        "missing-folder",
+        "2d-onto-3d",
+        "2d-method-on-meshes",
+        "2d-methods-on-meshes",
+        "method-twice",
+        "no-picture-frames",
+    ],  # fmt: skip
 )
 def test_bad_configuration_fails_before_any_work_with_a_clear_message(finished_run, config, message):
     run = snakemake(finished_run, "--dry-run", config=config)

@@ -1,4 +1,5 @@
 # Configuration, input discovery and input functions shared by every rule.
+import json
 import sys
 from pathlib import Path
 
@@ -46,6 +47,16 @@ def is_photo(path):
     return Path(path).suffix.lower() in IMAGE_SUFFIXES
 
 
+def built_references():
+    """{(capture, target): [reference paths]} that the ICT evaluation writes (stages/ict_evaluation.py)."""
+    if not config.get("ict_evaluation") or config.get("demo") or config.get("ict_capture"):
+        return {}
+    from stages import ict_evaluation
+
+    dirs = (CAPTURES_DIR, TARGETS_DIR)
+    return {pair: [Path(p) for p in paths] for pair, paths in ict_evaluation.reference_paths(*dirs).items()}
+
+
 def find_neutral(folder):
     suffixes = MESH_SUFFIXES + IMAGE_SUFFIXES
     found = [folder / f"neutral{s}" for s in suffixes if (folder / f"neutral{s}").is_file()]
@@ -71,6 +82,10 @@ def built_inputs():
         frames = [folder / "frames" / f"{n}.ply" for n in names]
         targets = {t: TARGETS_DIR / t / "neutral.obj" for t in ict_capture.TARGETS}
         return {ict_capture.CAPTURE: (folder / "neutral.obj", frames)}, targets
+    if config.get("ict_evaluation"):
+        from stages import ict_evaluation
+
+        return ict_evaluation.capture_paths(CAPTURES_DIR), ict_evaluation.target_paths(TARGETS_DIR)
     return None, None
 
 
@@ -138,23 +153,39 @@ METHODS_2D = ("vtc", "eri")
 
 
 def methods():
-    """The method for 3D pairs and for 2D pairs; one that fits neither kind present is an error."""
-    method = config.get("method", "vtc")
+    """The methods 3D pairs run and those 2D pairs run (config `method`: one or a list).
+
+    Each pair runs the listed methods that fit its kind; a kind present that
+    none of them fits is an error, so a typo never silently computes nothing.
+    """
+    listed = config.get("method", "vtc")
+    listed = [listed] if isinstance(listed, str) else list(dict.fromkeys(listed))
     kinds = {is_photo(CAPTURES[c][0]) for c, _ in PAIRS}
-    if False in kinds and method not in METHODS_3D:
-        raise ConfigError(f"method {method!r} is for photos; 3D pairs take one of {', '.join(METHODS_3D)}")
-    if True in kinds and method not in METHODS_2D:
-        raise ConfigError(f"method {method!r} is for meshes; 2D pairs take one of {', '.join(METHODS_2D)}")
-    return method, method
+    chosen = {False: [m for m in listed if m in METHODS_3D], True: [m for m in listed if m in METHODS_2D]}
+    names = {False: ("meshes", METHODS_3D), True: ("photos", METHODS_2D)}
+    for kind in kinds:
+        if not chosen[kind]:
+            what, fits = names[kind]
+            raise ConfigError(f"method {', '.join(listed)}: none is for {what}; {what} take {', '.join(fits)}")
+    return chosen[False], chosen[True]
+
+
+def method_dir(method):
+    """Where a method's results go inside a pair's folder: the paper's at the top, a baseline in its own folder."""
+    return "" if method == "vtc" else f"{method}/"
 
 
 try:
     CAPTURES = discover_captures()
     TARGETS = discover_targets()
     PAIRS = select_pairs(CAPTURES, TARGETS)
-    METHOD_3D, METHOD_2D = methods()
+    METHODS_FOR_MESHES, METHODS_FOR_PHOTOS = methods()
 except ConfigError as error:
     raise WorkflowError(f"configuration: {error}") from None
+
+
+def pair_methods(capture, target):
+    return METHODS_FOR_PHOTOS if is_photo(TARGETS[target]) else METHODS_FOR_MESHES
 
 
 def chunks(capture):
@@ -188,15 +219,59 @@ def result_suffix(target):
     return TARGETS[target].suffix if config.get("output_topology", "target") == "target" else ".obj"
 
 
+def references(capture, target):
+    """The target folder's reference results for the capture's frames (README: references), or []."""
+    built = built_references()
+    if (capture, target) in built:
+        return built[(capture, target)]
+    folder = TARGETS[target].parent / "reference" / capture
+    if not folder.is_dir():
+        return []
+    suffixes = IMAGE_SUFFIXES if is_photo(TARGETS[target]) else MESH_SUFFIXES
+    found, missing = [], []
+    for frame in CAPTURES[capture][1]:
+        match = [folder / f"{frame.stem}{s}" for s in suffixes if (folder / f"{frame.stem}{s}").is_file()]
+        (found if match else missing).append(match[0] if match else frame.stem)
+    if missing:
+        raise ConfigError(f"{folder}: no reference for frames {', '.join(missing[:5])}; give one per frame or none")
+    return found
+
+
+def picture_frames(capture):
+    """Names of the capture's frames to picture (config `picture_frames`)."""
+    names = [f.stem for f in CAPTURES[capture][1]]
+    chosen = config.get("picture_frames", "auto")
+    if chosen == "auto":  # a quarter, half and three quarters into the sequence
+        return list(dict.fromkeys(names[min(len(names) - 1, len(names) * k // 4)] for k in (1, 2, 3)))
+    return [n for n in chosen if n in names]
+
+
+def evaluated(target):
+    """Results are scored and pictured on the target's own mesh (output_topology: target) or photo."""
+    return is_photo(TARGETS[target]) or config.get("output_topology", "target") == "target"
+
+
 def all_results():
+    """Every pair's frames and USD (3D) per method; its metrics and pictures; the evaluation table."""
     files = []
     for capture, target in PAIRS:
         out = pair_dir(capture, target)
-        if is_photo(TARGETS[target]):
-            files += [out / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
-            continue
-        files.append(out / "animation.usdc")
-        files += [out / "frames" / f"{f.stem}{result_suffix(target)}" for f in CAPTURES[capture][1]]
+        for method in pair_methods(capture, target):
+            folder = out / method_dir(method)
+            if is_photo(TARGETS[target]):
+                files += [folder / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
+            else:
+                files.append(folder / "animation.usdc")
+                files += [folder / "frames" / f"{f.stem}{result_suffix(target)}" for f in CAPTURES[capture][1]]
+            if config.get("metrics", True) and evaluated(target):
+                files.append(folder / "metrics.json")
+            if config.get("pictures", True) and evaluated(target) and not is_photo(TARGETS[target]):
+                views = ("front", "three_quarter", "error") if references(capture, target) else ("front",)
+                files += [folder / "pictures" / f"{f}_{v}.png" for f in picture_frames(capture) for v in views]
+        if config.get("pictures", True) and evaluated(target):
+            files += [out / "sheets" / f"{name}.png" for name in picture_frames(capture)]
+    if config.get("metrics", True) and any(evaluated(t) for _, t in PAIRS):
+        files.append(RESULTS / "evaluation.md")
     return files
 
 
@@ -208,6 +283,11 @@ def target_neutral(wildcards):
     return TARGETS[wildcards.target]
 
 
+def rule_id(text):
+    """A rule name made from a folder name (letters, digits and underscores)."""
+    return "".join(ch if ch.isalnum() else "_" for ch in text)
+
+
 def chunk_name(k):
     return f"chunk_{k:03d}"
 
@@ -217,10 +297,11 @@ def capture_checks(capture):
     return [RESULTS / capture / "checks" / f"{chunk_name(k)}.json" for k in range(len(chunks(capture)))]
 
 
-def pair_points(wildcards):
-    suffix = result_suffix(wildcards.target)
-    base = RESULTS / wildcards.capture / wildcards.target / "points"
-    return [base / f"{chunk_name(k)}{suffix}.npz" for k in range(len(chunks(wildcards.capture)))]
+def chunk_files(capture, target, method, folder, ending):
+    """A method's per-chunk files of a pair (points/*.npz, timing/*.json)."""
+    suffix = result_suffix(target)
+    base = RESULTS / capture / target / method_dir(method) / folder
+    return [base / f"{chunk_name(k)}{suffix}{ending}" for k in range(len(chunks(capture)))]
 
 
 def usd_template(wildcards):

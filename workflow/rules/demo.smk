@@ -84,3 +84,36 @@ if config.get("ict_capture") and not config.get("demo"):
             folder=TARGETS_DIR,
         shell:
             "python -m stages.ict_capture --ict {params.ict:q} --targets-dir {params.folder:q} 2> {log:q}"
+
+
+if config.get("ict_evaluation") and not config.get("demo") and not config.get("ict_capture"):
+    from stages import ict_evaluation
+
+    rule ict_evaluation_captures:
+        output:
+            [p for neutral, frames in ict_evaluation.capture_paths(CAPTURES_DIR).values() for p in [neutral, *frames]],
+            [CAPTURES_DIR / c / "landmarks.json" for c in ict_evaluation.ACTORS],
+        conda:
+            CONDA_ENV
+        log:
+            RESULTS / "logs" / "ict_evaluation_captures.log",
+        params:
+            ict=config["ict_evaluation"]["dir"],
+            folder=CAPTURES_DIR,
+        shell:
+            "python -m stages.ict_evaluation --ict {params.ict:q} --captures-dir {params.folder:q} 2> {log:q}"
+
+    rule ict_evaluation_targets:
+        output:
+            list(ict_evaluation.target_paths(TARGETS_DIR).values()),
+            [TARGETS_DIR / t / "landmarks.json" for t in ict_evaluation.TARGETS],
+            [p for paths in ict_evaluation.reference_paths(CAPTURES_DIR, TARGETS_DIR).values() for p in paths],
+        conda:
+            CONDA_ENV
+        log:
+            RESULTS / "logs" / "ict_evaluation_targets.log",
+        params:
+            ict=config["ict_evaluation"]["dir"],
+            folder=TARGETS_DIR,
+        shell:
+            "python -m stages.ict_evaluation --ict {params.ict:q} --targets-dir {params.folder:q} 2> {log:q}"

@@ -37,7 +37,24 @@ properties:
   sampler: {enum: [mesh_image, exact], default: mesh_image}
   output_topology: {enum: [target, source], default: target}
   method:
-    enum: [vtc, eri, deformation_transfer, expression_cloning]
+    description: "one method or a list: vtc (the paper's); baselines: 3D deformation_transfer, expression_cloning; 2D eri"
     default: vtc
-    description: "vtc (the paper's); baselines: 3D deformation_transfer, expression_cloning; 2D eri"
+    oneOf:
+      - &method {enum: [vtc, eri, deformation_transfer, expression_cloning]}
+      - {type: array, minItems: 1, maxItems: 4, uniqueItems: true, items: *method}
+  metrics: {type: boolean, default: true, description: "figures of every result (stages/metrics.py) and the evaluation table"}
+  pictures: {type: boolean, default: true, description: "views, heat maps and side-by-side sheets of the pictured frames"}
+  picture_frames:
+    description: '"auto" (a quarter, half and three quarters into each capture) or a list of frame names'
+    default: auto
+    oneOf:
+      - {const: auto}
+      - {type: array, minItems: 1, maxItems: 100, items: {type: string, minLength: 1}}
+  ict_evaluation:
+    description: build the evaluation set (captures, targets, references) from the ICT FaceKit model first
+    type: object
+    additionalProperties: false
+    required: [dir]
+    properties:
+      dir: {type: string, minLength: 1, description: the ICT FaceKit folder (holding FaceXModel/)}
 required: [captures_dir, targets_dir, results_dir]
