@@ -139,6 +139,17 @@ def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray 
     return None, None
 
 
+def _declared_faces(path: Path, data: bytes) -> int | None:
+    """The face count an OBJ or PLY file declares (None for other formats)."""
+    if path.suffix.lower() == ".obj":
+        return len(re.findall(rb"(?m)^[ \t]*f[ \t]", data))
+    if path.suffix.lower() == ".ply":
+        header = data[: data.find(b"end_header")]
+        found = re.search(rb"(?m)^element[ \t]+face[ \t]+(\d+)", header)
+        return int(found[1]) if found else None
+    return None
+
+
 def read_checked_mesh(path: Path) -> Mesh:
     """read_mesh, plus what it lets through: a cut-off OBJ, vertices dropped for NaN/inf coordinates."""
     data = path.read_bytes() if path.is_file() else b""
@@ -152,6 +163,13 @@ def read_checked_mesh(path: Path) -> Mesh:
         check_finite(mesh.vertices, str(path))
     except (MeshError, DegenerateMeshError) as error:
         raise MeshError(f"{error}; {REEXPORT}") from None
+    faces = _declared_faces(path, data)
+    if faces is not None and faces != mesh.n_faces:
+        raise MeshError(
+            f"{path}: the file has {faces} faces but {mesh.n_faces} could be read: duplicate faces, or faces "
+            "that use a vertex twice, are dropped on reading, and the results would lose them; remove them "
+            f"(MeshLab: Filters > Cleaning and Repairing > Remove Duplicate Faces) and export again"
+        )
     if declared is not None and declared != mesh.n_vertices:
         raise MeshError(
             f"{path}: the file declares {declared} vertices but {mesh.n_vertices} could be read "

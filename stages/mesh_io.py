@@ -25,6 +25,7 @@ a face that repeats a vertex index (for example ``f 1 2 2``) is dropped.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -107,6 +108,10 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         raise MeshError(f"{path}: the mesh has no vertices")
     if mesh.face_number() == 0:
         raise MeshError(f"{path}: the mesh has no faces (a point cloud cannot be animated)")
+    if path.suffix.lower() == ".obj":
+        counts, indices, corner_uvs = _obj_polygons(path, len(vertices))
+        order = _canonical_corner_order(counts, indices)
+        return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
     polygons = mesh.polygonal_face_list()
     counts = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
     indices = np.concatenate(polygons).astype(np.int64)
@@ -119,6 +124,43 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         corner_uvs = np.asarray(mesh.vertex_tex_coord_matrix(), dtype=np.float64)[indices]
     order = _canonical_corner_order(counts, indices)
     return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
+
+
+def _obj_polygons(path: Path, n_vertices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """An OBJ's polygons and per-corner UVs as the file has them.
+
+    pymeshlab triangulates polygons on reading and rebuilds them from "faux"
+    edges: measured on a quad-dominant remesh, that merged 61 pairs of quads
+    into octagons, and on re-reading those it did not return (an endless
+    loop); it also drops faces that repeat a vertex or another face, and keeps
+    UVs in float32. So the ``f`` and ``vt`` lines are read here (vertices still
+    come from pymeshlab, which has parsed and checked the file).
+    """
+    data = path.read_bytes()
+    counts, vertex_refs, uv_refs = [], [], []
+    for line in re.findall(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)", data):
+        corners = line.split()
+        counts.append(len(corners))
+        for corner in corners:
+            refs = corner.split(b"/")
+            vertex_refs.append(int(refs[0]))
+            uv_refs.append(int(refs[1]) if len(refs) > 1 and refs[1] else 0)
+    if any(c < 3 for c in counts):
+        raise MeshError(f"{path}: a face has fewer than 3 corners")
+    indices = np.array(vertex_refs, dtype=np.int64)
+    indices = np.where(indices < 0, n_vertices + indices, indices - 1)  # negative: relative to the end
+    if len(indices) and (indices.min() < 0 or indices.max() >= n_vertices):
+        raise MeshError(f"{path}: a face refers to a vertex that does not exist")
+    uv_index = np.array(uv_refs, dtype=np.int64)
+    corner_uvs = None
+    if len(uv_index) and (uv_index != 0).all():
+        rows = re.findall(rb"(?m)^[ \t]*vt[ \t]+([^\r\n#]*)", data)
+        uvs = np.array([[float(v) for v in row.split()[:2]] for row in rows], dtype=np.float64).reshape(-1, 2)
+        uv_index = np.where(uv_index < 0, len(uvs) + uv_index, uv_index - 1)
+        if uv_index.min() < 0 or uv_index.max() >= len(uvs):
+            raise MeshError(f"{path}: a face refers to a texture coordinate that does not exist")
+        corner_uvs = uvs[uv_index]
+    return np.array(counts, dtype=np.int64), indices, corner_uvs
 
 
 def _canonical_corner_order(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:

@@ -62,8 +62,12 @@ def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, problem, message)
     assert checksums(tmp_path / "in") == before  # inputs are only read
 
 
-def test_spaces_non_ascii_names_and_stray_files_just_work(tmp_path):
+def test_spaces_non_ascii_names_stray_files_and_duplicate_faces_just_work(tmp_path):
     write_demo(tmp_path / "in", n_frames=2)
+    target = tmp_path / "in" / "targets" / "broad" / "neutral.obj"
+    lines = target.read_text().splitlines(keepends=True)
+    target.write_text("".join(lines) + next(line for line in lines if line.startswith("f ")))  # a face twice
+    n_faces = sum(line.startswith("f ") for line in target.read_text().splitlines())
     captures = tmp_path / "in" / "my captures"
     (tmp_path / "in" / "captures").rename(captures)
     (captures / "actor").rename(captures / "acteur café")
@@ -74,6 +78,7 @@ def test_spaces_non_ascii_names_and_stray_files_just_work(tmp_path):
     pair = tmp_path / "results" / "acteur café" / "broad"
     assert sorted(f.name for f in (pair / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
     assert (pair / "animation.usdc").is_file()
+    assert read_mesh(pair / "frames" / "f0001.obj").n_faces == n_faces  # no face lost
 
 
 # -- meshes -------------------------------------------------------------------------------------------

@@ -28,10 +28,14 @@ def make_inputs(workdir: Path, frames: int) -> None:
 
 
 def result_files(workdir: Path) -> dict[str, bytes]:
-    """Every result file but the logs; EXR headers carry the write time (OpenImageIO's DateTime)."""
+    """Every result file but the logs and the solve times (and the tables that show them).
+
+    EXR headers carry the write time (OpenImageIO's DateTime): their pixels are compared.
+    """
     files = {}
     for path in sorted((workdir / "results").rglob("*")):
-        if path.is_file() and "logs" not in path.parts:
+        timed = "timing" in path.parts or path.name in ("evaluation.md", "evaluation.html")
+        if path.is_file() and "logs" not in path.parts and not timed:
             data = path.read_bytes()
             if path.suffix == ".exr":
                 from stages.mesh_image import read_exr
