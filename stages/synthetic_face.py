@@ -276,10 +276,14 @@ def _pixels(points: np.ndarray, camera) -> np.ndarray:
     return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * PHOTO_SIZE
 
 
-def _write_photo(path: Path, image: np.ndarray, landmarks: Landmarks, camera, landmarks_path: Path) -> None:
+def _write_image(path: Path, image: np.ndarray) -> None:
     from stages.image_io import write_image
 
     write_image(path, image)
+
+
+def _write_photo(path: Path, image: np.ndarray, landmarks: Landmarks, camera, landmarks_path: Path) -> None:
+    _write_image(path, image)
     write_landmarks(landmarks.mapped(lambda p: _pixels(p, camera)), landmarks_path)
 
 
@@ -315,6 +319,14 @@ def write_demo_photos(captures_dir: Path, targets_dir: Path, n_frames: int = DEM
     folder = targets_dir / DEMO_PHOTO_TARGET
     folder.mkdir(parents=True, exist_ok=True)
     _write_photo(folder / "neutral.png", image, target.landmarks(), target_camera, folder / "landmarks.json")
+    # The target person rendered making each frame's expression in the synthetic model: a
+    # reference the metrics score the results against (a sanity check, not the one answer).
+    references = folder / "reference" / DEMO_PHOTO_CAPTURE
+    references.mkdir(parents=True, exist_ok=True)
+    target_framing = (target_camera[0], target_camera[4])
+    for name, w in zip(photo_frame_names(n_frames), weights, strict=True):
+        expressive, _ = _photo(target.mesh.with_vertices(target.expression(w)), target_framing)
+        _write_image(references / f"{name}.png", expressive)
 
 
 def write_demo_targets(targets_dir: Path) -> None:

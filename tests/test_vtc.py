@@ -203,3 +203,17 @@ def test_ict_cross_identity_transfer_is_close_to_the_additive_reference(ict):
     # a deformation transfer comes close to, not exactly onto, the additive model's answer
     assert error.mean() < 0.05 and error.mean() < 0.2 * moved.mean(), (error.mean(), moved.mean())
     np.testing.assert_allclose(result.mean(0), reference.mean(0), atol=1e-9)  # no drift
+
+
+def test_a_face_given_twice_changes_nothing():
+    grid = quad_grid()
+    twice = Mesh(
+        grid.vertices,
+        np.concatenate([grid.face_vertex_counts, grid.face_vertex_counts[:1]]),
+        np.concatenate([grid.face_vertex_indices, grid.face_vertex_indices[:4]]),
+    )
+    solver = VTCSolver(twice)
+    source = SourceNeutral(solver.tents, twice.vertices)
+    moved = twice.vertices * [1.0, 1.1, 1.0] + [0.0, 0.0, 0.3]
+    result = solver.solve(source.transforms(moved), source.part_displacement(moved))
+    np.testing.assert_allclose(result, moved, atol=1e-9)

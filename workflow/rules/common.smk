@@ -47,9 +47,17 @@ def is_photo(path):
     return Path(path).suffix.lower() in IMAGE_SUFFIXES
 
 
+def demo_photo_references():
+    folder = TARGETS_DIR / DEMO_PHOTO_TARGET / "reference" / DEMO_PHOTO_CAPTURE
+    return [folder / f"{n}.png" for n in photo_frame_names(DEMO_PHOTO_FRAMES)]
+
+
 def built_references():
-    """{(capture, target): [reference paths]} that the ICT evaluation writes (stages/ict_evaluation.py)."""
-    if not config.get("ict_evaluation") or config.get("demo") or config.get("ict_capture"):
+    """{(capture, target): [reference paths]} that built inputs come with: the demo's photos
+    (stages/synthetic_face.py) or the ICT evaluation (stages/ict_evaluation.py)."""
+    if config.get("demo"):
+        return {(DEMO_PHOTO_CAPTURE, DEMO_PHOTO_TARGET): demo_photo_references()}
+    if not config.get("ict_evaluation") or config.get("ict_capture"):
         return {}
     from stages import ict_evaluation
 
@@ -104,7 +112,8 @@ def discover_captures():
         kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
         frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
         if not frames:
-            raise ConfigError(f"{folder}: no frames (expected meshes in {folder / 'frames'})")
+            what = "photos" if is_photo(neutral) else "meshes"
+            raise ConfigError(f"{folder}: no frames (expected {what} in {folder / 'frames'})")
         captures[folder.name] = (neutral, frames)
     if not captures:
         raise ConfigError(f"captures_dir {str(CAPTURES_DIR)!r} holds no capture (a folder with neutral.<ext>)")
