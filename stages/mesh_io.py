@@ -112,9 +112,15 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         counts, indices, corner_uvs = _obj_polygons(path, len(vertices))
         order = _canonical_corner_order(counts, indices)
         return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
-    polygons = mesh.polygonal_face_list()
-    counts = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
-    indices = np.concatenate(polygons).astype(np.int64)
+    polygons = _ply_polygons(path.read_bytes(), len(vertices)) if path.suffix.lower() == ".ply" else None
+    if polygons is None:
+        polygons = mesh.polygonal_face_list()
+        counts = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
+        indices = np.concatenate(polygons).astype(np.int64)
+    else:
+        counts, indices = polygons
+        if len(indices) and (indices.min() < 0 or indices.max() >= len(vertices)):
+            raise MeshError(f"{path}: a face refers to a vertex that does not exist")
     corner_uvs = None
     if mesh.has_wedge_tex_coord():
         corner_uvs = _corner_uvs_from_wedges(
@@ -161,6 +167,68 @@ def _obj_polygons(path: Path, n_vertices: int) -> tuple[np.ndarray, np.ndarray, 
             raise MeshError(f"{path}: a face refers to a texture coordinate that does not exist")
         corner_uvs = uvs[uv_index]
     return np.array(counts, dtype=np.int64), indices, corner_uvs
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}  # fmt: skip
+
+
+def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """A PLY's polygons as the file has them (pymeshlab merges some, as for OBJ).
+
+    Handles the common layout: fixed-size vertex properties, then a face
+    element holding one list of corner indices. None for anything else (the
+    caller falls back to pymeshlab's polygons).
+    """
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        return None
+    body = data.index(b"\n", end) + 1
+    elements, fmt = [], ""
+    for line in data[:end].decode("latin-1").splitlines():
+        words = line.split()
+        if words[:1] == ["format"]:
+            fmt = words[1]
+        elif words[:1] == ["element"] and len(words) == 3:
+            elements.append((words[1], int(words[2]), []))
+        elif words[:1] == ["property"] and elements:
+            elements[-1][2].append(words[1:])
+    names = [e[0] for e in elements]
+    if names[:2] != ["vertex", "face"] or elements[0][1] != n_vertices:
+        return None
+    _, n_faces, face_properties = elements[1]
+    vertex_types = [p[0] for p in elements[0][2]]
+    if len(face_properties) != 1 or face_properties[0][0] != "list" or "list" in vertex_types:
+        return None
+    count_type, index_type = (_PLY_TYPES.get(t) for t in face_properties[0][1:3])
+    if count_type is None or index_type is None or any(t not in _PLY_TYPES for t in vertex_types):
+        return None
+    if fmt == "ascii":
+        lines = data[body:].decode("latin-1").split("\n")[n_vertices : n_vertices + n_faces]
+        rows = [[int(v) for v in line.split()] for line in lines]
+        if len(rows) != n_faces or any(len(r) != r[0] + 1 for r in rows if r):
+            return None
+        counts = np.array([r[0] for r in rows], dtype=np.int64)
+        return counts, np.array([v for r in rows for v in r[1:]], dtype=np.int64)
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    if order is None:
+        return None
+    start = body + n_vertices * sum(np.dtype(_PLY_TYPES[t]).itemsize for t in vertex_types)
+    count_dtype, index_dtype = np.dtype(order + count_type), np.dtype(order + index_type)
+    first = int(np.frombuffer(data, count_dtype, 1, start)[0]) if n_faces else 0
+    uniform = np.dtype([("n", count_dtype), ("corners", index_dtype, (first,))]) if first else None
+    if uniform is not None and start + n_faces * uniform.itemsize == len(data):
+        records = np.frombuffer(data, uniform, n_faces, start)
+        if (records["n"] == first).all():  # every face has as many corners: one read
+            return np.full(n_faces, first, dtype=np.int64), records["corners"].astype(np.int64).ravel()
+    counts, indices, position = np.empty(n_faces, dtype=np.int64), [], start
+    for k in range(n_faces):  # polygons of mixed sizes: one record after the other
+        counts[k] = int(np.frombuffer(data, count_dtype, 1, position)[0])
+        position += count_dtype.itemsize
+        indices.append(np.frombuffer(data, index_dtype, counts[k], position))
+        position += counts[k] * index_dtype.itemsize
+    return counts, np.concatenate(indices).astype(np.int64) if indices else np.zeros(0, np.int64)
 
 
 def _canonical_corner_order(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:

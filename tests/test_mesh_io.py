@@ -123,3 +123,20 @@ def test_writing_is_atomic_and_leaves_no_partial_file(tmp_path):
     with pytest.raises(MeshError):
         write_mesh(bad, tmp_path / "big.ply")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+def test_a_quad_remesh_reads_back_with_every_polygon(tmp_path, suffix):
+    # pymeshlab's own polygon rebuild merges some quads of such a mesh (3596 quads came back as 3584
+    # polygons), and on re-reading the merged ones did not return: polygons are read from the file
+    from stages.remesh import remesh
+    from stages.synthetic_face import actor
+
+    quads = remesh(actor().mesh, edge_fraction=0.9, quads=True)
+    write_mesh(quads, tmp_path / f"quads{suffix}")
+    again = read_mesh(tmp_path / f"quads{suffix}")
+    assert again.n_faces == quads.n_faces
+    np.testing.assert_array_equal(again.face_vertex_counts, quads.face_vertex_counts)
+    assert again.same_topology(read_mesh(tmp_path / f"quads{suffix}"))
+    write_mesh(again, tmp_path / f"twice{suffix}")
+    assert read_mesh(tmp_path / f"twice{suffix}").same_topology(again)

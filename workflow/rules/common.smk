@@ -319,6 +319,40 @@ def usd_template(wildcards):
     return RESULTS / wildcards.capture / wildcards.target / "topology" / "source_reduced.obj"
 
 
+def photo_landmark_files(capture, chunk):
+    """The landmark files beside a 2D capture's neutral and a chunk's frames that exist (or will)."""
+    candidates = [landmarks_beside(CAPTURES[capture][0]), *(f.with_suffix(".landmarks.json") for f in chunk)]
+    return [p for p in candidates if p.is_file() or built_inputs()[0]]
+
+
+# -- evaluation (evaluate.smk) ---------------------------------------------------------------------
+
+
+def metrics_inputs_3d(capture, target, method):
+    return {
+        "source": CAPTURES[capture][0],
+        "frames": CAPTURES[capture][1],
+        "source_landmarks": pair_dir(capture, target) / "landmarks" / "source.json",
+        "target": TARGETS[target],
+        "target_landmarks": pair_dir(capture, target) / "landmarks" / "target.json",
+        "points": chunk_files(capture, target, method, "points", ".npz"),
+        "references": references(capture, target),
+    }
+
+
+def photo_results(capture, target, method):
+    return [pair_dir(capture, target) / method_dir(method) / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
+
+
+def used_target_landmarks_2d(capture, target, method):
+    return pair_dir(capture, target) / method_dir(method) / "intermediates" / "landmarks" / f"{chunk_name(0)}_target.json"
+
+
+def labels(capture, target, method):
+    return {"pair": f"{capture} onto {target}", "method": method}
+
+
+
 # On a cluster these run on the submitting host: they take seconds.
 localrules:
     all,

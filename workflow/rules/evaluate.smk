@@ -6,30 +6,6 @@
 REPORT = "../report"
 
 
-def metrics_inputs_3d(capture, target, method):
-    return {
-        "source": CAPTURES[capture][0],
-        "frames": CAPTURES[capture][1],
-        "source_landmarks": pair_dir(capture, target) / "landmarks" / "source.json",
-        "target": TARGETS[target],
-        "target_landmarks": pair_dir(capture, target) / "landmarks" / "target.json",
-        "points": chunk_files(capture, target, method, "points", ".npz"),
-        "references": references(capture, target),
-    }
-
-
-def photo_results(capture, target, method):
-    return [pair_dir(capture, target) / method_dir(method) / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
-
-
-def used_target_landmarks_2d(capture, target, method):
-    return pair_dir(capture, target) / method_dir(method) / "intermediates" / "landmarks" / f"{chunk_name(0)}_target.json"
-
-
-def labels(capture, target, method):
-    return {"pair": f"{capture} onto {target}", "method": method}
-
-
 for _capture, _target in (pair for pair in PAIRS if evaluated(pair[1])):
     _pair = pair_dir(_capture, _target)
     _photos = is_photo(TARGETS[_target])

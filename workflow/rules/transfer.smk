@@ -30,11 +30,11 @@ for _method in METHODS_FOR_MESHES:
     for _capture in (c for c in CAPTURES if not is_photo(CAPTURES[c][0])):
         for _k, _chunk in enumerate(chunks(_capture)):
             _base = str(RESULTS / _capture / "{target}")
-            _out = _base + "/" + method_dir(_method)
+            _out = f"{_base}/{method_dir(_method)}"
 
             rule:
                 name:
-                    f"transfer_{'' if _method == 'vtc' else _method + '_'}{rule_id(_capture)}_{_k:03d}"
+                    f"transfer_{method_dir(_method).replace('/', '_')}{rule_id(_capture)}_{_k:03d}"
                 input:
                     checked=capture_checks(_capture)[_k],
                     neutral=CAPTURES[_capture][0],
@@ -76,20 +76,18 @@ for _method in METHODS_FOR_PHOTOS:
     for _capture in (c for c in CAPTURES if is_photo(CAPTURES[c][0])):
         for _k, _chunk in enumerate(chunks(_capture)):
             _base = str(RESULTS / _capture / "{target}")
-            _out = _base + "/" + method_dir(_method)
+            _out = f"{_base}/{method_dir(_method)}"
 
             rule:
                 name:
-                    f"analogy2d_{'' if _method == 'vtc' else _method + '_'}{rule_id(_capture)}_{_k:03d}"
+                    f"analogy2d_{method_dir(_method).replace('/', '_')}{rule_id(_capture)}_{_k:03d}"
                 input:
                     checked=capture_checks(_capture)[_k],
                     checked_target=f"{_base}/checked_target.json",
                     neutral=CAPTURES[_capture][0],
                     frames=_chunk,
                     target=target_neutral,
-                    landmarks=[p for p in [landmarks_beside(CAPTURES[_capture][0])]
-                               + [f.with_suffix(".landmarks.json") for f in _chunk]
-                               if p.is_file() or built_inputs()[0]],
+                    landmarks=photo_landmark_files(_capture, _chunk),
                     target_landmarks=lambda w: given_landmarks(TARGETS[w.target]),
                 output:
                     frames=[f"{_out}frames/{f.stem}.png" for f in _chunk],
