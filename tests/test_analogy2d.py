@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -108,3 +110,23 @@ def test_landmarks_outside_the_image_are_refused(photo, tmp_path):
     )
     with pytest.raises(ValueError, match="outside the 320 x 320 image"):
         analogy2d.landmarks_2d(tmp_path / "neutral.png", rgb)
+
+
+LONDON = Path(__file__).resolve().parents[2] / "shared" / "data" / "london-face-set"
+
+
+@pytest.mark.skipif(not LONDON.is_dir(), reason=f"London Set photos not found at {LONDON}")
+def test_the_london_evaluation_set_has_the_workflow_layout_and_the_papers_size(tmp_path):
+    from stages import london_evaluation
+
+    people = ["001", "004"]
+    london_evaluation.write_set(LONDON, people, tmp_path / "captures", tmp_path / "targets")
+    captures = london_evaluation.capture_paths(tmp_path / "captures", people)
+    for neutral, frames in captures.values():
+        assert read_image(neutral)[0].shape == (419, 311, 3) and [f.name for f in frames] == ["smile.png"]
+    references = london_evaluation.reference_paths(tmp_path / "targets", people)
+    assert list(references) == [("london_001", "001"), ("london_004", "004")]
+    smile = read_image(references[("london_001", "001")][0])[0]
+    np.testing.assert_array_equal(
+        smile, read_image(captures["london_001"][1][0])[0]
+    )  # the person's own smile

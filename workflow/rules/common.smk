@@ -6,7 +6,7 @@ from pathlib import Path
 from snakemake.utils import validate
 
 # `--config demo=false` arrives as the text "false": read such words as booleans.
-for _key in ("demo",):
+for _key in ("demo", "metrics", "pictures"):
     if isinstance(config.get(_key), str) and config[_key].lower() in ("true", "false", "yes", "no"):
         config[_key] = config[_key].lower() in ("true", "yes")
 
@@ -57,6 +57,10 @@ def built_references():
     (stages/synthetic_face.py) or the ICT evaluation (stages/ict_evaluation.py)."""
     if config.get("demo"):
         return {(DEMO_PHOTO_CAPTURE, DEMO_PHOTO_TARGET): demo_photo_references()}
+    if config.get("london_evaluation") and not (config.get("ict_evaluation") or config.get("ict_capture")):
+        from stages import london_evaluation
+
+        return london_evaluation.reference_paths(TARGETS_DIR, config["london_evaluation"]["people"])
     if not config.get("ict_evaluation") or config.get("ict_capture"):
         return {}
     from stages import ict_evaluation
@@ -94,7 +98,17 @@ def built_inputs():
         from stages import ict_evaluation
 
         return ict_evaluation.capture_paths(CAPTURES_DIR), ict_evaluation.target_paths(TARGETS_DIR)
+    if config.get("london_evaluation"):
+        from stages import london_evaluation
+
+        people = config["london_evaluation"]["people"]
+        return london_evaluation.capture_paths(CAPTURES_DIR, people), london_evaluation.target_paths(TARGETS_DIR, people)
     return None, None
+
+
+def built_with_landmarks():
+    """Built inputs that come with their landmark files (the London Set's are detected instead)."""
+    return bool(config.get("demo") or config.get("ict_capture") or config.get("ict_evaluation"))
 
 
 def discover_captures():
@@ -211,7 +225,7 @@ def landmarks_beside(mesh_path):
 def given_landmarks(mesh_path):
     """The landmarks.json beside a mesh as an input when there is one (else they are detected)."""
     path = landmarks_beside(mesh_path)
-    return [path] if path.is_file() or built_inputs()[0] else []
+    return [path] if path.is_file() or built_with_landmarks() else []
 
 
 def pair_dir(capture, target):
@@ -322,7 +336,7 @@ def usd_template(wildcards):
 def photo_landmark_files(capture, chunk):
     """The landmark files beside a 2D capture's neutral and a chunk's frames that exist (or will)."""
     candidates = [landmarks_beside(CAPTURES[capture][0]), *(f.with_suffix(".landmarks.json") for f in chunk)]
-    return [p for p in candidates if p.is_file() or built_inputs()[0]]
+    return [p for p in candidates if p.is_file() or built_with_landmarks()]
 
 
 # -- evaluation (evaluate.smk) ---------------------------------------------------------------------

@@ -118,3 +118,40 @@ if config.get("ict_evaluation") and not config.get("demo") and not config.get("i
             folder=TARGETS_DIR,
         shell:
             "python -m stages.ict_evaluation --ict {params.ict:q} --targets-dir {params.folder:q} 2> {log:q}"
+
+
+if config.get("london_evaluation") and not (config.get("demo") or config.get("ict_capture") or config.get("ict_evaluation")):
+    from stages import london_evaluation
+
+    _people = config["london_evaluation"]["people"]
+
+    rule london_evaluation_captures:
+        output:
+            [p for neutral, frames in london_evaluation.capture_paths(CAPTURES_DIR, _people).values() for p in [neutral, *frames]],
+        conda:
+            CONDA_ENV
+        log:
+            RESULTS / "logs" / "london_evaluation_captures.log",
+        params:
+            london=config["london_evaluation"]["dir"],
+            people=_people,
+            folder=CAPTURES_DIR,
+        shell:
+            "python -m stages.london_evaluation --london {params.london:q} --people {params.people:q}"
+            " --captures-dir {params.folder:q} 2> {log:q}"
+
+    rule london_evaluation_targets:
+        output:
+            list(london_evaluation.target_paths(TARGETS_DIR, _people).values()),
+            [p for paths in london_evaluation.reference_paths(TARGETS_DIR, _people).values() for p in paths],
+        conda:
+            CONDA_ENV
+        log:
+            RESULTS / "logs" / "london_evaluation_targets.log",
+        params:
+            london=config["london_evaluation"]["dir"],
+            people=_people,
+            folder=TARGETS_DIR,
+        shell:
+            "python -m stages.london_evaluation --london {params.london:q} --people {params.people:q}"
+            " --targets-dir {params.folder:q} 2> {log:q}"

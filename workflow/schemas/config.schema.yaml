@@ -50,6 +50,14 @@ properties:
     oneOf:
       - {const: auto}
       - {type: array, minItems: 1, maxItems: 100, items: {type: string, minLength: 1}}
+  london_evaluation:
+    description: build the 2D evaluation set (captures, targets, references) from the London Set photos first
+    type: object
+    additionalProperties: false
+    required: [dir, people]
+    properties:
+      dir: {type: string, minLength: 1, description: the Face Research Lab London Set folder}
+      people: {type: array, minItems: 1, maxItems: 102, uniqueItems: true, items: {type: string, pattern: "^[0-9]{3}$"}}
   ict_evaluation:
     description: build the evaluation set (captures, targets, references) from the ICT FaceKit model first
     type: object
