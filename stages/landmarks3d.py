@@ -250,10 +250,16 @@ def render_front(
         geometry.vertex.positions = o3d.core.Tensor(mesh.vertices.astype(np.float32))
         geometry.triangle.indices = o3d.core.Tensor(mesh.triangles().astype(np.int32))
         geometry.compute_vertex_normals()
-        if colours is not None:
-            geometry.vertex.colors = o3d.core.Tensor(np.asarray(colours, dtype=np.float32))
         material = rendering.MaterialRecord()
         material.shader = "defaultLit"
+        if colours is not None:
+            # Colours that mean something (a heat map's bins) must come out as given: unlit, no tone
+            # mapping, shaded by hand by how much each vertex faces the camera.
+            facing = np.abs(geometry.vertex.normals.numpy() @ np.asarray(front, dtype=np.float32))
+            shaded = np.asarray(colours, dtype=np.float32) * (0.45 + 0.55 * facing)[:, None]
+            geometry.vertex.colors = o3d.core.Tensor(shaded.astype(np.float32))
+            material.shader = "defaultUnlit"
+            renderer.scene.view.set_post_processing(False)
         renderer.scene.add_geometry("face", geometry, material)
         renderer.scene.set_background([0.2, 0.2, 0.2, 1.0])
         if light is not None:

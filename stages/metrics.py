@@ -24,8 +24,9 @@
   neutral's do not (pymeshlab); the same counts on the source frame, since a
   source's own lids may fold as they close.
 
-2D: PSNR and SSIM of the luminance inside the target's face region against a
-reference photo.
+2D: PSNR and SSIM of the luminance inside the face region against a reference
+photo, aligned onto the target by a similarity over its landmarks first (as the
+2D stage aligns the expressive photo onto the neutral).
 
 Landmarks are followed through the frames by their barycentric coordinates
 on the neutral, so the figures need no landmark detection on results.
@@ -256,6 +257,25 @@ def image_scores(result: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dic
     return {"psnr": float(psnr), "ssim": float(np.asarray(ssim_map)[mask].mean())}
 
 
+def photo_scores(result: np.ndarray, reference: np.ndarray, reference_landmarks, target_landmarks) -> dict:
+    """Scores against a reference photo brought into the target's frame first.
+
+    As the 2D stage aligns the expressive photo onto the neutral (a similarity
+    over the landmarks), the reference is aligned onto the target the same way;
+    the region scored is its face (the landmarks' hull, as the 2D stage's).
+    """
+    import cv2
+
+    from stages.analogy2d import apply_2d, face_mask, similarity_2d
+
+    matrix = similarity_2d(reference_landmarks, target_landmarks)
+    height, width = result.shape[:2]
+    aligned = cv2.warpAffine(reference, matrix[:2], (width, height), flags=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+    mask = face_mask(apply_2d(matrix, reference_landmarks), (height, width))
+    return image_scores(result, aligned, mask)
+
+
 # -- summary and files -----------------------------------------------------------------------------
 
 
@@ -338,16 +358,17 @@ def main(argv: list[str] | None = None) -> int:
     info = json.loads(args.label)
     try:
         if args.photos:
-            from stages.analogy2d import face_mask
+            from stages.analogy2d import landmarks_2d
 
-            target, _ = read_image(args.target_neutral)
-            mask = face_mask(read_landmarks(args.target_landmarks, dims=2).points, target.shape[:2])
+            target_landmarks = read_landmarks(args.target_landmarks, dims=2).points
             names = [p.stem for p in args.results]
             rows = []
             for k, path in enumerate(args.results):
                 row = {}
                 if args.references:
-                    row = image_scores(read_image(path)[0], read_image(args.references[k])[0], mask)
+                    reference = read_image(args.references[k])[0]
+                    marks = landmarks_2d(args.references[k], reference).points
+                    row = photo_scores(read_image(path)[0], reference, marks, target_landmarks)
                 rows.append(row)
         else:
             from stages.transfer import read_frames

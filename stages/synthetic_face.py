@@ -276,14 +276,10 @@ def _pixels(points: np.ndarray, camera) -> np.ndarray:
     return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * PHOTO_SIZE
 
 
-def _write_image(path: Path, image: np.ndarray) -> None:
+def _write_photo(path: Path, image: np.ndarray, landmarks: Landmarks, camera, landmarks_path: Path) -> None:
     from stages.image_io import write_image
 
     write_image(path, image)
-
-
-def _write_photo(path: Path, image: np.ndarray, landmarks: Landmarks, camera, landmarks_path: Path) -> None:
-    _write_image(path, image)
     write_landmarks(landmarks.mapped(lambda p: _pixels(p, camera)), landmarks_path)
 
 
@@ -325,8 +321,15 @@ def write_demo_photos(captures_dir: Path, targets_dir: Path, n_frames: int = DEM
     references.mkdir(parents=True, exist_ok=True)
     target_framing = (target_camera[0], target_camera[4])
     for name, w in zip(photo_frame_names(n_frames), weights, strict=True):
-        expressive, _ = _photo(target.mesh.with_vertices(target.expression(w)), target_framing)
-        _write_image(references / f"{name}.png", expressive)
+        expressive, camera = _photo(target.mesh.with_vertices(target.expression(w)), target_framing)
+        reference = references / f"{name}.png"
+        _write_photo(
+            reference,
+            expressive,
+            expression_landmarks(target, w),
+            camera,
+            reference.with_suffix(".landmarks.json"),
+        )
 
 
 def write_demo_targets(targets_dir: Path) -> None:

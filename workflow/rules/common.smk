@@ -47,9 +47,10 @@ def is_photo(path):
     return Path(path).suffix.lower() in IMAGE_SUFFIXES
 
 
-def demo_photo_references():
+def demo_photo_references(with_landmarks=False):
     folder = TARGETS_DIR / DEMO_PHOTO_TARGET / "reference" / DEMO_PHOTO_CAPTURE
-    return [folder / f"{n}.png" for n in photo_frame_names(DEMO_PHOTO_FRAMES)]
+    names = photo_frame_names(DEMO_PHOTO_FRAMES)
+    return [folder / f"{n}{e}" for n in names for e in ((".png", ".landmarks.json") if with_landmarks else (".png",))]
 
 
 def built_references():

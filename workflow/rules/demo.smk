@@ -40,7 +40,7 @@ if config.get("demo"):
             [f.with_suffix(".landmarks.json") for f in CAPTURES.get(DEMO_PHOTO_CAPTURE, (None, []))[1]],
             TARGETS_DIR / DEMO_PHOTO_TARGET / "neutral.png",
             TARGETS_DIR / DEMO_PHOTO_TARGET / "landmarks.json",
-            demo_photo_references(),
+            demo_photo_references(with_landmarks=True),
         conda:
             CONDA_ENV
         log:
