@@ -32,6 +32,7 @@ import numpy as np
 from stages.image_io import ImageError, read_image
 from stages.landmarks3d import LandmarkError
 from stages.mesh_io import Mesh, MeshError, read_mesh
+from stages.transfer import check_frame_topology
 from stages.vtc import DegenerateMeshError, check_finite
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
@@ -183,13 +184,7 @@ def check_meshes(neutral_path: Path, frame_paths: list[Path]) -> dict:
     size = np.linalg.norm(np.ptp(neutral.vertices, axis=0))
     for path in frame_paths:
         frame = read_checked_mesh(path)
-        if not frame.same_topology(neutral):
-            raise MeshError(
-                f"{path}: frame does not have the source neutral's topology "
-                f"({frame.n_vertices} vertices, {frame.n_faces} faces; neutral has "
-                f"{neutral.n_vertices} and {neutral.n_faces}); frames must be the "
-                "neutral mesh with moved vertices"
-            )
+        check_frame_topology(neutral, frame, path)
         ratio = np.linalg.norm(np.ptp(frame.vertices, axis=0)) / size
         if not 1 / SCALE_LIMIT <= ratio <= SCALE_LIMIT:
             raise MeshError(

@@ -48,18 +48,23 @@ def transfer(
         yield solver.solve(source.transforms(deformed), source.part_displacement(deformed))
 
 
+def check_frame_topology(source_neutral: Mesh, frame: Mesh, path: Path) -> None:
+    """A frame must be the neutral's mesh with moved vertices."""
+    if not frame.same_topology(source_neutral):
+        raise MeshError(
+            f"{path}: frame does not have the source neutral's topology "
+            f"({frame.n_vertices} vertices, {frame.n_faces} faces; neutral has "
+            f"{source_neutral.n_vertices} and {source_neutral.n_faces}); frames must be the "
+            "neutral mesh with moved vertices"
+        )
+
+
 def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
     """Read every frame and check it has the neutral's topology, before any heavy work."""
     frames = []
     for path in paths:
         frame = read_mesh(path)
-        if not frame.same_topology(source_neutral):
-            raise MeshError(
-                f"{path}: frame does not have the source neutral's topology "
-                f"({frame.n_vertices} vertices, {frame.n_faces} faces; neutral has "
-                f"{source_neutral.n_vertices} and {source_neutral.n_faces}); frames must be the "
-                "neutral mesh with moved vertices"
-            )
+        check_frame_topology(source_neutral, frame, path)
         check_finite(frame.vertices, str(path))
         frames.append(frame.vertices)
     return frames
