@@ -31,4 +31,5 @@ method: vtc               # vtc (the paper's); baselines: deformation_transfer o
 # Evaluation (stages/metrics.py, stages/pictures.py; `snakemake --report report.html` gathers them).
 metrics: true             # figures of every result per frame, and <results_dir>/evaluation.md over all pairs
 pictures: true            # shaded views, error heat maps and side-by-side sheets of the pictured frames
+preview: false            # true: also an MP4 of every 3D result sequence (a render per frame: ~0.3 s each here)
 picture_frames: auto      # auto: a quarter, half and three quarters into each capture; or a list of frame names

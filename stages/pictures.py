@@ -7,12 +7,14 @@ Heat maps colour each vertex by the paper's error bins (Fig. 11): green
 < 0.1 %, blue 0.1-0.5 %, orange 0.5-2 %, red >= 2 %, grey where the reference
 does not move. A sheet puts, for one frame, the source neutral, the source
 expression, the target neutral and each method's result side by side with
-their names; 2D sheets do the same with the photos.
+their names; 2D sheets do the same with the photos. A preview is the whole
+sequence's front views as an MP4 (OpenCV).
 
     python -m stages.pictures views --template T.obj --landmarks T.json --points P.npz ...
         --frames f0010 ... --out-dir D [--references R.obj ...]
     python -m stages.pictures sheet --labels A B ... --meshes M1 M2 ... --landmarks L1 L2 ... --out S.png
     python -m stages.pictures sheet --labels A B ... --photos P1 P2 ... --out S.png
+    python -m stages.pictures preview --template T.obj --landmarks T.json --points P.npz ... --out V.mp4
 """
 
 from __future__ import annotations
@@ -123,6 +125,29 @@ def views(
     return written
 
 
+def preview(
+    template: Mesh, landmarks: np.ndarray, frames: np.ndarray, path: Path, fps: float, size: int = 384
+):
+    """The whole sequence's front views as an MP4 (OpenCV's writer, MPEG-4 Part 2), one camera."""
+    import os
+
+    import cv2
+
+    front, up = camera_axes(landmarks)
+    frame = framing(template, front, up)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (size, size))
+    if not writer.isOpened():
+        raise ValueError(f"{path}: OpenCV cannot write MP4 video here")
+    try:
+        for vertices in frames:
+            writer.write(render(template.with_vertices(vertices), front, up, frame, size=size)[..., ::-1])
+    finally:
+        writer.release()
+    tmp.replace(path)
+
+
 def mesh_sheet(meshes: list[Mesh], landmarks: list[np.ndarray], labels: list[str]) -> np.ndarray:
     """Front views side by side; each person keeps the camera of its first mesh (its neutral)."""
     pictures, cameras = [], {}
@@ -150,6 +175,12 @@ def main(argv: list[str] | None = None) -> int:
     view.add_argument("--frames", required=True, nargs="+", help="names of the frames to picture")
     view.add_argument("--references", nargs="*", type=Path, default=[], help="one per pictured frame")
     view.add_argument("--out-dir", required=True, type=Path)
+    video = commands.add_parser("preview", help="an MP4 of the whole sequence, front view")
+    video.add_argument("--template", required=True, type=Path)
+    video.add_argument("--landmarks", required=True, type=Path)
+    video.add_argument("--points", required=True, nargs="+", type=Path)
+    video.add_argument("--fps", type=float, default=30.0)
+    video.add_argument("--out", required=True, type=Path)
     sheet = commands.add_parser("sheet", help="pictures side by side with labels")
     sheet.add_argument("--labels", required=True, nargs="+")
     sheet.add_argument("--meshes", nargs="*", type=Path, default=[])
@@ -171,6 +202,10 @@ def main(argv: list[str] | None = None) -> int:
             if args.references:
                 references = dict(zip(args.frames, read_frames(template, args.references), strict=True))
             views(template, read_landmarks(args.landmarks).points, frames, references, args.out_dir)
+        elif args.command == "preview":
+            template = read_mesh(args.template)
+            _, points = read_points(args.points)
+            preview(template, read_landmarks(args.landmarks).points, points, args.out, args.fps)
         elif args.meshes:
             meshes = [read_mesh(p) for p in args.meshes]
             points = [read_landmarks(p).points for p in args.landmarks]

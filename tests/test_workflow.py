@@ -123,7 +123,12 @@ def test_every_result_is_scored_and_pictured(finished_run):
 def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_path):
     write_demo(tmp_path / "in", n_frames=2)
     methods = "method=[vtc, deformation_transfer, expression_cloning]"
-    config = CONFIG + ["pairs=[{capture: actor, target: broad}]", methods, "picture_frames=[f0001]"]
+    config = CONFIG + [
+        "pairs=[{capture: actor, target: broad}]",
+        methods,
+        "picture_frames=[f0001]",
+        "preview=true",
+    ]
     run = snakemake(tmp_path, config=config)
     assert run.returncode == 0, run.stderr[-3000:]
     pair = tmp_path / "results" / "actor" / "broad"
@@ -131,6 +136,10 @@ def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_p
         assert sorted(p.name for p in (folder / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
         assert (folder / "animation.usdc").is_file() and (folder / "pictures" / "f0001_front.png").is_file()
         assert json.loads((folder / "metrics.json").read_text())["method"] in folder.name + "vtc"
+        import cv2
+
+        video = cv2.VideoCapture(str(folder / "preview.mp4"))  # the whole sequence, as a video
+        assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 2 and video.read()[1].std() > 10
     frames = [read_mesh(folder / "frames" / "f0001.obj").vertices for folder in
               (pair, pair / "deformation_transfer", pair / "expression_cloning")]  # fmt: skip
     assert not np.allclose(frames[0], frames[1]) and not np.allclose(frames[0], frames[2])  # three methods

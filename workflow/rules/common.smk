@@ -6,7 +6,7 @@ from pathlib import Path
 from snakemake.utils import validate
 
 # `--config demo=false` arrives as the text "false": read such words as booleans.
-for _key in ("demo", "metrics", "pictures"):
+for _key in ("demo", "metrics", "pictures", "preview"):
     if isinstance(config.get(_key), str) and config[_key].lower() in ("true", "false", "yes", "no"):
         config[_key] = config[_key].lower() in ("true", "yes")
 
@@ -292,6 +292,8 @@ def all_results():
             if config.get("pictures", True) and evaluated(target) and not is_photo(TARGETS[target]):
                 views = ("front", "three_quarter", "error") if references(capture, target) else ("front",)
                 files += [folder / "pictures" / f"{f}_{v}.png" for f in picture_frames(capture) for v in views]
+            if config.get("preview", False) and evaluated(target) and not is_photo(TARGETS[target]):
+                files.append(folder / "preview.mp4")
         if config.get("pictures", True) and evaluated(target):
             files += [out / "sheets" / f"{name}.png" for name in picture_frames(capture)]
     if config.get("metrics", True) and any(evaluated(t) for _, t in PAIRS):

@@ -104,6 +104,31 @@ for _capture, _target in (pair for pair in PAIRS if evaluated(pair[1])):
                 " --points {input.points:q} --frames {params.frames:q} --references {input.references:q}"
                 " --out-dir {params.out_dir:q} > {log:q} 2>&1"
 
+        if config.get("preview", False):
+
+            rule:
+                name:
+                    f"preview_{rule_id(_capture)}_{rule_id(_target)}_{_method}"
+                input:
+                    template=TARGETS[_target],
+                    landmarks=_pair / "landmarks" / "target.json",
+                    points=chunk_files(_capture, _target, _method, "points", ".npz"),
+                output:
+                    report(_out / "preview.mp4", caption=f"{REPORT}/preview.rst", category="Previews",
+                           subcategory=f"{_capture} onto {_target}", labels=labels(_capture, _target, _method)),
+                log:
+                    _out / "logs" / "preview.log",
+                conda:
+                    CONDA_ENV
+                params:
+                    fps=config.get("fps", 30),
+                resources:
+                    mem_mb=2000,
+                    runtime=60,
+                shell:
+                    "python -m stages.pictures preview --template {input.template:q} --landmarks {input.landmarks:q}"
+                    " --points {input.points:q} --fps {params.fps} --out {output:q} > {log:q} 2>&1"
+
     # One sheet per pictured frame: source neutral, source expression, target, each method.
     _methods = pair_methods(_capture, _target)
     _suffix = ".png" if _photos else result_suffix(_target)

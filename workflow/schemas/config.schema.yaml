@@ -44,6 +44,7 @@ properties:
       - {type: array, minItems: 1, maxItems: 4, uniqueItems: true, items: *method}
   metrics: {type: boolean, default: true, description: "figures of every result (stages/metrics.py) and the evaluation table"}
   pictures: {type: boolean, default: true, description: "views, heat maps and side-by-side sheets of the pictured frames"}
+  preview: {type: boolean, default: false, description: "an MP4 of every 3D result sequence (front view)"}
   picture_frames:
     description: '"auto" (a quarter, half and three quarters into each capture) or a list of frame names'
     default: auto
