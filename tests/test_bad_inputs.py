@@ -366,3 +366,18 @@ def test_nan_coordinates_that_pymeshlab_would_drop_are_found_in_every_text_and_b
     )
     assert code == 2 and not (tmp_path / "c.json").exists()
     assert f"neutral{suffix}: 2 vertices (7, 9) have NaN or infinite coordinates" in capsys.readouterr().err
+
+
+def test_a_photo_without_a_face_stops_with_a_message_that_says_to_give_landmarks(tmp_path, demo_photos):
+    pytest.importorskip("mediapipe", reason="automatic 2D landmarks need MediaPipe (see the README)")
+    capture, target = write_photos(tmp_path / "in", demo_photos)
+    grey, info = read_image(target)
+    write_image(target, np.full_like(grey, 0.5), info)  # a wall, not a face
+    (target.parent / "landmarks.json").unlink()  # so they must be detected
+    before = checksums(tmp_path / "in")
+    result = run(tmp_path, pair=PHOTO_PAIR)
+    assert result.returncode != 0
+    output = result.stdout + result.stderr
+    assert f"{target.relative_to(tmp_path)}: no face found; write a landmarks.json beside the photo" in output
+    assert not (tmp_path / "results" / "actor_photos" / "broad_photo" / "frames").exists()
+    assert checksums(tmp_path / "in") == before
