@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stages.files import write_text_atomically
 from stages.image_io import ImageError, read_image
 from stages.landmarks3d import LandmarkError
 from stages.mesh_io import Mesh, MeshError, read_mesh
@@ -238,10 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     except (MeshError, ImageError, DegenerateMeshError, LandmarkError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    tmp.replace(args.out)
+    write_text_atomically(args.out, json.dumps(report, indent=1) + "\n")
     return 0
 
 

@@ -15,10 +15,11 @@ import csv
 import html
 import io
 import json
-import os
 import sys
 from collections import defaultdict
 from pathlib import Path
+
+from stages.files import write_text_atomically
 
 # (summary key, column title, format); a column shows only where some row has the figure
 COLUMNS_3D = [
@@ -98,13 +99,6 @@ def html_table(rows: list[dict], columns) -> str:
         f"<table><tr>{head}</tr>\n{body}</table></body></html>\n"  # fmt: skip
 
 
-def write_atomically(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.evaluation", description=__doc__.split("\n")[0])
     parser.add_argument("--metrics", required=True, nargs="+", type=Path)
@@ -121,14 +115,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     fields = list(dict.fromkeys(k for r in rows for k in r))
     text = io.StringIO()
-    csv.DictWriter(text, fieldnames=fields, lineterminator="\n").writeheader()
-    csv.DictWriter(text, fieldnames=fields, lineterminator="\n").writerows(rows)
-    write_atomically(args.out_csv, text.getvalue())
+    writer = csv.DictWriter(text, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomically(args.out_csv, text.getvalue())
     for row in rows:
         row["ms_per_frame"] = timing.get((row["capture"], row["target"], row["method"]))
     columns = chosen_columns(rows, timing)
-    write_atomically(args.out_markdown, markdown(rows, columns))
-    write_atomically(args.out_html, html_table(rows, columns))
+    write_text_atomically(args.out_markdown, markdown(rows, columns))
+    write_text_atomically(args.out_html, html_table(rows, columns))
     return 0
 
 

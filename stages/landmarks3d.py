@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stages.files import write_text_atomically
 from stages.mesh_io import Mesh, MeshError, read_mesh
 
 IBUG68 = "ibug68"
@@ -176,11 +177,7 @@ def read_landmarks(path: str | Path, dims: int = 3) -> Landmarks:
 
 
 def write_landmarks(landmarks: Landmarks, path: str | Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(landmarks.to_json(), indent=1) + "\n")
-    tmp.replace(path)
+    write_text_atomically(path, json.dumps(landmarks.to_json(), indent=1) + "\n")
 
 
 def closest_points(mesh: Mesh, points: np.ndarray):

@@ -44,13 +44,13 @@ import argparse
 import csv
 import io
 import json
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from stages.files import write_text_atomically
 from stages.mesh_io import Mesh, MeshError, read_mesh
 
 BIN_EDGES = (0.001, 0.005, 0.02)  # the paper's Fig. 11: < 0.1 %, 0.1-0.5 %, 0.5-2 %, >= 2 %
@@ -316,11 +316,8 @@ def write_outputs(rows: list[dict], names: list[str], info: dict, json_path: Pat
     writer = csv.DictWriter(text, fieldnames=list(rows[0]) if rows else ["frame"], lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
-    for path, content in ((json_path, json.dumps(document, indent=1) + "\n"), (csv_path, text.getvalue())):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        tmp.write_text(content)
-        tmp.replace(path)
+    write_text_atomically(json_path, json.dumps(document, indent=1) + "\n")
+    write_text_atomically(csv_path, text.getvalue())
 
 
 def read_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:

@@ -35,6 +35,7 @@ import numpy as np
 from stages.align import apply_transform
 from stages.baselines3d import DeformationTransfer, expression_cloning
 from stages.cylindrical import CylinderFrame
+from stages.files import write_text_atomically
 from stages.landmarks3d import closest_points
 from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
 from stages.resample import hidden_vertices
@@ -226,8 +227,7 @@ def main(argv: list[str] | None = None) -> int:
             tmp.replace(args.points_out)
         if args.timing_out:
             timing = {"frames": [p.stem for p in args.source_frames], "seconds": seconds}
-            args.timing_out.parent.mkdir(parents=True, exist_ok=True)
-            args.timing_out.write_text(json.dumps(timing, indent=1) + "\n")
+            write_text_atomically(args.timing_out, json.dumps(timing, indent=1) + "\n")
     except (MeshError, DegenerateMeshError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
