@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from stages.analogy2d import detect_landmarks_2d, eri_appearance, frame_geometry, vtc_appearance  # noqa: E402
-from stages.image_io import read_image, rgb_to_yuv, write_image  # noqa: E402
+from stages.image_io import read_image, write_image  # noqa: E402
+from stages.metrics import image_scores  # noqa: E402
 
 
 def load(path: Path, size: tuple[int, int] | None):
@@ -39,13 +40,9 @@ def load(path: Path, size: tuple[int, int] | None):
 
 
 def scores(result, truth, mask):
-    import cv2
-
-    a, b = rgb_to_yuv(result)[..., 0], rgb_to_yuv(truth)[..., 0]
-    psnr = 10 * np.log10(1.0 / ((a - b)[mask] ** 2).mean())
-    # OpenCV's SSIM constants assume 8-bit values
-    ssim_map = cv2.quality.QualitySSIM_compute(255.0 * a.astype(np.float64), 255.0 * b.astype(np.float64))[1]
-    return psnr, float(np.asarray(ssim_map)[mask].mean())
+    """PSNR and SSIM inside the face, as the workflow's metrics stage computes them."""
+    figures = image_scores(result, truth, mask)
+    return figures["psnr"], figures["ssim"]
 
 
 def lighting_experiment() -> None:
