@@ -32,7 +32,7 @@ import numpy as np
 from stages.files import write_text_atomically
 from stages.image_io import ImageError, read_image
 from stages.landmarks3d import LandmarkError
-from stages.mesh_io import Mesh, MeshError, read_mesh
+from stages.mesh_io import PLY_TYPES, Mesh, MeshError, ply_header, read_mesh
 from stages.transfer import check_frame_topology
 from stages.vtc import DegenerateMeshError, check_finite
 
@@ -69,29 +69,13 @@ def _obj_cut_off(data: bytes) -> str | None:
 
 def _ply_header(data: bytes) -> tuple[str, int, list[tuple[str, str]], int] | None:
     """(format, vertex count, vertex properties (name, type), offset of the data) of a PLY file."""
-    end = data.find(b"end_header")
-    if not data.startswith(b"ply") or end < 0:
+    header = ply_header(data)
+    if header is None:
         return None
-    body = data.index(b"\n", end) + 1
-    fmt, count, properties, element = "", 0, [], None
-    for line in data[:end].decode("latin-1").splitlines():
-        words = line.split()
-        if words[:1] == ["format"]:
-            fmt = words[1]
-        elif words[:1] == ["element"]:
-            element = words[1]
-            if element == "vertex":
-                count = int(words[2])
-            elif count == 0:
-                return None  # vertices after another element: not worth decoding here
-        elif words[:1] == ["property"] and element == "vertex":
-            properties.append((words[-1], words[1]))
-    return fmt, count, properties, body
-
-
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}  # fmt: skip
+    fmt, elements, body = header
+    if not elements or elements[0][0] != "vertex":
+        return None  # vertices after another element: not worth decoding here
+    return fmt, elements[0][1], [(words[-1], words[0]) for words in elements[0][2]], body
 
 
 def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray | None]:
@@ -132,7 +116,7 @@ def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray 
                 table = np.array([[float(v) for v in row.split()[: len(names)]] for row in rows])
             else:
                 order = "<" if fmt == "binary_little_endian" else ">"
-                dtype = np.dtype([(f"p{k}", order + _PLY_TYPES[t]) for k, (_, t) in enumerate(properties)])
+                dtype = np.dtype([(f"p{k}", order + PLY_TYPES[t]) for k, (_, t) in enumerate(properties)])
                 raw = np.frombuffer(data, dtype=dtype, count=count, offset=body)
                 table = np.stack([raw[f"p{k}"].astype(np.float64) for k in range(len(names))], axis=1)
         except (KeyError, ValueError):

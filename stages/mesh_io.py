@@ -169,22 +169,17 @@ def _obj_polygons(path: Path, n_vertices: int) -> tuple[np.ndarray, np.ndarray, 
     return np.array(counts, dtype=np.int64), indices, corner_uvs
 
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}  # fmt: skip
+PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+             "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+             "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}  # fmt: skip
 
 
-def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """A PLY's polygons as the file has them (pymeshlab merges some, as for OBJ).
-
-    Handles the common layout: fixed-size vertex properties, then a face
-    element holding one list of corner indices. None for anything else (the
-    caller falls back to pymeshlab's polygons).
-    """
+def ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]], int] | None:
+    """A PLY's format, its elements (name, count, properties as the words after ``property``),
+    and the offset of its data; None if it is not PLY."""
     end = data.find(b"end_header")
     if not data.startswith(b"ply") or end < 0:
         return None
-    body = data.index(b"\n", end) + 1
     elements, fmt = [], ""
     for line in data[:end].decode("latin-1").splitlines():
         words = line.split()
@@ -194,15 +189,28 @@ def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray]
             elements.append((words[1], int(words[2]), []))
         elif words[:1] == ["property"] and elements:
             elements[-1][2].append(words[1:])
-    names = [e[0] for e in elements]
-    if names[:2] != ["vertex", "face"] or elements[0][1] != n_vertices:
+    return fmt, elements, data.index(b"\n", end) + 1
+
+
+def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """A PLY's polygons as the file has them (pymeshlab merges some, as for OBJ).
+
+    Handles the common layout: fixed-size vertex properties, then a face
+    element holding one list of corner indices. None for anything else (the
+    caller falls back to pymeshlab's polygons).
+    """
+    header = ply_header(data)
+    if header is None:
+        return None
+    fmt, elements, body = header
+    if [e[0] for e in elements][:2] != ["vertex", "face"] or elements[0][1] != n_vertices:
         return None
     _, n_faces, face_properties = elements[1]
     vertex_types = [p[0] for p in elements[0][2]]
     if len(face_properties) != 1 or face_properties[0][0] != "list" or "list" in vertex_types:
         return None
-    count_type, index_type = (_PLY_TYPES.get(t) for t in face_properties[0][1:3])
-    if count_type is None or index_type is None or any(t not in _PLY_TYPES for t in vertex_types):
+    count_type, index_type = (PLY_TYPES.get(t) for t in face_properties[0][1:3])
+    if count_type is None or index_type is None or any(t not in PLY_TYPES for t in vertex_types):
         return None
     if fmt == "ascii":
         lines = data[body:].decode("latin-1").split("\n")[n_vertices : n_vertices + n_faces]
@@ -214,7 +222,7 @@ def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray]
     order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
     if order is None:
         return None
-    start = body + n_vertices * sum(np.dtype(_PLY_TYPES[t]).itemsize for t in vertex_types)
+    start = body + n_vertices * sum(np.dtype(PLY_TYPES[t]).itemsize for t in vertex_types)
     count_dtype, index_dtype = np.dtype(order + count_type), np.dtype(order + index_type)
     first = int(np.frombuffer(data, count_dtype, 1, start)[0]) if n_faces else 0
     uniform = np.dtype([("n", count_dtype), ("corners", index_dtype, (first,))]) if first else None
@@ -222,13 +230,21 @@ def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray]
         records = np.frombuffer(data, uniform, n_faces, start)
         if (records["n"] == first).all():  # every face has as many corners: one read
             return np.full(n_faces, first, dtype=np.int64), records["corners"].astype(np.int64).ravel()
-    counts, indices, position = np.empty(n_faces, dtype=np.int64), [], start
-    for k in range(n_faces):  # polygons of mixed sizes: one record after the other
-        counts[k] = int(np.frombuffer(data, count_dtype, 1, position)[0])
-        position += count_dtype.itemsize
-        indices.append(np.frombuffer(data, index_dtype, counts[k], position))
-        position += counts[k] * index_dtype.itemsize
-    return counts, np.concatenate(indices).astype(np.int64) if indices else np.zeros(0, np.int64)
+    # Polygons of mixed sizes: walk the records for their counts (plain integers, which is
+    # quick), then read every corner index in one gather.
+    counts, corner_starts, position = np.empty(n_faces, dtype=np.int64), np.empty(n_faces, np.int64), start
+    read_count = (lambda at: data[at]) if count_dtype.itemsize == 1 else (
+        lambda at: int(np.frombuffer(data, count_dtype, 1, at)[0])
+    )  # fmt: skip
+    for k in range(n_faces):
+        counts[k] = read_count(position)
+        corner_starts[k] = position + count_dtype.itemsize
+        position = corner_starts[k] + counts[k] * index_dtype.itemsize
+    face = np.repeat(np.arange(n_faces), counts)
+    corner = np.arange(len(face)) - np.repeat(np.cumsum(counts) - counts, counts)
+    byte = corner_starts[face] + corner * index_dtype.itemsize
+    raw = np.frombuffer(data, np.uint8)[byte[:, None] + np.arange(index_dtype.itemsize)]
+    return counts, raw.copy().view(index_dtype).ravel().astype(np.int64)
 
 
 def _canonical_corner_order(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
