@@ -307,15 +307,12 @@ def summary(rows: list[dict]) -> dict:
 
 def write_outputs(rows: list[dict], names: list[str], info: dict, json_path: Path, csv_path: Path) -> None:
     """The per-frame table as CSV and, with the summary, as JSON; each written atomically."""
-    rows = [{"frame": name} | row for name, row in zip(names, rows, strict=True)]
-    document = info | {
-        "summary": summary([{k: v for k, v in r.items() if k != "frame"} for r in rows]),
-        "frames": rows,
-    }
+    named = [{"frame": name} | row for name, row in zip(names, rows, strict=True)]
+    document = info | {"summary": summary(rows), "frames": named}
     text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=list(rows[0]) if rows else ["frame"], lineterminator="\n")
+    writer = csv.DictWriter(text, fieldnames=list(named[0]) if named else ["frame"], lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(named)
     write_text_atomically(json_path, json.dumps(document, indent=1) + "\n")
     write_text_atomically(csv_path, text.getvalue())
 

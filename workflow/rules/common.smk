@@ -223,10 +223,14 @@ def landmarks_beside(mesh_path):
     return mesh_path.with_name("landmarks.json")
 
 
+def landmark_files(paths):
+    """Those landmark files that exist, or that built inputs will write (the others are detected)."""
+    return [p for p in paths if p.is_file() or built_with_landmarks()]
+
+
 def given_landmarks(mesh_path):
     """The landmarks.json beside a mesh as an input when there is one (else they are detected)."""
-    path = landmarks_beside(mesh_path)
-    return [path] if path.is_file() or built_with_landmarks() else []
+    return landmark_files([landmarks_beside(mesh_path)])
 
 
 def pair_dir(capture, target):
@@ -338,8 +342,7 @@ def usd_template(wildcards):
 
 def photo_landmark_files(capture, chunk):
     """The landmark files beside a 2D capture's neutral and a chunk's frames that exist (or will)."""
-    candidates = [landmarks_beside(CAPTURES[capture][0]), *(f.with_suffix(".landmarks.json") for f in chunk)]
-    return [p for p in candidates if p.is_file() or built_with_landmarks()]
+    return landmark_files([landmarks_beside(CAPTURES[capture][0]), *(f.with_suffix(".landmarks.json") for f in chunk)])
 
 
 # -- evaluation (evaluate.smk) ---------------------------------------------------------------------

@@ -24,8 +24,7 @@ for _capture, _target in (pair for pair in PAIRS if evaluated(pair[1])):
                     target_landmarks=used_target_landmarks_2d(_capture, _target, _method),
                     results=photo_results(_capture, _target, _method),
                     references=_refs,
-                    reference_landmarks=[r.with_suffix(".landmarks.json") for r in _refs
-                                         if r.with_suffix(".landmarks.json").is_file() or config.get("demo")],
+                    reference_landmarks=landmark_files([r.with_suffix(".landmarks.json") for r in _refs]),
                 output:
                     json=_out / "metrics.json",
                     csv=report(_out / "metrics.csv", caption=f"{REPORT}/metrics_2d.rst", category="Figures per frame",
