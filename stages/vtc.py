@@ -100,14 +100,19 @@ class Tents:
         following = idx[starts[corner_face] + (position + 1) % counts[corner_face]]
         keep = idx != following
         a, b = idx[keep], following[keep]
-        # polygon edges, both directions, once each, sorted by tail
-        keys = np.unique(np.concatenate([a * n_v + b, b * n_v + a]))
-        tail, head = keys // n_v, keys % n_v
-        valence = np.bincount(tail, minlength=n_v)
+        # polygon edges, both directions, once each, sorted by tail then head: the
+        # pattern of the adjacency matrix in CSR form (5-10x faster than np.unique
+        # on the edge keys, same order)
+        graph = sp.csr_matrix(
+            (np.ones(2 * len(a)), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n_v, n_v)
+        )
+        graph.sum_duplicates()
+        valence = np.diff(graph.indptr)
+        tail, head = np.repeat(np.arange(n_v), valence), graph.indices.astype(np.int64)
         active = valence > 0
-        ones = np.ones(len(keys))
-        ring_sum = sp.csr_matrix((ones, (tail, np.arange(len(keys)))), shape=(n_v, len(keys)))
-        graph = sp.csr_matrix((ones, (tail, head)), shape=(n_v, n_v))
+        ring_sum = sp.csr_matrix(
+            (np.ones(len(tail)), np.arange(len(tail)), graph.indptr.copy()), shape=(n_v, len(tail))
+        )
         _, labels = connected_components(graph, directed=False)
         part = np.full(n_v, -1, dtype=np.int64)
         _, part[active] = np.unique(labels[active], return_inverse=True)
@@ -202,9 +207,27 @@ def tent_inverse(tents: Tents, vertices: np.ndarray, what: str) -> tuple[np.ndar
     check_finite(vertices, what)
     ring, tip = tents.tent_vectors(vertices)
     gram = tents.sum_outer(ring, ring, tip, tip)
-    active = tents.active
-    eig = np.linalg.eigvalsh(gram[active])
-    bad = np.flatnonzero(active)[~(eig[:, 0] > DEGENERACY_RATIO * eig[:, 2])]
+    active = np.flatnonzero(tents.active)
+    g = gram[active]
+    # The inverse by the adjugate, and the degeneracy test through a cheap bound:
+    # lambda_min / lambda_max >= det / trace^3 for a positive semidefinite 3 x 3
+    # matrix, so only the few tents that fail the bound need their eigenvalues.
+    adjugate = np.stack([
+        g[:, 1, 1] * g[:, 2, 2] - g[:, 1, 2] * g[:, 2, 1],
+        g[:, 0, 2] * g[:, 2, 1] - g[:, 0, 1] * g[:, 2, 2],
+        g[:, 0, 1] * g[:, 1, 2] - g[:, 0, 2] * g[:, 1, 1],
+        g[:, 1, 2] * g[:, 2, 0] - g[:, 1, 0] * g[:, 2, 2],
+        g[:, 0, 0] * g[:, 2, 2] - g[:, 0, 2] * g[:, 2, 0],
+        g[:, 0, 2] * g[:, 1, 0] - g[:, 0, 0] * g[:, 1, 2],
+        g[:, 1, 0] * g[:, 2, 1] - g[:, 1, 1] * g[:, 2, 0],
+        g[:, 0, 1] * g[:, 2, 0] - g[:, 0, 0] * g[:, 2, 1],
+        g[:, 0, 0] * g[:, 1, 1] - g[:, 0, 1] * g[:, 1, 0],
+    ], 1).reshape(-1, 3, 3)  # fmt: skip
+    det = np.einsum("vj,vj->v", g[:, 0], adjugate[:, :, 0])
+    trace = g[:, 0, 0] + g[:, 1, 1] + g[:, 2, 2]
+    unsure = np.flatnonzero(~(det > DEGENERACY_RATIO * trace**3))
+    eig = np.linalg.eigvalsh(g[unsure])
+    bad = active[unsure[~(eig[:, 0] > DEGENERACY_RATIO * eig[:, 2])]]
     if len(bad):
         raise DegenerateMeshError(
             f"{what}: {_describe(bad)} have a one-ring and normal that span less than 3D "
@@ -212,7 +235,7 @@ def tent_inverse(tents: Tents, vertices: np.ndarray, what: str) -> tuple[np.ndar
             "remove or repair those faces"
         )
     inverse = np.zeros_like(gram)
-    inverse[active] = np.linalg.inv(gram[active])
+    inverse[active] = adjugate / det[:, None, None]
     # (w w^T)^-1 is symmetric, so row k of W is (inverse @ w_k)^T.
     return (
         np.einsum("eij,ej->ei", inverse[tents.tail], ring),
