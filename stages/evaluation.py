@@ -28,6 +28,7 @@ COLUMNS_3D = [
     ("reference_mean", "to reference (face h.)", "{:.2%}"),
     ("drift", "drift", "{:.2%}"),
     ("lid_difference_on_blinks", "lid gap diff. on blinks", "{:.3f}"),
+    ("lid_difference_to_reference_on_blinks", "lid gap diff. to reference", "{:.3f}"),
     ("lips_difference", "lip gap diff.", "{:.3f}"),
     ("jaw_difference", "jaw diff.", "{:.3f}"),
     ("flipped_faces", "flipped", "{:d}"),

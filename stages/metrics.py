@@ -14,6 +14,11 @@
   it is only a sanity check.
 - **Eyelids**: the gap between upper and lower lid landmarks over the
   neutral's gap, per eye, on the source and on the result; their difference.
+  With a reference, also its gap and the result's difference from it: a
+  target's landmarks need not sit where the source's do on the lid margin,
+  and a target whose eyes open wider in the neutral keeps more of its gap
+  under the same motion, so ICT FaceKit's own blink on another face (its
+  ``T + (S' - S)``) does not reach the source's ratio either.
 - **Lips**: the inner-lip gap over the neutral mouth width, source and result.
 - **Jaw**: the change of the nose-to-chin distance over the neutral face
   height (nose bridge to chin), source and result.
@@ -236,6 +241,11 @@ def mesh_metrics(
         row |= surface(result)
         if references is not None:
             row |= reference_figures(target_neutral.vertices, result, references[k], size)
+            truth = landmark_figures(target_rest, target_tracker.points(references[k]))
+            row |= {f"reference_lid_{eye}": truth[f"lid_{eye}"] for eye in LID_PAIRS}
+            row["lid_difference_to_reference"] = max(
+                abs(out[f"lid_{eye}"] - truth[f"lid_{eye}"]) for eye in LID_PAIRS
+            )
         rows.append(row)
     return rows
 
@@ -301,6 +311,9 @@ def summary(rows: list[dict]) -> dict:
         for name in BIN_NAMES:
             out[f"E {name}"] = float(np.mean([r[f"E {name}"] for r in rows]))
         out["reference_mean"] = float(np.mean([r["reference_mean"] for r in rows]))
+        out["lid_difference_to_reference_on_blinks"] = max(
+            (r["lid_difference_to_reference"] for r in blink), default=None
+        )
         out["drift"] = max(r["drift"] for r in rows)
     return out
 

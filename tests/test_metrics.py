@@ -133,6 +133,29 @@ def test_ict_blinks_self_mapping_and_the_known_lid_gaps():
     assert stale[0]["lid_difference"] > 0.7 and stale[0]["E <0.1%"] < 0.5
 
 
+@pytest.mark.skipif(not ICT.is_dir(), reason=f"ICT FaceKit data not found at {ICT}")
+def test_the_model_s_own_blink_on_another_face_keeps_more_of_its_gap_than_the_source():
+    """Why the lid figure is also given against the reference: ICT's additive blink on identity b
+    (the evaluation's target b, same mesh) leaves a larger share of b's wider neutral gap."""
+    from stages.ict_capture import ACTOR, TARGETS, landmarks_of
+    from stages.ict_evaluation import EXPRESSIONS, expressive
+    from stages.ict_facekit import ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    source = kit.face_region(kit.vertices(identity=ACTOR))
+    target = kit.face_region(kit.vertices(identity=TARGETS["ict_b"]))
+    n = source.n_vertices
+    blink = expressive(kit, ACTOR, EXPRESSIONS["e2_blink"])[:n]
+    truth = expressive(kit, TARGETS["ict_b"], EXPRESSIONS["e2_blink"])[:n]
+    (row,) = metrics.mesh_metrics(
+        source, [blink], landmarks_of(kit, source).points, target, landmarks_of(kit, target).points,
+        [truth], references=[truth],
+    )  # fmt: skip
+    assert row["lid_difference_to_reference"] == 0 and row["E <0.1%"] == 1.0
+    assert row["reference_lid_left"] == row["target_lid_left"]
+    assert row["lid_difference"] > 0.03  # the known answer itself misses the source's ratio
+
+
 def test_the_evaluation_table_gathers_every_pair_and_method(tmp_path):
     paths = []
     for method, share in (("vtc", 0.995), ("deformation_transfer", 0.9)):
