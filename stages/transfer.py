@@ -51,11 +51,19 @@ def transfer(
 def check_frame_topology(source_neutral: Mesh, frame: Mesh, path: Path) -> None:
     """A frame must be the neutral's mesh with moved vertices."""
     if not frame.same_topology(source_neutral):
+        why = ""
+        if Path(path).suffix.lower() == ".stl":
+            # STL keeps no vertex list: readers rebuild one by merging equal corners
+            why = (
+                "; STL stores each triangle's corners apart and they are merged where they are equal, "
+                "so a frame in which two vertices meet (closed lips, a blink) loses one: export the "
+                "capture as OBJ, PLY or OFF, which keep every vertex"
+            )
         raise MeshError(
             f"{path}: frame does not have the source neutral's topology "
             f"({frame.n_vertices} vertices, {frame.n_faces} faces; neutral has "
             f"{source_neutral.n_vertices} and {source_neutral.n_faces}); frames must be the "
-            "neutral mesh with moved vertices"
+            f"neutral mesh with moved vertices{why}"
         )
 
 

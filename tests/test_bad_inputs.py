@@ -39,12 +39,27 @@ def checksums(folder: Path) -> dict[str, str]:
         ("other-topology", "does not have the source neutral's topology"),
         ("other-units", "times the neutral's size"),
         ("garbage", "cannot be read as a mesh"),
+        ("stl-vertices-meet", "STL stores each triangle's corners apart"),
     ],
 )
 def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, problem, message):
     write_demo(tmp_path / "in", n_frames=4)
     frame = tmp_path / "in" / "captures" / "actor" / "frames" / "f0002.obj"
-    if problem == "other-topology":
+    if problem == "stl-vertices-meet":  # an STL capture whose lips meet in one frame
+        import pymeshlab
+
+        capture = tmp_path / "in" / "captures" / "actor"
+        mesh = read_mesh(frame)
+        moved = mesh.vertices.copy()
+        moved[5] = moved[6]
+        write_mesh(mesh.with_vertices(moved), frame)
+        for obj in [capture / "neutral.obj", *sorted((capture / "frames").glob("*.obj"))]:
+            meshes = pymeshlab.MeshSet()
+            meshes.load_new_mesh(str(obj))
+            meshes.save_current_mesh(str(obj.with_suffix(".stl")))
+            obj.unlink()
+        frame = frame.with_suffix(".stl")
+    elif problem == "other-topology":
         write_mesh(quad_grid(), frame)
     elif problem == "other-units":
         mesh = read_mesh(frame)
