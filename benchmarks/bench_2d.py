@@ -5,7 +5,7 @@
 For each person, A's neutral -> smile is mapped onto A's own neutral photo
 (paper Fig. 15): the result should reproduce A's smiling photo (aligned into
 the neutral's frame). Prints PSNR and SSIM of the luminance inside the face
-region for VTC, for ERI and for the geometric warp alone, at 311 x 419 (the
+(the landmarks' hull) for VTC, for ERI and for the geometric warp alone, at 311 x 419 (the
 paper's size) and the time of each method's appearance step; then the same
 timing at the full 1350 x 1350. Photos: DeBruine & Jones (2017), CC BY 4.0.
 """
@@ -82,7 +82,7 @@ def lighting_experiment() -> None:
     print(
         "-- different lighting (synthetic; source side-lit, target front-lit), PSNR / SSIM against the truth:"
     )
-    print("   " + ", ".join(f"{name} {' / '.join(f'{x:.3g}' for x in scores(out, truth, geometry.face))}"
+    print("   " + ", ".join(f"{name} {' / '.join(f'{x:.3g}' for x in scores(out, truth, geometry.features))}"
                            for name, out in rows))  # fmt: skip
 
 
@@ -133,10 +133,10 @@ def main() -> None:
                 start = time.perf_counter()
                 result = method(geometry)
                 elapsed = time.perf_counter() - start
-                psnr, ssim = scores(result, geometry.source_expressive, geometry.face)
+                psnr, ssim = scores(result, geometry.source_expressive, geometry.features)
                 totals[name].append((psnr, ssim))
                 row.append(f"{psnr:5.1f} dB / {ssim:.3f} ({elapsed:.2f} s)")
-            psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.face)
+            psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.features)
             totals["warp"].append((psnr, ssim))
             print(f"{person}: " + " | ".join(row) + f" | {psnr:5.1f} dB / {ssim:.3f}")
         means = {k: np.mean(v, axis=0) for k, v in totals.items() if v}

@@ -19,7 +19,12 @@ neutral photo T:
    its corresponding source pixel (through the landmark triangulation), and
    the VTC system of the warped target is solved for luminance only, with the
    pixels outside the face held at the warped target's values (no seam); the
-   warped target's chroma completes the colour.
+   warped target's chroma completes the colour. The face solved for is the
+   landmarks' hull grown by a margin; in that margin, which lies on hair, ears
+   and background, the transforms are the identity, since the source changes
+   there (hair moving, light on the background) are neither expression nor
+   registered by the landmark warp, and carried over they shift the whole
+   face's luminance (3-6 % darker on the London Set pairs).
 
 ``method="eri"`` replaces step 5 by expression ratio images (Liu et al. 2001):
 the target is multiplied by the source's per-channel ratio S' / S_warped, on
@@ -209,7 +214,8 @@ class FrameGeometry:
     source_expressive: np.ndarray  # S' aligned into S's frame
     target_warped: np.ndarray  # T warped by the feature motion (H_t, W_t, 3)
     target_to_source: np.ndarray  # per target pixel, the source pixel it corresponds to (H_t, W_t, 2)
-    face: np.ndarray  # target pixels that are solved for (H_t, W_t) bool
+    face: np.ndarray  # target pixels that are solved for: the landmarks' hull and a margin (H_t, W_t) bool
+    features: np.ndarray  # target pixels inside the landmarks' hull, where the source's transforms apply
 
 
 def frame_geometry(
@@ -249,7 +255,8 @@ def frame_geometry(
         ht,
     )
     face = face_mask(t_moved_pulled, (ht, wt))
-    return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face)
+    features = face_mask(t_moved_pulled, (ht, wt), margin=0)
+    return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features)
 
 
 def crop_box(mask: np.ndarray, pad: int) -> tuple[slice, slice]:
@@ -263,8 +270,8 @@ def vtc_appearance(geometry: FrameGeometry) -> np.ndarray:
     """Step 5: the warped target's luminance solved with the source's per-pixel VTC transforms."""
     source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
     expressive_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
-    # per-pixel source transforms, on a crop around the pixels the face will read
-    where = geometry.target_to_source[geometry.face]
+    # per-pixel source transforms, on a crop around the pixels the features will read
+    where = geometry.target_to_source[geometry.features]
     hs, ws = source_y.shape
     read = np.zeros((hs, ws), bool)
     read[np.clip(where[:, 1].astype(int), 0, hs - 1), np.clip(where[:, 0].astype(int), 0, ws - 1)] = True
@@ -279,7 +286,7 @@ def vtc_appearance(geometry: FrameGeometry) -> np.ndarray:
     face = geometry.face[t_rows, t_cols]
     lookup = geometry.target_to_source[t_rows, t_cols] - [cols.start, rows.start]
     sampled = remap(transforms, lookup.astype(np.float32)).reshape(-1, 3, 3).astype(np.float64)
-    sampled[~face.ravel()] = np.eye(3)
+    sampled[~geometry.features[t_rows, t_cols].ravel()] = np.eye(3)
     target_grid = grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
     solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel())

@@ -29,9 +29,10 @@
   neutral's do not (pymeshlab); the same counts on the source frame, since a
   source's own lids may fold as they close.
 
-2D: PSNR and SSIM of the luminance inside the face region against a reference
-photo, aligned onto the target by a similarity over its landmarks first (as the
-2D stage aligns the expressive photo onto the neutral).
+2D: PSNR and SSIM of the luminance inside the face (the landmarks' hull, without
+the margin the 2D stage solves around it, which lies on hair and background)
+against a reference photo, aligned onto the target by a similarity over its
+landmarks first (as the 2D stage aligns the expressive photo onto the neutral).
 
 Landmarks are followed through the frames by their barycentric coordinates
 on the neutral, so the figures need no landmark detection on results.
@@ -282,7 +283,7 @@ def photo_scores(result: np.ndarray, reference: np.ndarray, reference_landmarks,
     height, width = result.shape[:2]
     aligned = cv2.warpAffine(reference, matrix[:2], (width, height), flags=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
-    mask = face_mask(apply_2d(matrix, reference_landmarks), (height, width))
+    mask = face_mask(apply_2d(matrix, reference_landmarks), (height, width), margin=0)
     return image_scores(result, aligned, mask)
 
 

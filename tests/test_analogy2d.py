@@ -59,8 +59,9 @@ def test_mapping_a_synthetic_expression_onto_its_own_neutral_reproduces_it(photo
     eri = rgb_to_yuv(eri_appearance(geometry))[..., 0]
     warp_only = rgb_to_yuv(geometry.target_warped)[..., 0]
     assert psnr(vtc, truth_y, geometry.face) >= 40.0
-    # measured: VTC 44.9 dB, the warp alone 38.0 dB
+    # measured: VTC 54.9 dB, ERI 51.5 dB, the warp alone 39.5 dB
     assert psnr(vtc, truth_y, geometry.face) > psnr(warp_only, truth_y, geometry.face) + 5
+    assert psnr(vtc, truth_y, geometry.face) > psnr(eri, truth_y, geometry.face)
     assert psnr(eri, truth_y, geometry.face) > psnr(warp_only, truth_y, geometry.face)
 
 
