@@ -34,7 +34,7 @@ for _method in METHODS_FOR_MESHES:
 
             rule:
                 name:
-                    f"transfer_{method_dir(_method).replace('/', '_')}{rule_id(_capture)}_{_k:03d}"
+                    f"transfer_{rule_id(method_dir(_method))}{rule_id(_capture)}_{_k:03d}"
                 input:
                     checked=capture_checks(_capture)[_k],
                     neutral=CAPTURES[_capture][0],
@@ -80,7 +80,7 @@ for _method in METHODS_FOR_PHOTOS:
 
             rule:
                 name:
-                    f"analogy2d_{method_dir(_method).replace('/', '_')}{rule_id(_capture)}_{_k:03d}"
+                    f"analogy2d_{rule_id(method_dir(_method))}{rule_id(_capture)}_{_k:03d}"
                 input:
                     checked=capture_checks(_capture)[_k],
                     checked_target=f"{_base}/checked_target.json",
