@@ -45,6 +45,14 @@ def scores(result, truth, mask):
     return figures["psnr"], figures["ssim"]
 
 
+def luminance_shift(result, geometry) -> float:
+    """How much a result brightens (+) or darkens (-) the face, on average, against the warped target."""
+    from stages.image_io import rgb_to_yuv
+
+    change = rgb_to_yuv(result)[..., 0] - rgb_to_yuv(geometry.target_warped)[..., 0]
+    return float(change[geometry.features].mean())
+
+
 def lighting_experiment() -> None:
     """The paper's claim against ERI, with a known answer: one synthetic person, the source pair
     lit from the side and darker, the target lit from the front; the truth is the expression
@@ -89,17 +97,19 @@ def lighting_experiment() -> None:
 def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> None:
     """Side-by-side pictures: source neutral, source smiling, target, VTC, ERI."""
     folder.mkdir(parents=True, exist_ok=True)
+    shifts = []
     for a, b in pairs:
         neutral = load(london / "neutral_front" / f"{a}_03.jpg", (311, 419))
         smile = load(london / "smiling_front" / f"{a}_08.jpg", (311, 419))
         target = load(london / "neutral_front" / f"{b}_03.jpg", (311, 419))
         marks = [detect_landmarks_2d(x, name) for x, name in ((neutral, a), (smile, a), (target, b))]
         geometry = frame_geometry(neutral, marks[0], smile, marks[1], target, marks[2])
-        sheet = np.concatenate(
-            [neutral, smile, target, vtc_appearance(geometry), eri_appearance(geometry)], 1
-        )
-        write_image(folder / f"{a}_smile_onto_{b}.png", sheet)
+        vtc, eri = vtc_appearance(geometry), eri_appearance(geometry)
+        write_image(folder / f"{a}_smile_onto_{b}.png", np.concatenate([neutral, smile, target, vtc, eri], 1))
+        shifts.append(tuple(luminance_shift(x, geometry) for x in (vtc, eri)))
     print(f"-- cross-person sheets (source neutral, source smile, target, VTC, ERI) in {folder}")
+    print("   mean luminance change in the face over the warped target (0-1), VTC | ERI: " + ", ".join(
+        f"{a}->{b} {v:+.3f} | {e:+.3f}" for (a, b), (v, e) in zip(pairs, shifts, strict=True)))  # fmt: skip
     print("   photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0")
 
 
