@@ -192,6 +192,21 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
         landmarks.write_text(original)
 
 
+def test_editing_a_photo_frames_landmarks_reruns_its_check_and_its_chunk(finished_run):
+    landmarks = finished_run / "in" / "captures" / "actor_photos" / "frames" / "p0002.landmarks.json"
+    original = landmarks.read_text()
+    try:
+        landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
+        planned = planned_jobs(finished_run)
+        # p0002 is in the second chunk of two photos: its check and its job, then the figures
+        assert planned["check_actor_photos_001"] == 1 and planned["analogy2d_actor_photos_001"] == 1
+        assert "check_actor_photos_000" not in planned and "analogy2d_actor_photos_000" not in planned
+        assert not any(rule.startswith(("transfer_", "check_actor_0")) for rule in planned)
+    finally:
+        landmarks.write_text(original)
+    assert planned_jobs(finished_run) == {}
+
+
 def test_usd_is_valid_and_holds_the_frames(finished_run):
     from pxr import Usd, UsdGeom, UsdValidation
 

@@ -14,6 +14,8 @@ for _capture in CAPTURES:
             input:
                 neutral=CAPTURES[_capture][0],
                 frames=_chunk,
+                # a photo capture's landmark files are checked here too (inside the photo)
+                landmarks=photo_landmark_files(_capture, _chunk) if is_photo(CAPTURES[_capture][0]) else [],
             output:
                 capture_checks(_capture)[_k],
             conda:
