@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import Delaunay
 
+from stages.align import apply_transform, similarity_transform
 from stages.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
 from stages.landmarks3d import (
     JAW,
@@ -106,24 +107,6 @@ def landmarks_2d(photo: Path, rgb: np.ndarray) -> Landmarks:
 
 
 # -- geometry ------------------------------------------------------------------------------------
-
-
-def similarity_2d(moving: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-    """3 x 3 least-squares similarity taking ``moving`` points onto ``fixed`` (no reflection)."""
-    mu_m, mu_f = moving.mean(0), fixed.mean(0)
-    a, b = moving - mu_m, fixed - mu_f
-    u, sigma, vt = np.linalg.svd(b.T @ a)
-    d = np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
-    rotation = u @ d @ vt
-    scale = np.trace(np.diag(sigma) @ d) / (a**2).sum()
-    matrix = np.eye(3)
-    matrix[:2, :2] = scale * rotation
-    matrix[:2, 2] = mu_f - scale * rotation @ mu_m
-    return matrix
-
-
-def apply_2d(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
-    return points @ matrix[:2, :2].T + matrix[:2, 2]
 
 
 def border_points(width: int, height: int, per_side: int = 4) -> np.ndarray:
@@ -236,21 +219,21 @@ def frame_geometry(
     hs, ws = source.shape[:2]
     ht, wt = target.shape[:2]
     # S' into S's frame, then S warped onto that shape: both now share S''s geometry
-    e_to_s = similarity_2d(e, s)
+    e_to_s = similarity_transform(e, s)
     expressive_aligned = cv2.warpAffine(expressive, e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
-    e_in_s = apply_2d(e_to_s, e)
+    e_in_s = apply_transform(e_to_s, e)
     s_pulled, e_pulled = pull_contour_inwards(s), pull_contour_inwards(e_in_s)
     source_warped = warp(source, s_pulled, e_pulled)
     # the feature motion, carried into T's face frame by the S -> T similarity's linear part
-    s_to_t = similarity_2d(s, t)
+    s_to_t = similarity_transform(s, t)
     t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
     t_pulled, t_moved_pulled = pull_contour_inwards(t), pull_contour_inwards(t_moved)
     target_warped = warp(target, t_pulled, t_moved_pulled)
     # each warped-target pixel reads the source pixel with the same barycentrics among the moved features
     correspondence = backward_map(
         np.concatenate([t_moved_pulled, border_points(wt, ht)]),
-        np.concatenate([e_pulled, apply_2d(similarity_2d(t, s), border_points(wt, ht))]),
+        np.concatenate([e_pulled, apply_transform(similarity_transform(t, s), border_points(wt, ht))]),
         wt,
         ht,
     )

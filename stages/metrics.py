@@ -277,13 +277,14 @@ def photo_scores(result: np.ndarray, reference: np.ndarray, reference_landmarks,
     """
     import cv2
 
-    from stages.analogy2d import apply_2d, face_mask, similarity_2d
+    from stages.align import apply_transform, similarity_transform
+    from stages.analogy2d import face_mask
 
-    matrix = similarity_2d(reference_landmarks, target_landmarks)
+    matrix = similarity_transform(reference_landmarks, target_landmarks)
     height, width = result.shape[:2]
     aligned = cv2.warpAffine(reference, matrix[:2], (width, height), flags=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
-    mask = face_mask(apply_2d(matrix, reference_landmarks), (height, width), margin=0)
+    mask = face_mask(apply_transform(matrix, reference_landmarks), (height, width), margin=0)
     return image_scores(result, aligned, mask)
 
 
