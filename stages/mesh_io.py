@@ -96,6 +96,12 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         raise MeshError(f"{path}: no such mesh file")
     if path.stat().st_size == 0:
         raise MeshError(f"{path}: the file is empty")
+    obj_polygons = None
+    if path.suffix.lower() == ".obj":
+        # before pymeshlab, which aborts the whole process on a face that refers to a missing vertex
+        data = path.read_bytes()
+        vertex_lines = len(re.findall(rb"(?m)^[ \t]*v[ \t]", data))
+        obj_polygons = _obj_polygons(path, data, vertex_lines)
     meshset = pymeshlab.MeshSet()
     try:
         meshset.load_new_mesh(str(path))
@@ -108,8 +114,13 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         raise MeshError(f"{path}: the mesh has no vertices")
     if mesh.face_number() == 0:
         raise MeshError(f"{path}: the mesh has no faces (a point cloud cannot be animated)")
-    if path.suffix.lower() == ".obj":
-        counts, indices, corner_uvs = _obj_polygons(path, len(vertices))
+    if obj_polygons is not None:
+        if len(vertices) != vertex_lines:
+            raise MeshError(
+                f"{path}: the file has {vertex_lines} vertex lines but {len(vertices)} vertices "
+                "could be read (invalid coordinates?)"
+            )
+        counts, indices, corner_uvs = obj_polygons
         order = _canonical_corner_order(counts, indices)
         return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
     polygons = _ply_polygons(path.read_bytes(), len(vertices)) if path.suffix.lower() == ".ply" else None
@@ -132,7 +143,30 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
     return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
 
 
-def _obj_polygons(path: Path, n_vertices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def obj_face_lines(data: bytes) -> bytes:
+    """An OBJ's ``f`` lines as they are written: two files whose face lines agree share one topology."""
+    return b"\n".join(re.findall(rb"(?m)^[ \t]*f[ \t][^\r\n]*", data))
+
+
+def obj_vertices(data: bytes) -> np.ndarray | None:
+    """An OBJ's vertex positions (N, 3) from its ``v`` lines in one vectorized parse; None where
+    the lines are not all alike (a reader then reads the file in full)."""
+    rows = re.findall(rb"(?m)^[ \t]*v[ \t]+([^\r\n#]*)", data)
+    if not rows:
+        return None
+    fields = b" ".join(rows).split()
+    width = len(rows[0].split())
+    if width < 3 or len(fields) != width * len(rows):
+        return None
+    try:
+        return np.array(fields).astype(np.float64).reshape(len(rows), width)[:, :3]
+    except ValueError:
+        return None
+
+
+def _obj_polygons(
+    path: Path, data: bytes, n_vertices: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """An OBJ's polygons and per-corner UVs as the file has them.
 
     pymeshlab triangulates polygons on reading and rebuilds them from "faux"
@@ -140,9 +174,8 @@ def _obj_polygons(path: Path, n_vertices: int) -> tuple[np.ndarray, np.ndarray, 
     into octagons, and on re-reading those it did not return (an endless
     loop); it also drops faces that repeat a vertex or another face, and keeps
     UVs in float32. So the ``f`` and ``vt`` lines are read here (vertices still
-    come from pymeshlab, which has parsed and checked the file).
+    come from pymeshlab, which parses and checks the file).
     """
-    data = path.read_bytes()
     counts, vertex_refs, uv_refs = [], [], []
     for line in re.findall(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)", data):
         corners = line.split()

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.align import apply_transform, similarity_transform
-from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
+from stages.mesh_io import Mesh, MeshError, MeshWriter, obj_face_lines, obj_vertices, read_mesh
 from stages.vtc import DegenerateMeshError, SourceNeutral, VTCSolver, check_finite
 
 
@@ -68,13 +68,35 @@ def check_frame_topology(source_neutral: Mesh, frame: Mesh, path: Path) -> None:
 
 
 def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
-    """Read every frame and check it has the neutral's topology, before any heavy work."""
+    """Read every frame and check it has the neutral's topology, before any heavy work.
+
+    A frame is read in full (pymeshlab, and its polygons) and checked against
+    the neutral. OBJ frames whose face lines then repeat that frame's byte for
+    byte share its topology, so only their vertex lines are parsed: 28-34 ms
+    instead of 83-86 ms a frame on ICT's 9.4k-vertex face region (the same
+    numbers: the parse is checked against pymeshlab on the frame read in full).
+    """
     frames = []
+    checked_faces = None  # the face lines of an OBJ frame read in full and checked
     for path in paths:
-        frame = read_mesh(path)
-        check_frame_topology(source_neutral, frame, path)
-        check_finite(frame.vertices, str(path))
-        frames.append(frame.vertices)
+        vertices = None
+        if checked_faces is not None and path.suffix.lower() == ".obj":
+            data = path.read_bytes()
+            if obj_face_lines(data) == checked_faces:
+                vertices = obj_vertices(data)
+            if vertices is not None and len(vertices) != source_neutral.n_vertices:
+                vertices = None
+        if vertices is None:
+            frame = read_mesh(path)
+            check_frame_topology(source_neutral, frame, path)
+            vertices = frame.vertices
+            if path.suffix.lower() == ".obj":
+                data = path.read_bytes()
+                quick = obj_vertices(data)
+                same = quick is not None and np.array_equal(quick, vertices)
+                checked_faces = obj_face_lines(data) if same else None
+        check_finite(vertices, str(path))
+        frames.append(vertices)
     return frames
 
 

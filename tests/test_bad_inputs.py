@@ -112,6 +112,10 @@ def spoil_mesh(path: Path, problem: str) -> None:
     elif problem == "truncated":  # cut in the middle of the last face line, as a failed copy leaves it
         last = data.rstrip(b"\n").rfind(b"\n")
         path.write_bytes(data[: last + (len(data) - last) // 2])
+    elif problem == "missing-vertex":  # a vertex line lost: pymeshlab alone would abort the process
+        lines = data.decode().splitlines(keepends=True)
+        del lines[next(i for i, line in enumerate(lines) if line.startswith("v "))]
+        path.write_text("".join(lines))
     else:  # one vertex's coordinates not finite
         lines = data.decode().splitlines(keepends=True)
         k = next(i for i, line in enumerate(lines) if line.startswith("v ")) + 7
@@ -140,6 +144,8 @@ def assert_stopped_before_heavy_work(tmp_path, result, named: Path, message: str
         ("neutral", "nan", "have NaN or infinite coordinates"),
         ("frame", "nan", "have NaN or infinite coordinates"),
         ("target", "inf", "have NaN or infinite coordinates"),
+        ("neutral", "missing-vertex", "a face refers to a vertex that does not exist"),
+        ("frame", "missing-vertex", "a face refers to a vertex that does not exist"),
     ],
 )
 def test_an_unusable_mesh_stops_the_run_at_the_input_checks(tmp_path, where, problem, message):

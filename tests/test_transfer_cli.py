@@ -145,3 +145,28 @@ def test_inputs_are_never_modified(tmp_path):
         == 0
     )
     assert {p: p.read_bytes() for p in inputs} == before
+
+
+def test_obj_frames_that_repeat_the_first_frames_faces_read_fast_and_the_same(tmp_path):
+    """read_frames parses only the vertex lines of OBJ frames whose face lines repeat a checked frame's;
+    what it returns, and what it refuses, is what reading each frame in full gives."""
+    source = quad_grid()
+    paths = []
+    for i, strength in enumerate([0.2, 0.5, 1.0]):
+        paths.append(tmp_path / f"f{i}.obj")
+        write_mesh(source.with_vertices(expression(source, strength)), paths[-1])
+    frames = transfer_stage.read_frames(source, paths)
+    for frame, path in zip(frames, paths, strict=True):
+        np.testing.assert_array_equal(frame, read_mesh(path).vertices)
+    # same face lines, but a NaN coordinate: named, as in full reading
+    text = paths[2].read_text().splitlines()
+    first_v = next(i for i, line in enumerate(text) if line.startswith("v "))
+    nan = text.copy()
+    nan[first_v] = "v nan 0 0"
+    paths[2].write_text("\n".join(nan) + "\n")
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        transfer_stage.read_frames(source, paths)
+    # same face lines, one vertex line fewer: the full reading's topology error
+    paths[2].write_text("\n".join(text[:first_v] + text[first_v + 1 :]) + "\n")
+    with pytest.raises(ValueError, match="topology|vertex that does not exist"):
+        transfer_stage.read_frames(source, paths)
