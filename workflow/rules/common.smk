@@ -20,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 CONDA_ENV = "../envs/stages.yaml"
 
 from stages import ict_capture  # noqa: E402
+from stages.job_resources import mesh_job, photo_job  # noqa: E402
 from stages.synthetic_face import (  # noqa: E402
     DEMO_CAPTURE,
     DEMO_PHOTO_CAPTURE,

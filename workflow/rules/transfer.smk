@@ -60,8 +60,9 @@ for _method in METHODS_FOR_MESHES:
                     topology=config.get("output_topology", "target"),
                     method=_method,
                 resources:
-                    mem_mb=1500,
-                    runtime=30,
+                    # from the inputs' sizes (stages/job_resources.py)
+                    mem_mb=lambda w, c=_capture, n=len(_chunk): mesh_job(CAPTURES[c][0], TARGETS[w.target], n)["mem_mb"],
+                    runtime=lambda w, c=_capture, n=len(_chunk): mesh_job(CAPTURES[c][0], TARGETS[w.target], n)["runtime"],
                 group:
                     "frames"
                 shell:
@@ -103,8 +104,9 @@ for _method in METHODS_FOR_PHOTOS:
                     intermediates=lambda w, output: str(Path(output.frames[0]).parent.parent / "intermediates"),
                     method=_method,
                 resources:
-                    mem_mb=2000,
-                    runtime=30,
+                    # from the photos' sizes (stages/job_resources.py)
+                    mem_mb=lambda w, c=_capture, n=len(_chunk): photo_job(CAPTURES[c][0], TARGETS[w.target], n)["mem_mb"],
+                    runtime=lambda w, c=_capture, n=len(_chunk): photo_job(CAPTURES[c][0], TARGETS[w.target], n)["runtime"],
                 shell:
                     "python -m stages.analogy2d --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
                     " --target-neutral {input.target:q} --out-dir {params.out_dir:q} --method {params.method}"
