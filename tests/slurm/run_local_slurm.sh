@@ -117,6 +117,8 @@ def files(root):
             if p.suffix == ".exr":  # EXR headers carry the write time
                 xyz, covered, _ = read_exr(p)
                 data = xyz.tobytes() + covered.tobytes()
+            if "timing" in p.parts or p.name in ("evaluation.md", "evaluation.html"):
+                data = b""  # measured solve times (and the tables that show them): present in both, not equal
             out[str(p.relative_to(root))] = data
     return out
 
