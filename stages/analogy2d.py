@@ -24,7 +24,8 @@ neutral photo T:
    and background, the transforms are the identity, since the source changes
    there (hair moving, light on the background) are neither expression nor
    registered by the landmark warp, and carried over they shift the whole
-   face's luminance (3-6 % darker on the London Set pairs).
+   face's luminance (up to 6 % darker on the London Set pairs of
+   ``benchmarks/bench_2d.py``).
 
 ``method="eri"`` replaces step 5 by expression ratio images (Liu et al. 2001):
 the target is multiplied by the source's per-channel ratio S' / S_warped, on
