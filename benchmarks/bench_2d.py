@@ -113,6 +113,21 @@ def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> Non
     print("   photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0")
 
 
+factoring: list[float] = []  # seconds of each sparse factorization in the step being timed
+
+
+def timed_factorization(factorize):
+    """``stages.vtc.factorize_spd``, recording how long each factorization takes."""
+
+    def factorize_and_time(matrix):
+        start = time.perf_counter()
+        solve = factorize(matrix)
+        factoring.append(time.perf_counter() - start)
+        return solve
+
+    return factorize_and_time
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--london", type=Path, default=ROOT.parent / "shared" / "data" / "london-face-set")
@@ -122,6 +137,9 @@ def main() -> None:
         "--sheets", type=Path, default=ROOT / "results" / "bench_2d", help="where pictures go"
     )
     args = parser.parse_args()
+    import stages.vtc
+
+    stages.vtc.factorize_spd = timed_factorization(stages.vtc.factorize_spd)
     lighting_experiment()
     save_sheets(args.london, [("001", "004"), ("004", "001"), ("002", "009"), ("012", "006")], args.sheets)
     sizes = [(311, 419)] + ([None] if args.full_size else [])
@@ -140,12 +158,14 @@ def main() -> None:
             geometry = frame_geometry(neutral, n_marks, smile, s_marks, neutral, n_marks)
             row = []
             for name, method in (("vtc", vtc_appearance), ("eri", eri_appearance)):
+                factoring.clear()
                 start = time.perf_counter()
                 result = method(geometry)
                 elapsed = time.perf_counter() - start
                 psnr, ssim = scores(result, geometry.source_expressive, geometry.features)
                 totals[name].append((psnr, ssim))
-                row.append(f"{psnr:5.1f} dB / {ssim:.3f} ({elapsed:.2f} s)")
+                factored = f", factorization {sum(factoring):.2f} s" if factoring else ""
+                row.append(f"{psnr:5.1f} dB / {ssim:.3f} ({elapsed:.2f} s{factored})")
             psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.features)
             totals["warp"].append((psnr, ssim))
             print(f"{person}: " + " | ".join(row) + f" | {psnr:5.1f} dB / {ssim:.3f}")
