@@ -32,7 +32,7 @@ import numpy as np
 from stages.files import write_text_atomically
 from stages.image_io import ImageError, read_image
 from stages.landmarks3d import LandmarkError
-from stages.mesh_io import PLY_TYPES, Mesh, MeshError, ply_header, read_mesh
+from stages.mesh_io import OBJ_FACE_LINES, OBJ_VERTEX_LINES, PLY_TYPES, Mesh, MeshError, ply_header, read_mesh
 from stages.transfer import check_frame_topology
 from stages.vtc import DegenerateMeshError, check_finite
 
@@ -82,7 +82,7 @@ def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray 
     """The vertex count the file declares and its raw coordinates, where the format makes that cheap."""
     suffix = path.suffix.lower()
     if suffix == ".obj":
-        lines = re.findall(rb"(?m)^[ \t]*v[ \t]+([^\r\n]*)", data)
+        lines = OBJ_VERTEX_LINES.findall(data)
         rows = []
         for values in lines:
             try:
@@ -128,12 +128,9 @@ def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray 
 def _declared_faces(path: Path, data: bytes) -> int | None:
     """The face count an OBJ or PLY file declares (None for other formats)."""
     if path.suffix.lower() == ".obj":
-        return len(re.findall(rb"(?m)^[ \t]*f[ \t]", data))
-    if path.suffix.lower() == ".ply":
-        header = data[: data.find(b"end_header")]
-        found = re.search(rb"(?m)^element[ \t]+face[ \t]+(\d+)", header)
-        return int(found[1]) if found else None
-    return None
+        return len(OBJ_FACE_LINES.findall(data))
+    header = ply_header(data) if path.suffix.lower() == ".ply" else None
+    return next((count for name, count, _ in header[1] if name == "face"), None) if header else None
 
 
 def read_checked_mesh(path: Path) -> Mesh:

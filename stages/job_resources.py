@@ -23,16 +23,34 @@ on this project's machine, and they round up:
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from pathlib import Path
 
-from stages.mesh_io import ply_header
+from stages.mesh_io import OBJ_VERTEX_LINES, ply_header
 
 FACE_SHARE = 0.5  # of a photo's pixels assumed to be solved for (London Set photos: 0.15)
 FLOOR_MB, FLOOR_MINUTES = 750, 30  # the demo's jobs peak at 317-319 MB
 
 
+def _unchanged_file(read):
+    """``read(path)``, remembered while the file keeps its size and time: the workflow asks twice for
+    every frame job (memory and time), and an OBJ's vertex lines are read in full each time."""
+    remembered = functools.lru_cache(maxsize=256)(lambda path, _stamp: read(Path(path)))
+
+    @functools.wraps(read)
+    def read_once(path) -> int:
+        path = Path(path)
+        if not path.is_file():
+            return 0
+        status = path.stat()
+        return remembered(str(path.resolve()), (status.st_size, status.st_mtime_ns))
+
+    return read_once
+
+
+@_unchanged_file
 def photo_pixels(path: Path) -> int:
     """Width x height from the photo's header; 0 where it cannot be read."""
     import OpenImageIO as oiio
@@ -45,6 +63,7 @@ def photo_pixels(path: Path) -> int:
     return spec.width * spec.height
 
 
+@_unchanged_file
 def mesh_vertex_count(path: Path) -> int:
     """The vertex count a mesh file declares (PLY, OFF) or holds (OBJ's ``v`` lines).
 
@@ -52,12 +71,9 @@ def mesh_vertex_count(path: Path) -> int:
     stores 50 bytes per triangle, and a closed mesh has about half as many
     vertices as triangles.
     """
-    path = Path(path)
-    if not path.is_file():
-        return 0
     suffix = path.suffix.lower()
     if suffix == ".obj":
-        return len(re.findall(rb"(?m)^[ \t]*v[ \t]", path.read_bytes()))
+        return len(OBJ_VERTEX_LINES.findall(path.read_bytes()))
     if suffix == ".ply":
         with path.open("rb") as stream:
             header = ply_header(stream.read(1 << 16))

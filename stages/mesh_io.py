@@ -34,6 +34,13 @@ import numpy as np
 WRITABLE_EXACT = (".obj", ".ply", ".off")
 
 
+# An OBJ's statements, one per line (the captured text stops at a comment): the
+# readers, the input check and the job sizes all count and parse them alike.
+OBJ_VERTEX_LINES = re.compile(rb"(?m)^[ \t]*v[ \t]+([^\r\n#]*)")
+OBJ_TEXTURE_LINES = re.compile(rb"(?m)^[ \t]*vt[ \t]+([^\r\n#]*)")
+OBJ_FACE_LINES = re.compile(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)")
+
+
 class MeshError(ValueError):
     """A mesh file that cannot be used, with the file named in the message."""
 
@@ -100,7 +107,7 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
     if path.suffix.lower() == ".obj":
         # before pymeshlab, which aborts the whole process on a face that refers to a missing vertex
         data = path.read_bytes()
-        vertex_lines = len(re.findall(rb"(?m)^[ \t]*v[ \t]", data))
+        vertex_lines = len(OBJ_VERTEX_LINES.findall(data))
         obj_polygons = _obj_polygons(path, data, vertex_lines)
     meshset = pymeshlab.MeshSet()
     try:
@@ -144,14 +151,14 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
 
 
 def obj_face_lines(data: bytes) -> bytes:
-    """An OBJ's ``f`` lines as they are written: two files whose face lines agree share one topology."""
-    return b"\n".join(re.findall(rb"(?m)^[ \t]*f[ \t][^\r\n]*", data))
+    """An OBJ's ``f`` statements as they are written: two files whose face lines agree share one topology."""
+    return b"\n".join(OBJ_FACE_LINES.findall(data))
 
 
 def obj_vertices(data: bytes) -> np.ndarray | None:
     """An OBJ's vertex positions (N, 3) from its ``v`` lines in one vectorized parse; None where
     the lines are not all alike (a reader then reads the file in full)."""
-    rows = re.findall(rb"(?m)^[ \t]*v[ \t]+([^\r\n#]*)", data)
+    rows = OBJ_VERTEX_LINES.findall(data)
     if not rows:
         return None
     fields = b" ".join(rows).split()
@@ -177,7 +184,7 @@ def _obj_polygons(
     come from pymeshlab, which parses and checks the file).
     """
     counts, vertex_refs, uv_refs = [], [], []
-    for line in re.findall(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)", data):
+    for line in OBJ_FACE_LINES.findall(data):
         corners = line.split()
         counts.append(len(corners))
         for corner in corners:
@@ -193,7 +200,7 @@ def _obj_polygons(
     uv_index = np.array(uv_refs, dtype=np.int64)
     corner_uvs = None
     if len(uv_index) and (uv_index != 0).all():
-        rows = re.findall(rb"(?m)^[ \t]*vt[ \t]+([^\r\n#]*)", data)
+        rows = OBJ_TEXTURE_LINES.findall(data)
         uvs = np.array([[float(v) for v in row.split()[:2]] for row in rows], dtype=np.float64).reshape(-1, 2)
         uv_index = np.where(uv_index < 0, len(uvs) + uv_index, uv_index - 1)
         if uv_index.min() < 0 or uv_index.max() >= len(uvs):
