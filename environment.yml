@@ -1,6 +1,7 @@
 # conda env create -f environment.yml && conda activate expression-analogy
 # The same packages and lower bounds as pyproject.toml; pip provides the ones
-# conda-forge lacks or ships older (pymeshlab, OpenImageIO wheels, cholespy).
+# conda-forge lacks or ships older (pymeshlab, OpenImageIO wheels, cholespy,
+# feral-solver).
 name: expression-analogy
 channels:
   - conda-forge
@@ -17,6 +18,7 @@ dependencies:
       - OpenImageIO>=3.2
       - usd-core>=26.11
       - cholespy>=2.2
+      - "feral-solver>=0.22,<0.23"
       - pytest>=9.0
       - ruff>=0.17
       - -e .

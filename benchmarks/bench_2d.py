@@ -6,8 +6,10 @@ For each person, A's neutral -> smile is mapped onto A's own neutral photo
 (paper Fig. 15): the result should reproduce A's smiling photo (aligned into
 the neutral's frame). Prints PSNR and SSIM of the luminance inside the face
 (the landmarks' hull) for VTC, for ERI and for the geometric warp alone, at 311 x 419 (the
-paper's size) and the time of each method's appearance step; then the same
-timing at the full 1350 x 1350. Photos: DeBruine & Jones (2017), CC BY 4.0.
+paper's size) and the time of each method's appearance step, with VTC's
+solve (sparse factorization and back-substitution) on its own; then feral's
+and cholespy's time for the first person's system, and the same timing at the
+full 1350 x 1350. Photos: DeBruine & Jones (2017), CC BY 4.0.
 """
 
 from __future__ import annotations
@@ -114,18 +116,42 @@ def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> Non
 
 
 factoring: list[float] = []  # seconds of each sparse factorization in the step being timed
+solving: list[float] = []  # seconds of each back-substitution through such a factor
+factored_systems: list = []  # each size's first factored system, for compare_solvers()
 
 
 def timed_factorization(factorize):
-    """``stages.vtc.factorize_spd``, recording how long each factorization takes."""
+    """``stages.vtc.factorize_spd``, recording how long each factorization and each solve takes."""
 
-    def factorize_and_time(matrix):
+    def factorize_and_time(matrix, *args, **kwargs):
         start = time.perf_counter()
-        solve = factorize(matrix)
+        solve = factorize(matrix, *args, **kwargs)
         factoring.append(time.perf_counter() - start)
-        return solve
+        factored_systems.append(matrix)
+
+        def solve_and_time(rhs):
+            start = time.perf_counter()
+            solution = solve(rhs)
+            solving.append(time.perf_counter() - start)
+            return solution
+
+        return solve_and_time
 
     return factorize_and_time
+
+
+def compare_solvers(factorize, matrix, repeats: int = 3) -> None:
+    """Factor one 2D system with each of factorize_spd's solvers, interleaved; one solve each."""
+    rhs = matrix @ np.ones(matrix.shape[0])
+    times = {"once": [], "many": []}
+    for _ in range(repeats):
+        for solves in times:
+            start = time.perf_counter()
+            factorize(matrix, solves)(rhs)
+            times[solves].append(time.perf_counter() - start)
+    once, many = np.median(times["once"]), np.median(times["many"])
+    print(f"   that system ({matrix.shape[0]} unknowns), factor + one solve, median of {repeats}: "
+          f"feral {once:.2f} s, cholespy {many:.2f} s ({many / once:.1f}x)")  # fmt: skip
 
 
 def main() -> None:
@@ -139,7 +165,8 @@ def main() -> None:
     args = parser.parse_args()
     import stages.vtc
 
-    stages.vtc.factorize_spd = timed_factorization(stages.vtc.factorize_spd)
+    factorize = stages.vtc.factorize_spd
+    stages.vtc.factorize_spd = timed_factorization(factorize)
     lighting_experiment()
     save_sheets(args.london, [("001", "004"), ("004", "001"), ("002", "009"), ("012", "006")], args.sheets)
     sizes = [(311, 419)] + ([None] if args.full_size else [])
@@ -147,6 +174,7 @@ def main() -> None:
         label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"
         print(f"-- {label}: person: VTC psnr/ssim (time) | ERI psnr/ssim (time) | warp only psnr/ssim")
         totals = {"vtc": [], "eri": [], "warp": []}
+        factored_systems.clear()
         for person in args.people:
             neutral = load(args.london / "neutral_front" / f"{person}_03.jpg", size)
             smile = load(args.london / "smiling_front" / f"{person}_08.jpg", size)
@@ -159,18 +187,26 @@ def main() -> None:
             row = []
             for name, method in (("vtc", vtc_appearance), ("eri", eri_appearance)):
                 factoring.clear()
+                solving.clear()
                 start = time.perf_counter()
                 result = method(geometry)
                 elapsed = time.perf_counter() - start
                 psnr, ssim = scores(result, geometry.source_expressive, geometry.features)
                 totals[name].append((psnr, ssim))
-                factored = f", factorization {sum(factoring):.2f} s" if factoring else ""
+                factored = (
+                    f", solve {sum(factoring) + sum(solving):.2f} s = factor {sum(factoring):.2f} s"
+                    f" + back-substitution {sum(solving):.3f} s"
+                    if factoring
+                    else ""
+                )
                 row.append(f"{psnr:5.1f} dB / {ssim:.3f} ({elapsed:.2f} s{factored})")
             psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.features)
             totals["warp"].append((psnr, ssim))
             print(f"{person}: " + " | ".join(row) + f" | {psnr:5.1f} dB / {ssim:.3f}")
         means = {k: np.mean(v, axis=0) for k, v in totals.items() if v}
         print("mean: " + ", ".join(f"{k} {m[0]:.1f} dB / {m[1]:.3f}" for k, m in means.items()))
+        if factored_systems:
+            compare_solvers(factorize, factored_systems[0])
 
 
 if __name__ == "__main__":

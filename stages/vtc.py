@@ -131,10 +131,11 @@ class Tents:
         )
 
     def part_means(self, values: np.ndarray) -> np.ndarray:
-        """Mean of per-vertex ``values`` (V, 3) over each connected part, (P, 3)."""
+        """Mean of per-vertex ``values`` (V, C) over each connected part, (P, C)."""
         part = self.part[self.active]
         sizes = np.bincount(part, minlength=self.n_parts)
-        sums = np.stack([np.bincount(part, values[self.active, k], self.n_parts) for k in range(3)], 1)
+        columns = values.shape[1]
+        sums = np.stack([np.bincount(part, values[self.active, k], self.n_parts) for k in range(columns)], 1)
         return sums / sizes[:, None]
 
     # Per-frame sums as sparse products (x, y and z in one pass) rather than
@@ -306,12 +307,19 @@ class VTCSolver:
     sphere's expression by 20 %).
     """
 
-    def __init__(self, target_neutral: Mesh, tents: Tents | None = None, fixed: np.ndarray | None = None):
+    def __init__(
+        self,
+        target_neutral: Mesh,
+        tents: Tents | None = None,
+        fixed: np.ndarray | None = None,
+        solves: str = "many",
+    ):
         """Assemble and factor; ``fixed`` (V,) marks vertices whose positions solve() is given.
 
         Fixed vertices are the boundary condition of the 2D appearance transfer
         (the picture outside the face stays as it is); a part that holds one
-        has no free translation.
+        has no free translation. ``solves`` says whether the factor will serve
+        many frames or one (see :func:`factorize_spd`).
         """
         self.tents = tents if tents is not None else Tents.of(target_neutral)
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
@@ -354,7 +362,7 @@ class VTCSolver:
         diagonal[position[anchors]] = scale
         diagonal[position[np.flatnonzero(~active & ~self.fixed)]] = scale
         try:
-            self._factor = factorize_spd((reduced + sp.diags(diagonal)).tocsc())
+            self._factor = factorize_spd(reduced + sp.diags(diagonal), solves)
         except (ValueError, RuntimeError) as error:
             raise DegenerateMeshError(
                 "target neutral: the VTC system is singular beyond translation "
@@ -388,6 +396,7 @@ class VTCSolver:
         transforms: np.ndarray,
         part_displacement: np.ndarray | None = None,
         fixed_positions: np.ndarray | None = None,
+        coordinates: tuple[int, ...] = (0, 1, 2),
     ) -> np.ndarray:
         """Deformed target vertices (V, 3) for per-vertex transforms (V, 3, 3).
 
@@ -395,16 +404,22 @@ class VTCSolver:
         the target neutral's centroid of that part plus ``part_displacement``
         (P, 3; default none). Fixed vertices go to ``fixed_positions`` (F, 3).
         Isolated vertices (no tent) keep their place, moved by the mean displacement.
+        The energy is a sum over x, y and z, each with the same matrix:
+        ``coordinates`` picks those to solve for (the 2D analogy solves only
+        the height, its luminance), and the result has just those columns.
         """
         tents = self.tents
+        axes = list(coordinates)
         if part_displacement is None:
             part_displacement = np.zeros((tents.n_parts, 3))
+        part_displacement = part_displacement[:, axes]
         # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q.
-        targets = transforms.transpose(0, 2, 1).reshape(-1, 3)
-        solution = np.empty((self.n_vertices, 3))
+        targets = transforms.transpose(0, 2, 1).reshape(-1, 3)[:, axes]
+        solution = np.empty((self.n_vertices, len(axes)))
         if self.fixed.any():
             if fixed_positions is None:
                 raise ValueError("this solver has fixed vertices: pass their fixed_positions")
+            fixed_positions = fixed_positions[:, axes]
             targets = targets - self._fixed_columns @ fixed_positions
             solution[self.fixed] = fixed_positions
         rhs = self._free_columns_t @ targets
@@ -413,27 +428,51 @@ class VTCSolver:
         solution[self._free] = self._factor(reduced_rhs)
         floating = self._floating
         if floating.any():
-            goal = self._neutral_part_means + part_displacement
+            goal = self._neutral_part_means[:, axes] + part_displacement
             shift = goal - tents.part_means(solution)
             solution[floating] += shift[tents.part[floating]]
         loose = ~tents.active & ~self.fixed
-        solution[loose] = self.neutral[loose] + part_displacement.mean(axis=0)
+        solution[loose] = self.neutral[loose][:, axes] + part_displacement.mean(axis=0)
         return solution
 
 
-def factorize_spd(matrix: sp.spmatrix):
+def factorize_spd(matrix: sp.spmatrix, solves: str = "many"):
     """A solve function for a sparse symmetric positive definite matrix.
 
-    Uses cholespy's sparse Cholesky when installed (about 3x faster to factor
-    than SuperLU here, see benchmarks/), else SciPy's SuperLU with a symmetric
-    ordering.
+    Two sparse direct solvers, each where it is the faster one
+    (``python benchmarks/bench_2d.py``, ``benchmarks/bench_vtc.py``):
+
+    - ``solves="many"``, a factor that serves many right-hand sides (a 3D
+      target, factored once for all the frames of a job): cholespy's Cholesky
+      (CHOLMOD, simplicial). On a 20k-vertex face it factors in about 0.4 s and
+      solves three right-hand sides in 7 ms.
+    - ``solves="once"`` (the 2D analogy: each frame's warped target is a new
+      system, solved once): feral's multifrontal LDL^T, which factors the
+      same systems 2-3x faster (0.14-0.18 s against 0.42 s for a 311 x 419
+      photo's face) but solves about four times slower, which only matters
+      when many frames share one factor.
+
+    A matrix that is not positive definite raises ValueError.
     """
-    try:
-        from cholespy import CholeskySolverD, MatrixType
-    except ImportError:
-        return _superlu(matrix)
-    coo = matrix.tocoo()
+    matrix = matrix.tocsc()
     n = matrix.shape[0]
+    if solves == "once":
+        import feral
+
+        solver = feral.Solver()
+        status, inertia = solver.factor(feral.from_scipy(matrix, symmetric="full"))
+        if status != feral.FactorStatus.SUCCESS or inertia.n_pos != n:
+            raise ValueError(f"the matrix is not positive definite ({inertia})")
+
+        def solve_once(rhs: np.ndarray) -> np.ndarray:
+            return solver.solve(np.ascontiguousarray(rhs, dtype=np.float64))
+
+        return solve_once
+    if solves != "many":
+        raise ValueError(f"solves must be 'once' or 'many', not {solves!r}")
+    from cholespy import CholeskySolverD, MatrixType
+
+    coo = matrix.tocoo()
     solver = CholeskySolverD(
         n, coo.row.astype(np.int32), coo.col.astype(np.int32), coo.data.astype(np.float64), MatrixType.COO
     )
@@ -445,15 +484,6 @@ def factorize_spd(matrix: sp.spmatrix):
         return out
 
     return solve
-
-
-def _superlu(matrix: sp.spmatrix):
-    import scipy.sparse.linalg as spla
-
-    # COLAMD: 0.6 s on the ICT head's 53k unknowns; the symmetric MMD orderings
-    # took over 50 s there.
-    lu = spla.splu(matrix.tocsc(), permc_spec="COLAMD")
-    return lu.solve
 
 
 def vtc_transfer(

@@ -15,3 +15,4 @@ dependencies:
       - OpenImageIO>=3.2
       - usd-core>=26.11
       - cholespy>=2.2
+      - "feral-solver>=0.22,<0.23"
