@@ -143,13 +143,13 @@ def timed_factorization(factorize):
 def compare_solvers(factorize, matrix, repeats: int = 3) -> None:
     """Factor one 2D system with each of factorize_spd's solvers, interleaved; one solve each."""
     rhs = matrix @ np.ones(matrix.shape[0])
-    times = {"once": [], "many": []}
+    times = {1: [], None: []}
     for _ in range(repeats):
         for solves in times:
             start = time.perf_counter()
             factorize(matrix, solves)(rhs)
             times[solves].append(time.perf_counter() - start)
-    once, many = np.median(times["once"]), np.median(times["many"])
+    once, many = np.median(times[1]), np.median(times[None])
     print(f"   that system ({matrix.shape[0]} unknowns), factor + one solve, median of {repeats}: "
           f"feral {once:.2f} s, cholespy {many:.2f} s ({many / once:.1f}x)")  # fmt: skip
 

@@ -5,7 +5,9 @@
 Source: the ICT face region of one identity, remeshed to ~20k vertices; target:
 another identity, remeshed likewise (another topology). Prints each stage's
 time in-process (files not counted; the landmark render is not part of it),
-the sum from alignment through the factored system, and the per-frame cost.
+the sum from alignment through the factored system, and the per-frame cost:
+for a capture (the factor serves many frames) and for a single pose (the
+faster factorization, see stages.vtc.factorize_spd).
 """
 
 from __future__ import annotations
@@ -75,22 +77,27 @@ def main() -> None:
     reduced, kept = timed(times, "topology correction", lambda: correct_topology(source, matched))
     resampled = reduced.with_vertices(points[kept])
     hidden = hidden_vertices(aligned, frame)
-    retarget = timed(times, "factored system + binding", lambda: Retargeter(
-        reduced, kept, resampled, aligned.vertices, target, hidden))  # fmt: skip
     frames = [source.vertices + 0.01 * k * np.sin(source.vertices) for k in range(20)]
-    start = time.perf_counter()
-    for f in frames:
-        retarget.frame(f)
-    per_frame = (time.perf_counter() - start) / len(frames)
+    per_frame = {}
+    # the factor's solver depends on how many frames it serves (stages.vtc.factorize_spd)
+    for label, count in (("a capture", None), ("a single pose", 1)):
+        retarget = timed(times, f"factored system + binding, {label}", lambda count=count: Retargeter(
+            reduced, kept, resampled, aligned.vertices, target, hidden, frames=count))  # fmt: skip
+        start = time.perf_counter()
+        for f in frames:
+            retarget.frame(f)
+        per_frame[label] = (time.perf_counter() - start) / len(frames)
     for name, seconds in times.items():
-        print(f"  {name:<36} {seconds * 1e3:8.0f} ms")
-    chain = [k for k in times if "exact" not in k]
-    without_render = sum(times[k] for k in chain if "render" not in k)
-    print(f"alignment through factored system, mesh image path: {sum(times[k] for k in chain):.2f} s "
-          f"({without_render:.2f} s without the render)")  # fmt: skip
-    exact_chain = sum(times[k] for k in times if "mesh image" not in k and "render" not in k)
-    print(f"alignment through factored system, exact path: {exact_chain:.2f} s")
-    print(f"per frame (VTC solve + carrying back onto the target): {per_frame * 1e3:.1f} ms")
+        print(f"  {name:<44} {seconds * 1e3:8.0f} ms")
+    for label in per_frame:
+        steps = [k for k in times if "factored" not in k or label in k]
+        chain = [k for k in steps if "exact" not in k]
+        without_render = sum(times[k] for k in chain if "render" not in k)
+        exact_chain = sum(times[k] for k in steps if "mesh image" not in k and "render" not in k)
+        print(f"{label}: alignment through factored system, mesh image path: "
+              f"{sum(times[k] for k in chain):.2f} s ({without_render:.2f} s without the render); "
+              f"exact path: {exact_chain:.2f} s; per frame (VTC solve + carrying back onto the target): "
+              f"{per_frame[label] * 1e3:.1f} ms")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ time, the per-frame compute (source transforms + solve), the same frame done
 naively (the system rebuilt and refactored every frame, as public
 deformation-transfer code does), their ratio measured in this run, and the
 per-frame cost of the `stages.transfer` command line over many frames (reading
-and writing OBJ files included).
+and writing OBJ files included). Then the two sparse solvers of
+`stages.vtc.factorize_spd` on each mesh: factor and per-frame solve times, and
+the frame count up to which feral's factor-and-solve beats cholespy's.
 """
 
 from __future__ import annotations
@@ -78,6 +80,27 @@ def bench_mesh(label: str, neutral: Mesh, frames: list[np.ndarray], naive_frames
     )
 
 
+def bench_solvers(label: str, neutral: Mesh, frames: list[np.ndarray]) -> None:
+    """cholespy (a factor for many frames) against feral (for a few), on one mesh, interleaved."""
+    figures = {}
+    for solves, name in ((None, "cholespy"), (1, "feral")):
+        factor = best_of(3, lambda solves=solves: VTCSolver(neutral, solves=solves))
+        solver = VTCSolver(neutral, solves=solves)
+        source = SourceNeutral(solver.tents, neutral.vertices)
+        transforms = [(source.transforms(f), source.part_displacement(f)) for f in frames[:20]]
+        start = time.perf_counter()
+        for q, shift in transforms:
+            solver.solve(q, shift)
+        figures[name] = factor, (time.perf_counter() - start) / len(transforms)
+    (many_factor, many_solve), (few_factor, few_solve) = figures["cholespy"], figures["feral"]
+    even = (many_factor - few_factor) / (few_solve - many_solve) if few_solve > many_solve else float("inf")
+    print(
+        f"{label:<34} cholespy {many_factor * 1e3:5.0f} ms + {many_solve * 1e3:4.1f} ms/frame, "
+        f"feral {few_factor * 1e3:5.0f} ms + {few_solve * 1e3:4.1f} ms/frame: "
+        f"feral ahead up to {even:.0f} frames"
+    )
+
+
 def bench_cli(neutral: Mesh, frames: list[np.ndarray]) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -114,6 +137,11 @@ def main() -> None:
     bench_mesh(f"ICT face region, {face.n_faces} quads", face, face_frames, naive_frames=5)
     bench_mesh(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames, naive_frames=5)
     bench_mesh(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames, naive_frames=3)
+
+    print("\nsparse solvers (stages.vtc.factorize_spd), factor + solve of one frame:")
+    bench_solvers(f"ICT face region, {face.n_faces} quads", face, face_frames)
+    bench_solvers(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames)
+    bench_solvers(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames)
 
     total, per_frame = bench_cli(face, face_frames)
     print(

@@ -274,7 +274,7 @@ def vtc_appearance(geometry: FrameGeometry) -> np.ndarray:
     target_grid = grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
     # each frame warps the target anew: its system is factored for this one solve, of the height alone
-    solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel(), solves="once")
+    solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel(), solves=1)
     solved = solver.solve(sampled, fixed_positions=heights[~face.ravel()], coordinates=(2,))
     out = target_yuv.copy()
     out[t_rows, t_cols, 0] = solved[:, 0].reshape(face.shape) / HEIGHT_SCALE

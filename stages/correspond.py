@@ -30,15 +30,17 @@ class Correspondence:
     kept: np.ndarray
     resampled_target: Mesh
 
-    def retargeter(self, target: Mesh | None, method: str = "vtc") -> Retargeter:
-        """Frames onto the target's own mesh (or, with None, the reduced source topology)."""
+    def retargeter(self, target: Mesh | None, method: str = "vtc", frames: int | None = None) -> Retargeter:
+        """Frames onto the target's own mesh (or, with None, the reduced source topology).
+
+        ``frames``: how many it will map, where known (it picks the sparse solver).
+        """
+        reduced, kept, resampled = self.reduced_source, self.kept, self.resampled_target
         if target is None:
-            return Retargeter(self.reduced_source, self.kept, self.resampled_target, method=method)
+            return Retargeter(reduced, kept, resampled, method=method, frames=frames)
         aligned = target.with_vertices(apply_transform(self.to_source, target.vertices))
         hidden = hidden_vertices(aligned, self.frame)
-        return Retargeter(
-            self.reduced_source, self.kept, self.resampled_target, aligned.vertices, target, hidden, method
-        )
+        return Retargeter(reduced, kept, resampled, aligned.vertices, target, hidden, method, frames)
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:
         return apply_transform(np.linalg.inv(self.to_source), points)

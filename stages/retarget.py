@@ -126,14 +126,16 @@ class Retargeter:
         target_topology: Mesh | None = None,
         hidden: np.ndarray | None = None,
         method: str = "vtc",
+        frames: int | None = None,
     ):
+        """``frames``: how many frames this will map, where known (it picks the sparse solver)."""
         if not reduced_source.same_topology(resampled_target):
             raise MeshError("the reduced source and the resampled target do not share one topology")
         if method not in METHODS:
             raise ValueError(f"unknown 3D method {method!r}; choose one of {', '.join(METHODS)}")
         self.kept = kept
         self.method = method
-        self.solver = VTCSolver(resampled_target)
+        self.solver = VTCSolver(resampled_target, solves=frames)
         self.source = SourceNeutral(self.solver.tents, reduced_source.vertices)
         self.resampled = resampled_target
         self.baseline = DeformationTransfer(resampled_target) if method == "deformation_transfer" else None
@@ -208,10 +210,10 @@ def main(argv: list[str] | None = None) -> int:
             aligned = target_neutral.with_vertices(apply_transform(to_source, target_neutral.vertices))
             hidden = hidden_vertices(aligned, CylinderFrame.from_json(json.loads(args.frame.read_text())))
             retarget = Retargeter(
-                reduced, kept, resampled, aligned.vertices, target_neutral, hidden, args.method
+                reduced, kept, resampled, aligned.vertices, target_neutral, hidden, args.method, len(frames)
             )
         else:
-            retarget = Retargeter(reduced, kept, resampled, method=args.method)
+            retarget = Retargeter(reduced, kept, resampled, method=args.method, frames=len(frames))
         to_target = np.linalg.inv(to_source)
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)

@@ -312,14 +312,14 @@ class VTCSolver:
         target_neutral: Mesh,
         tents: Tents | None = None,
         fixed: np.ndarray | None = None,
-        solves: str = "many",
+        solves: int | None = None,
     ):
         """Assemble and factor; ``fixed`` (V,) marks vertices whose positions solve() is given.
 
         Fixed vertices are the boundary condition of the 2D appearance transfer
         (the picture outside the face stays as it is); a part that holds one
-        has no free translation. ``solves`` says whether the factor will serve
-        many frames or one (see :func:`factorize_spd`).
+        has no free translation. ``solves``: how many frames the factor will
+        serve, where known (it picks the sparse solver, see :func:`factorize_spd`).
         """
         self.tents = tents if tents is not None else Tents.of(target_neutral)
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
@@ -436,27 +436,31 @@ class VTCSolver:
         return solution
 
 
-def factorize_spd(matrix: sp.spmatrix, solves: str = "many"):
+# Up to this many solves (frames) per factor, feral's faster factorization
+# outweighs its slower solves; past it, cholespy's faster solves win
+# (``python benchmarks/bench_vtc.py`` prints both on a 20k-vertex face).
+FEW_SOLVES = 8
+
+
+def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
     """A solve function for a sparse symmetric positive definite matrix.
 
-    Two sparse direct solvers, each where it is the faster one
-    (``python benchmarks/bench_2d.py``, ``benchmarks/bench_vtc.py``):
+    ``solves`` is how many times the factor will be solved with, where known
+    (None: many); a frame's x, y and z are one solve. Two sparse direct
+    solvers, each where it is the faster one:
 
-    - ``solves="many"``, a factor that serves many right-hand sides (a 3D
-      target, factored once for all the frames of a job): cholespy's Cholesky
-      (CHOLMOD, simplicial). On a 20k-vertex face it factors in about 0.4 s and
-      solves three right-hand sides in 7 ms.
-    - ``solves="once"`` (the 2D analogy: each frame's warped target is a new
-      system, solved once): feral's multifrontal LDL^T, which factors the
-      same systems 2-3x faster (0.14-0.18 s against 0.42 s for a 311 x 419
-      photo's face) but solves about four times slower, which only matters
-      when many frames share one factor.
+    - a factor that serves many frames (a 3D target factored once for all the
+      frames of a job): cholespy's Cholesky (CHOLMOD, simplicial). On a
+      20k-vertex face it factors in about 0.4 s and solves a frame in 7 ms.
+    - up to FEW_SOLVES (a single pose; the 2D analogy, whose every frame warps
+      the target anew and is solved once): feral's multifrontal LDL^T, which
+      factors the same systems 2-4x faster but solves about four times slower.
 
     A matrix that is not positive definite raises ValueError.
     """
     matrix = matrix.tocsc()
     n = matrix.shape[0]
-    if solves == "once":
+    if solves is not None and solves <= FEW_SOLVES:
         import feral
 
         solver = feral.Solver()
@@ -464,12 +468,10 @@ def factorize_spd(matrix: sp.spmatrix, solves: str = "many"):
         if status != feral.FactorStatus.SUCCESS or inertia.n_pos != n:
             raise ValueError(f"the matrix is not positive definite ({inertia})")
 
-        def solve_once(rhs: np.ndarray) -> np.ndarray:
+        def solve_few(rhs: np.ndarray) -> np.ndarray:
             return solver.solve(np.ascontiguousarray(rhs, dtype=np.float64))
 
-        return solve_once
-    if solves != "many":
-        raise ValueError(f"solves must be 'once' or 'many', not {solves!r}")
+        return solve_few
     from cholespy import CholeskySolverD, MatrixType
 
     coo = matrix.tocoo()

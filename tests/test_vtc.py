@@ -170,14 +170,39 @@ def test_a_zero_area_face_beside_good_ones_is_tolerated():
     assert np.abs(result - frame).max() <= 1e-8 * face_size(mesh)
 
 
-def test_a_perfectly_regular_lattice_is_refused_and_a_jittered_one_works():
+@pytest.mark.parametrize("solves", [None, 1], ids=["cholespy", "feral"])
+def test_a_perfectly_regular_lattice_is_refused_and_a_jittered_one_works(solves):
     sphere = uv_sphere()  # symmetric: its tips absorb alternating modes
     with pytest.raises(DegenerateMeshError, match="singular beyond translation"):
-        VTCSolver(sphere)
+        VTCSolver(sphere, solves=solves)
     jitter = np.random.default_rng(0).normal(scale=1e-4 * face_size(sphere), size=sphere.vertices.shape)
     jittered = sphere.with_vertices(sphere.vertices + jitter)
     frame = expression(jittered)
     assert np.abs(vtc_transfer(jittered.vertices, frame, jittered) - frame).max() <= 1e-8 * face_size(sphere)
+
+
+def test_both_sparse_solvers_give_the_same_frame():
+    neutral = jittered_sphere()
+    frame = expression(neutral)
+    results = []
+    for solves in (None, 1):  # a factor for many frames (cholespy), for a few (feral)
+        solver = VTCSolver(neutral, solves=solves)
+        source = SourceNeutral(solver.tents, neutral.vertices)
+        results.append(solver.solve(source.transforms(frame), source.part_displacement(frame)))
+    assert np.abs(results[0] - frame).max() <= 1e-8 * face_size(neutral)
+    assert np.abs(results[1] - results[0]).max() <= 1e-10 * face_size(neutral)
+
+
+def test_solving_one_coordinate_gives_that_column_of_the_full_solve():
+    neutral = jittered_sphere()
+    solver = VTCSolver(neutral)
+    source = SourceNeutral(solver.tents, neutral.vertices)
+    frame = expression(neutral)
+    transforms, shift = source.transforms(frame), source.part_displacement(frame)
+    full = solver.solve(transforms, shift)
+    heights = solver.solve(transforms, shift, coordinates=(2,))
+    assert heights.shape == (neutral.n_vertices, 1)
+    assert np.abs(heights - full[:, 2:]).max() <= 1e-12 * face_size(neutral)
 
 
 @pytest.mark.parametrize("region", ["face", "head"])
