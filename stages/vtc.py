@@ -294,8 +294,12 @@ class VTCSolver:
     column c of Q_s. The same M serves x, y and z, so a frame is one solve with
     three right-hand sides.
 
-    The normal equations are reduced to the vertices by eliminating the tips
-    (their block is diagonal), then factored. M's null directions are the
+    The tips are eliminated exactly. Tip v appears only in vertex v's three
+    rows, through one column t_v = W_v[tip, :]; minimising over it leaves
+    those rows' residual projected orthogonally to t_v. So the system is
+    R x = P b on the vertices alone, with R = P M_v (each tent's ring
+    coefficients projected, P = I - t t^T / |t|^2 per tent), and its normal
+    equations R^T R x = R^T b are factored. R's null directions are the
     translations of each connected part: one vertex per part is pinned by a
     diagonal term, and solve() then puts each part's centroid exactly where it
     belongs. Perfectly
@@ -328,27 +332,17 @@ class VTCSolver:
         self.fixed = np.zeros(n_v, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
         self._free = np.flatnonzero(~self.fixed)
         by_column = self.matrix.tocsc()
-        self._free_columns = by_column[:, np.concatenate([self._free, n_v + np.arange(n_v)])].tocsr()
+        free_columns = by_column[:, self._free] if self.fixed.any() else by_column
         self._fixed_columns = by_column[:, np.flatnonzero(self.fixed)].tocsr()
-        normal = (self._free_columns.T @ self._free_columns).tocsr()
-        # M^T as its own CSR matrix: a frame's M^T b is then a row-wise product (the
+        # R^T as its own CSR matrix: a frame's R^T b is then a row-wise product (the
         # same sums in the same order as through the transposed view, without its scatter)
-        self._free_columns_t = self._free_columns.T.tocsr()
+        self._free_columns_t = free_columns.T.tocsr()
+        normal = self._free_columns_t @ free_columns
         self._neutral_part_means = self.tents.part_means(self.neutral)
-        # Each tip appears only in its own vertex's three rows, so the tips'
-        # block of the normal equations is diagonal: eliminate the tips exactly
-        # (Schur complement), which halves the unknowns of the factorization
-        # and keeps its sparsity (ring-mates are coupled already).
-        n = len(self._free)
-        vertex_block = normal[:n, :n]
-        self._coupling = normal[:n, n:].tocsr()  # free vertices x tips
-        tip_diagonal = normal.diagonal()[n:].copy()
-        tip_diagonal[tip_diagonal == 0] = 1.0  # tips of isolated vertices: unused
-        self._tip_inverse = 1.0 / tip_diagonal
-        reduced = vertex_block - self._coupling @ sp.diags(self._tip_inverse) @ self._coupling.T
         # Pin one vertex per part that nothing else holds in place, and give
         # the unused rows of isolated vertices a unit diagonal: the system is
         # then definite.
+        n = len(self._free)
         part = self.tents.part
         active = self.tents.active
         held = np.zeros(self.tents.n_parts, dtype=bool)
@@ -357,12 +351,12 @@ class VTCSolver:
         anchors = np.flatnonzero(self._floating)[np.unique(part[self._floating], return_index=True)[1]]
         position = np.full(n_v, -1)
         position[self._free] = np.arange(n)
-        scale = vertex_block.diagonal().mean() if n else 1.0
+        scale = normal.diagonal().mean() if n else 1.0
         diagonal = np.zeros(n)
         diagonal[position[anchors]] = scale
         diagonal[position[np.flatnonzero(~active & ~self.fixed)]] = scale
         try:
-            self._factor = factorize_spd(reduced + sp.diags(diagonal), solves)
+            self._factor = factorize_spd(normal + sp.diags(diagonal), solves)
         except (ValueError, RuntimeError) as error:
             raise DegenerateMeshError(
                 "target neutral: the VTC system is singular beyond translation "
@@ -373,22 +367,25 @@ class VTCSolver:
             ) from None
 
     def _assemble(self, ring_rows: np.ndarray, tip_rows: np.ndarray) -> sp.csr_matrix:
-        n_v = self.n_vertices
+        """R (3V, V): each tent's ring coefficients, projected orthogonally to its tip's."""
         tents = self.tents
-        active = np.flatnonzero(tents.active)
+        tip = tip_rows[tents.tail]
+        tip_squared = np.einsum("ec,ec->e", tip, tip)
+        # a tip of zero length (normals that cancel, as on some non-manifold
+        # fans) constrains nothing: nothing to project out there
+        along = np.divide(
+            np.einsum("ec,ec->e", ring_rows, tip), tip_squared, out=np.zeros(len(tip)), where=tip_squared > 0
+        )
+        projected = ring_rows - along[:, None] * tip
         rows, cols, vals = [], [], []
         for c in range(3):
-            # ring terms: + W[k, c] at the edge's head, - W[k, c] at the vertex itself
+            # + W'[k, c] at the edge's head, - W'[k, c] at the vertex itself
             rows += [3 * tents.tail + c] * 2
             cols += [tents.head, tents.tail]
-            vals += [ring_rows[:, c], -ring_rows[:, c]]
-            # tip term, for vertices that have a tent
-            rows += [3 * active + c] * 2
-            cols += [n_v + active, active]
-            vals += [tip_rows[active, c], -tip_rows[active, c]]
+            vals += [projected[:, c], -projected[:, c]]
         return sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(3 * n_v, 2 * n_v),
+            shape=(3 * self.n_vertices, self.n_vertices),
         )
 
     def solve(
@@ -422,10 +419,7 @@ class VTCSolver:
             fixed_positions = fixed_positions[:, axes]
             targets = targets - self._fixed_columns @ fixed_positions
             solution[self.fixed] = fixed_positions
-        rhs = self._free_columns_t @ targets
-        n = len(self._free)
-        reduced_rhs = rhs[:n] - self._coupling @ (self._tip_inverse[:, None] * rhs[n:])
-        solution[self._free] = self._factor(reduced_rhs)
+        solution[self._free] = self._factor(self._free_columns_t @ targets)
         floating = self._floating
         if floating.any():
             goal = self._neutral_part_means[:, axes] + part_displacement
