@@ -332,12 +332,16 @@ class VTCSolver:
         self.fixed = np.zeros(n_v, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
         self._free = np.flatnonzero(~self.fixed)
         by_column = self.matrix.tocsc()
-        free_columns = by_column[:, self._free] if self.fixed.any() else by_column
-        self._fixed_columns = by_column[:, np.flatnonzero(self.fixed)].tocsr()
-        # R^T as its own CSR matrix: a frame's R^T b is then a row-wise product (the
-        # same sums in the same order as through the transposed view, without its scatter)
-        self._free_columns_t = free_columns.T.tocsr()
-        normal = self._free_columns_t @ free_columns
+        # R^T as a CSR matrix (the CSC form's transpose is one, without a copy): a
+        # frame's R^T b is then a row-wise product, and R^T R a product of two CSRs
+        if self.fixed.any():
+            self._free_columns_t = by_column[:, self._free].T
+            self._fixed_columns = by_column[:, np.flatnonzero(self.fixed)].tocsr()
+            normal = self._free_columns_t @ self._free_columns_t.T.tocsr()
+        else:
+            self._free_columns_t = by_column.T
+            self._fixed_columns = None
+            normal = self._free_columns_t @ self.matrix
         self._neutral_part_means = self.tents.part_means(self.neutral)
         # Pin one vertex per part that nothing else holds in place, and give
         # the unused rows of isolated vertices a unit diagonal: the system is
@@ -377,12 +381,14 @@ class VTCSolver:
             np.einsum("ec,ec->e", ring_rows, tip), tip_squared, out=np.zeros(len(tip)), where=tip_squared > 0
         )
         projected = ring_rows - along[:, None] * tip
+        at_vertex = -(tents.ring_sum @ projected)  # the vertex's own coefficient: minus its ring's sum
+        active = np.flatnonzero(tents.active)
         rows, cols, vals = [], [], []
         for c in range(3):
-            # + W'[k, c] at the edge's head, - W'[k, c] at the vertex itself
-            rows += [3 * tents.tail + c] * 2
-            cols += [tents.head, tents.tail]
-            vals += [projected[:, c], -projected[:, c]]
+            # + W'[k, c] at the edge's head, - sum_k W'[k, c] at the vertex itself
+            rows += [3 * tents.tail + c, 3 * active + c]
+            cols += [tents.head, active]
+            vals += [projected[:, c], at_vertex[active, c]]
         return sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(3 * self.n_vertices, self.n_vertices),
@@ -432,8 +438,9 @@ class VTCSolver:
 
 # Up to this many solves (frames) per factor, feral's faster factorization
 # outweighs its slower solves; past it, cholespy's faster solves win
-# (``python benchmarks/bench_vtc.py`` prints both on a 20k-vertex face).
-FEW_SOLVES = 8
+# (``python benchmarks/bench_vtc.py`` prints where: after 5-7 frames on ICT's
+# face region, its triangulated twin and its head).
+FEW_SOLVES = 6
 
 
 def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
@@ -452,7 +459,6 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
 
     A matrix that is not positive definite raises ValueError.
     """
-    matrix = matrix.tocsc()
     n = matrix.shape[0]
     if solves is not None and solves <= FEW_SOLVES:
         import feral
