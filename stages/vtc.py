@@ -438,9 +438,9 @@ class VTCSolver:
 
 # Up to this many solves (frames) per factor, feral's faster factorization
 # outweighs its slower solves; past it, cholespy's faster solves win
-# (``python benchmarks/bench_vtc.py`` prints where: after 5-7 frames on ICT's
-# face region, its triangulated twin and its head).
-FEW_SOLVES = 6
+# (``python benchmarks/bench_vtc.py`` prints where: after 7-12 frames on ICT's
+# face region, its triangulated twin and its head, in two runs).
+FEW_SOLVES = 8
 
 
 def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
