@@ -17,8 +17,11 @@ on this project's machine, and they round up:
   4.1 kB per pixel of the solved face region. The factorization's time grows
   as that count to the power 1.5. London Set photos, whose face region is
   15 % of the image: 1.44 GB and 7 s a frame at 1350 x 1350, 4.85 GB and 58 s
-  at 2700 x 2700. Since the face region is known only once the landmarks
-  are, the request assumes it covers half of the larger photo.
+  at 2700 x 2700, when cholespy factored them; the model still rests on
+  those figures, which round up the present 1.37 GB and 5 s, 4.54 GB and
+  22 s (feral, ``/usr/bin/time -v python -m stages.analogy2d``, one frame).
+  Since the face region is known only once the landmarks are, the request
+  assumes it covers half of the larger photo.
 """
 
 from __future__ import annotations
