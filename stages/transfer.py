@@ -35,8 +35,9 @@ def transfer(
 ) -> Iterator[np.ndarray]:
     """Yield the target's vertices for each source frame's vertices (pure; one factorization).
 
-    A list of frames tells the solver how many solves its factor serves (it
-    picks the sparse solver by that); an iterator counts as many.
+    Frames with a length (a list, an array) tell the solver how many solves
+    its factor serves (it picks the sparse solver by that); an iterator
+    counts as many.
     """
     if not source_neutral.same_topology(target_neutral):
         raise MeshError(
@@ -45,7 +46,8 @@ def transfer(
             f"{source_neutral.n_faces} vs {target_neutral.n_faces} faces)"
         )
     to_target = similarity_transform(source_neutral.vertices, target_neutral.vertices) if align else np.eye(4)
-    solver = VTCSolver(target_neutral, solves=len(source_frames) if isinstance(source_frames, list) else None)
+    solves = len(source_frames) if hasattr(source_frames, "__len__") else None
+    solver = VTCSolver(target_neutral, solves=solves)
     source = SourceNeutral(solver.tents, apply_transform(to_target, source_neutral.vertices))
     for frame in source_frames:
         deformed = apply_transform(to_target, frame)
