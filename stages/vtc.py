@@ -437,10 +437,12 @@ class VTCSolver:
 
 
 # Up to this many solves (frames) per factor, feral's faster factorization
-# outweighs its slower solves; past it, cholespy's faster solves win
-# (``python benchmarks/bench_vtc.py`` prints where: after 7-12 frames on ICT's
-# face region, its triangulated twin and its head, in two runs).
-FEW_SOLVES = 8
+# clearly outweighs its slower solves. ``python benchmarks/bench_vtc.py``
+# prints where they break even on ICT's face region, its triangulated twin
+# and its head: after 5-12 frames in three runs. Kept below that, so that a
+# job of a few frames more (the evaluation's 8 expressions) keeps cholespy's
+# fast per-frame solves.
+FEW_SOLVES = 4
 
 
 def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
