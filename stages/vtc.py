@@ -335,13 +335,13 @@ class VTCSolver:
         # R^T as a CSR matrix (the CSC form's transpose is one, without a copy): a
         # frame's R^T b is then a row-wise product, and R^T R a product of two CSRs
         if self.fixed.any():
-            self._free_columns_t = by_column[:, self._free].T
+            free_columns = by_column[:, self._free]
             self._fixed_columns = by_column[:, np.flatnonzero(self.fixed)].tocsr()
-            normal = self._free_columns_t @ self._free_columns_t.T.tocsr()
         else:
-            self._free_columns_t = by_column.T
+            free_columns = by_column
             self._fixed_columns = None
-            normal = self._free_columns_t @ self.matrix
+        self._free_columns_t = free_columns.T
+        normal = self._free_columns_t @ free_columns.tocsr()
         self._neutral_part_means = self.tents.part_means(self.neutral)
         # Pin one vertex per part that nothing else holds in place, and give
         # the unused rows of isolated vertices a unit diagonal: the system is
@@ -453,11 +453,11 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
     solvers, each where it is the faster one:
 
     - a factor that serves many frames (a 3D target factored once for all the
-      frames of a job): cholespy's Cholesky (CHOLMOD, simplicial). On a
-      20k-vertex face it factors in about 0.4 s and solves a frame in 7 ms.
+      frames of a job): cholespy's Cholesky (CHOLMOD, simplicial). On ICT's
+      26.7k-vertex head it factors in about 0.35 s and solves a frame in 9-11 ms.
     - up to FEW_SOLVES (a single pose; the 2D analogy, whose every frame warps
       the target anew and is solved once): feral's multifrontal LDL^T, which
-      factors the same systems 2-4x faster but solves about four times slower.
+      factors the same systems 1.3-4.3x faster but solves 2.3-3x slower.
 
     A matrix that is not positive definite raises ValueError.
     """
