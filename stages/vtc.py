@@ -439,9 +439,10 @@ class VTCSolver:
 # Up to this many solves (frames) per factor, feral's faster factorization
 # clearly outweighs its slower solves. ``python benchmarks/bench_vtc.py``
 # prints where they break even on ICT's face region, its triangulated twin
-# and its head: after 5-12 frames in three runs. Kept below that, so that a
-# job of a few frames more (the evaluation's 8 expressions) keeps cholespy's
-# fast per-frame solves.
+# and its head: after 12-18 frames in two runs (feral solving column by
+# column; 8-11 with one block solve). Kept well below that: a job of a few
+# frames more (the evaluation's 8 expressions) gains little from feral's
+# factorization and keeps cholespy's fast per-frame solves.
 FEW_SOLVES = 4
 
 
@@ -457,7 +458,7 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
       26.7k-vertex head it factors in about 0.35 s and solves a frame in 9-11 ms.
     - up to FEW_SOLVES (a single pose; the 2D analogy, whose every frame warps
       the target anew and is solved once): feral's multifrontal LDL^T, which
-      factors the same systems 1.3-4.3x faster but solves 2.3-3x slower.
+      factors the same systems 1.3-4.3x faster but solves 1.7-2.4x slower.
 
     A matrix that is not positive definite raises ValueError.
     """
@@ -471,7 +472,12 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
             raise ValueError(f"the matrix is not positive definite ({inertia})")
 
         def solve_few(rhs: np.ndarray) -> np.ndarray:
-            return solver.solve(np.ascontiguousarray(rhs, dtype=np.float64))
+            # Column by column: feral solves three 1-D right-hand sides in about
+            # 10 ms on the 18k-vertex face, one (n, 3) block in about 15 ms.
+            rhs = np.asarray(rhs, dtype=np.float64)
+            if rhs.ndim == 1:
+                return solver.solve(np.ascontiguousarray(rhs))
+            return np.column_stack([solver.solve(np.ascontiguousarray(column)) for column in rhs.T])
 
         return solve_few
     from cholespy import CholeskySolverD, MatrixType
