@@ -6,7 +6,10 @@ For each person, A's neutral -> smile is mapped onto A's own neutral photo
 (paper Fig. 15): the result should reproduce A's smiling photo (aligned into
 the neutral's frame). Prints PSNR and SSIM of the luminance inside the face
 (the landmarks' hull) for VTC, for ERI and for the geometric warp alone, at 311 x 419 (the
-paper's size) and the time of each method's appearance step, with VTC's
+paper's size), then what each method loses there: VTC given the smiling photo's
+own exterior as its boundary and the source's transforms in the margin too
+(exact, up to float32), ERI without its ratio filter (exact by construction:
+the target is the source); and the time of each method's appearance step, with VTC's
 solve (sparse factorization and back-substitution) on its own; then feral's
 and cholespy's time for the first person's system, and the same timing at the
 full 1350 x 1350. Photos: DeBruine & Jones (2017), CC BY 4.0.
@@ -173,7 +176,8 @@ def main() -> None:
     for size in sizes:
         label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"
         print(f"-- {label}: person: VTC psnr/ssim (time) | ERI psnr/ssim (time) | warp only psnr/ssim")
-        totals = {"vtc": [], "eri": [], "warp": []}
+        diagnoses = ("vtc given the smile's exterior", "eri unfiltered")
+        totals = {name: [] for name in ("vtc", "eri", "warp") + diagnoses}
         factored_systems.clear()
         for person in args.people:
             neutral = load(args.london / "neutral_front" / f"{person}_03.jpg", size)
@@ -203,6 +207,14 @@ def main() -> None:
             psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.features)
             totals["warp"].append((psnr, ssim))
             print(f"{person}: " + " | ".join(row) + f" | {psnr:5.1f} dB / {ssim:.3f}")
+            # what each method loses on a self-map: VTC its boundary, ERI its filter
+            given = vtc_appearance(geometry, exterior=geometry.source_expressive, source_margin=True)
+            unfiltered = eri_appearance(geometry, blur=0)
+            for name, result in zip(diagnoses, (given, unfiltered), strict=True):
+                totals[name].append(scores(result, geometry.source_expressive, geometry.features))
+            print("      VTC given the smile's exterior, the source's transforms everywhere: "
+                  "{:5.1f} dB / {:.3f} | ERI unfiltered: {:5.1f} dB / {:.3f}".format(
+                      *totals[diagnoses[0]][-1], *totals[diagnoses[1]][-1]))  # fmt: skip
         means = {k: np.mean(v, axis=0) for k, v in totals.items() if v}
         print("mean: " + ", ".join(f"{k} {m[0]:.1f} dB / {m[1]:.3f}" for k, m in means.items()))
         if factored_systems:

@@ -250,12 +250,28 @@ def crop_box(mask: np.ndarray, pad: int) -> tuple[slice, slice]:
     return slice(top, bottom), slice(left, right)
 
 
-def vtc_appearance(geometry: FrameGeometry) -> np.ndarray:
-    """Step 5: the warped target's luminance solved with the source's per-pixel VTC transforms."""
+def vtc_appearance(
+    geometry: FrameGeometry, exterior: np.ndarray | None = None, source_margin: bool = False
+) -> np.ndarray:
+    """Step 5: the warped target's luminance solved with the source's per-pixel VTC transforms.
+
+    The pixels outside the face keep the luminance of ``exterior`` (default:
+    the warped target, so there is no seam), and the margin between the
+    landmarks' hull and that boundary takes the identity transform unless
+    ``source_margin`` (then every pixel takes the source's). Both options
+    exist to take the robustness check apart (``benchmarks/bench_2d.py``):
+    with the source's transforms everywhere and the expressive photo's own
+    exterior, a self-map reproduces that photo.
+    """
     source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
     expressive_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
-    # per-pixel source transforms, on a crop around the pixels the features will read
-    where = geometry.target_to_source[geometry.features]
+    # (every tent touching a solved pixel counts, so "everywhere" is the face's whole crop)
+    transformed = geometry.features
+    if source_margin:
+        transformed = np.zeros_like(geometry.face)
+        transformed[crop_box(geometry.face, FACE_MARGIN)] = True
+    # per-pixel source transforms, on a crop around the pixels the transformed ones will read
+    where = geometry.target_to_source[transformed]
     hs, ws = source_y.shape
     read = np.zeros((hs, ws), bool)
     read[np.clip(where[:, 1].astype(int), 0, hs - 1), np.clip(where[:, 0].astype(int), 0, ws - 1)] = True
@@ -270,12 +286,15 @@ def vtc_appearance(geometry: FrameGeometry) -> np.ndarray:
     face = geometry.face[t_rows, t_cols]
     lookup = geometry.target_to_source[t_rows, t_cols] - [cols.start, rows.start]
     sampled = remap(transforms, lookup.astype(np.float32)).reshape(-1, 3, 3).astype(np.float64)
-    sampled[~geometry.features[t_rows, t_cols].ravel()] = np.eye(3)
+    sampled[~transformed[t_rows, t_cols].ravel()] = np.eye(3)
     target_grid = grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
+    boundary = heights
+    if exterior is not None:
+        boundary = height_field(target_grid, rgb_to_yuv(exterior)[t_rows, t_cols, 0])
     # each frame warps the target anew: its system is factored for this one solve, of the height alone
     solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel(), solves=1)
-    solved = solver.solve(sampled, fixed_positions=heights[~face.ravel()], coordinates=(2,))
+    solved = solver.solve(sampled, fixed_positions=boundary[~face.ravel()], coordinates=(2,))
     out = target_yuv.copy()
     out[t_rows, t_cols, 0] = solved[:, 0].reshape(face.shape) / HEIGHT_SCALE
     return yuv_to_rgb(out)

@@ -65,6 +65,20 @@ def test_mapping_a_synthetic_expression_onto_its_own_neutral_reproduces_it(photo
     assert psnr(eri, truth_y, geometry.face) > psnr(warp_only, truth_y, geometry.face)
 
 
+def test_with_the_sources_transforms_everywhere_and_its_own_exterior_a_self_map_is_exact(photo):
+    """What the robustness check loses is the boundary, not the solve: given the expressive
+    photo's exterior and the source's transforms in the margin too, VTC reproduces it."""
+    rgb, landmarks = photo
+    expressive, expressive_landmarks = expressive_version(rgb, landmarks)
+    geometry = frame_geometry(rgb, landmarks, expressive, expressive_landmarks, rgb, landmarks)
+    truth_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
+    given = vtc_appearance(geometry, exterior=geometry.source_expressive, source_margin=True)
+    given_y = rgb_to_yuv(given)[..., 0]
+    np.testing.assert_allclose(given_y[geometry.face], truth_y[geometry.face], atol=1e-6)  # float32 photos
+    plain = rgb_to_yuv(vtc_appearance(geometry))[..., 0]
+    assert np.abs(plain - truth_y)[geometry.face].max() > 1e-3
+
+
 def test_no_expression_returns_the_target_unchanged(photo):
     rgb, landmarks = photo
     geometry = frame_geometry(rgb, landmarks, rgb, landmarks, rgb, landmarks)
