@@ -132,15 +132,23 @@ class Tents:
 
     def part_means(self, values: np.ndarray) -> np.ndarray:
         """Mean of per-vertex ``values`` (V, C) over each connected part, (P, C)."""
-        part = self.part[self.active]
-        sizes = np.bincount(part, minlength=self.n_parts)
-        columns = values.shape[1]
-        sums = np.stack([np.bincount(part, values[self.active, k], self.n_parts) for k in range(columns)], 1)
-        return sums / sizes[:, None]
+        return (self._part_sum @ values) / self._part_size[:, None]
 
     # Per-frame sums as sparse products (x, y and z in one pass) rather than
     # per-coordinate bincounts: the same additions in the same order, so the same
     # numbers, at a fraction of the time and temporaries on large meshes.
+    @cached_property
+    def _part_sum(self) -> sp.csr_matrix:
+        """(P, V) ones: adds the active vertices' values into their part, in vertex order."""
+        active = np.flatnonzero(self.active)
+        return sp.csr_matrix(
+            (np.ones(len(active)), (self.part[active], active)), shape=(self.n_parts, len(self.valence))
+        )
+
+    @cached_property
+    def _part_size(self) -> np.ndarray:
+        return np.bincount(self.part[self.active], minlength=self.n_parts)
+
     @cached_property
     def _face_sum(self) -> sp.csr_matrix:
         """(F, C) ones: adds per-corner values into their polygon, in corner order."""
@@ -352,13 +360,14 @@ class VTCSolver:
         held = np.zeros(self.tents.n_parts, dtype=bool)
         held[part[self.fixed & active]] = True
         self._floating = active & ~held[np.maximum(part, 0)]
+        self._loose = np.flatnonzero(~active & ~self.fixed)  # isolated vertices: no tent
         anchors = np.flatnonzero(self._floating)[np.unique(part[self._floating], return_index=True)[1]]
         position = np.full(n_v, -1)
         position[self._free] = np.arange(n)
         scale = normal.diagonal().mean() if n else 1.0
         diagonal = np.zeros(n)
         diagonal[position[anchors]] = scale
-        diagonal[position[np.flatnonzero(~active & ~self.fixed)]] = scale
+        diagonal[position[self._loose]] = scale
         try:
             self._factor = factorize_spd(normal + sp.diags(diagonal), solves)
         except (ValueError, RuntimeError) as error:
@@ -416,22 +425,27 @@ class VTCSolver:
         if part_displacement is None:
             part_displacement = np.zeros((tents.n_parts, 3))
         part_displacement = part_displacement[:, axes]
-        # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q.
-        targets = transforms.transpose(0, 2, 1).reshape(-1, 3)[:, axes]
-        solution = np.empty((self.n_vertices, len(axes)))
-        if self.fixed.any():
+        # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q. (SourceNeutral's
+        # transforms are a transposed view, so this reshape copies nothing.)
+        targets = transforms.transpose(0, 2, 1).reshape(-1, 3)
+        if axes != [0, 1, 2]:
+            targets = targets[:, axes]
+        if self._fixed_columns is None:
+            solution = self._factor(self._free_columns_t @ targets)
+        else:
             if fixed_positions is None:
                 raise ValueError("this solver has fixed vertices: pass their fixed_positions")
             fixed_positions = fixed_positions[:, axes]
             targets = targets - self._fixed_columns @ fixed_positions
+            solution = np.empty((self.n_vertices, len(axes)))
             solution[self.fixed] = fixed_positions
-        solution[self._free] = self._factor(self._free_columns_t @ targets)
+            solution[self._free] = self._factor(self._free_columns_t @ targets)
         floating = self._floating
         if floating.any():
             goal = self._neutral_part_means[:, axes] + part_displacement
-            shift = goal - tents.part_means(solution)
-            solution[floating] += shift[tents.part[floating]]
-        loose = ~tents.active & ~self.fixed
+            shift = (goal - tents.part_means(solution))[np.maximum(tents.part, 0)]
+            np.add(solution, shift, out=solution, where=floating[:, None])
+        loose = self._loose
         solution[loose] = self.neutral[loose][:, axes] + part_displacement.mean(axis=0)
         return solution
 
