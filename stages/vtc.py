@@ -150,11 +150,24 @@ class Tents:
         return np.bincount(self.part[self.active], minlength=self.n_parts)
 
     @cached_property
-    def _face_sum(self) -> sp.csr_matrix:
-        """(F, C) ones: adds per-corner values into their polygon, in corner order."""
-        n_c = len(self.corner_face)
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(self.corner_face, minlength=self.face_count))])
-        return sp.csr_matrix((np.ones(n_c), np.arange(n_c), indptr), shape=(self.face_count, n_c))
+    def _polygons(self) -> dict:
+        """Corner vertices of the triangles (T, 3) and quads (Q, 4), with their face indices;
+        the other polygons' corners, each with its polygon's first vertex, and their face sum."""
+        counts = np.bincount(self.corner_face, minlength=self.face_count)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        groups = {}
+        for size in (3, 4):
+            faces = np.flatnonzero(counts == size)
+            groups[size] = (faces, self.corner_vertex[starts[faces][:, None] + np.arange(size)])
+        other = np.flatnonzero((counts != 3) & (counts != 4))
+        corners = np.flatnonzero(np.isin(self.corner_face, other))
+        # (n_other, corners) ones: adds each corner's product into its polygon, in corner order
+        indptr = np.concatenate([[0], np.cumsum(counts[other])])
+        face_sum = sp.csr_matrix(
+            (np.ones(len(corners)), np.arange(len(corners)), indptr), shape=(len(other), len(corners))
+        )
+        first = self.corner_vertex[starts[self.corner_face[corners]]]
+        return {"groups": groups, "other": other, "corners": corners, "first": first, "face_sum": face_sum}
 
     @cached_property
     def _vertex_face_sum(self) -> sp.csr_matrix:
@@ -171,21 +184,33 @@ class Tents:
         )
 
     def vertex_normals(self, vertices: np.ndarray) -> np.ndarray:
-        """Unit area-weighted vertex normals (Newell's polygon area vectors)."""
+        """Unit area-weighted vertex normals (polygon area vectors, as Newell's)."""
         vertices = np.asarray(vertices, dtype=np.float64)
         if len(vertices) != len(self.valence):
             raise ValueError(f"need one position per vertex ({len(self.valence)}), got {len(vertices)}")
-        a = np.take(vertices, self.corner_vertex, axis=0)  # np.take: faster than a[i] for rows
-        b = np.take(vertices, self.next_corner_vertex, axis=0)
-        # a x b, written out (np.cross computes the same products and differences)
-        corner_cross = np.empty_like(a)
-        np.multiply(a[:, 1], b[:, 2], out=corner_cross[:, 0])
-        corner_cross[:, 0] -= a[:, 2] * b[:, 1]
-        np.multiply(a[:, 2], b[:, 0], out=corner_cross[:, 1])
-        corner_cross[:, 1] -= a[:, 0] * b[:, 2]
-        np.multiply(a[:, 0], b[:, 1], out=corner_cross[:, 2])
-        corner_cross[:, 2] -= a[:, 1] * b[:, 0]
-        summed = self._vertex_face_sum @ (self._face_sum @ corner_cross)
+
+        def at(indices):  # np.take: faster than vertices[indices] for rows
+            return np.take(vertices, indices, axis=0)
+
+        # Twice each polygon's area vector. For a triangle and a quad it is one
+        # cross product (of two edges, of the diagonals): exactly Newell's sum
+        # of corner products, in a quarter of the work, and relative to the
+        # polygon, so no large products of coordinates cancel. Other polygons:
+        # Newell's sum about their first vertex, for the same reason.
+        polygons = self._polygons
+        area = np.empty((self.face_count, 3))
+        faces, corner = polygons["groups"][3]
+        first = at(corner[:, 0])
+        area[faces] = _cross(at(corner[:, 1]) - first, at(corner[:, 2]) - first)
+        faces, corner = polygons["groups"][4]
+        area[faces] = _cross(at(corner[:, 2]) - at(corner[:, 0]), at(corner[:, 3]) - at(corner[:, 1]))
+        if len(polygons["other"]):
+            corners, first = polygons["corners"], at(polygons["first"])
+            products = _cross(
+                at(self.corner_vertex[corners]) - first, at(self.next_corner_vertex[corners]) - first
+            )
+            area[polygons["other"]] = polygons["face_sum"] @ products
+        summed = self._vertex_face_sum @ area
         length = _row_norms(summed)[:, None]
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(length > 0, summed / length, 0.0)
@@ -200,6 +225,18 @@ class Tents:
         """Per vertex sum_k a_k b_k^T over its ring and tip, (V, 3, 3): w' w^T-type products."""
         ring = (a_ring[:, :, None] * b_ring[:, None, :]).reshape(-1, 9)
         return (self.ring_sum @ ring).reshape(-1, 3, 3) + a_tip[:, :, None] * b_tip[:, None, :]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (N, 3) arrays, written out: np.cross's products and differences, faster."""
+    out = np.empty_like(a)
+    np.multiply(a[:, 1], b[:, 2], out=out[:, 0])
+    out[:, 0] -= a[:, 2] * b[:, 1]
+    np.multiply(a[:, 2], b[:, 0], out=out[:, 1])
+    out[:, 1] -= a[:, 0] * b[:, 2]
+    np.multiply(a[:, 0], b[:, 1], out=out[:, 2])
+    out[:, 2] -= a[:, 1] * b[:, 0]
+    return out
 
 
 def _row_norms(rows: np.ndarray) -> np.ndarray:

@@ -55,6 +55,26 @@ def test_a_frame_without_expression_gives_the_target_back_exactly():
     assert np.abs(result - target.vertices).max() <= 1e-9 * face_size(target)
 
 
+def polygons() -> Mesh:
+    """A pentagon, a hexagon, a triangle and two quads on a gently curved sheet."""
+    rng = np.random.default_rng(1)
+    points = np.column_stack([rng.random((12, 2)) * 10, np.zeros(12)])
+    points[:, 2] = 0.05 * points[:, 0] ** 2
+    counts = np.array([5, 6, 3, 4, 4])
+    indices = np.array([0, 1, 2, 3, 4, 4, 5, 6, 7, 8, 9, 9, 10, 11, 0, 2, 5, 7, 1, 3, 6, 8])
+    return Mesh(points, counts, indices)
+
+
+@pytest.mark.parametrize("make", [quad_grid, lambda: triangulated(quad_grid()), polygons])
+def test_normals_do_not_depend_on_where_the_mesh_is(make):
+    """Far from the origin (a scan in world coordinates), products of coordinates would cancel."""
+    mesh = make()
+    tents = Tents.of(mesh)
+    here = tents.vertex_normals(mesh.vertices)
+    far = tents.vertex_normals(mesh.vertices + [3e4, -2e4, 1e4])
+    assert np.abs(far - here).max() <= 1e-9  # measured: 1.1e-12 to 1.4e-12 (Newell's corner sum: 6e-8)
+
+
 def test_result_is_invariant_to_rigid_motion_of_the_source_pair():
     source = quad_grid()
     frame = expression(source)
