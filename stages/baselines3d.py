@@ -48,22 +48,28 @@ class DeformationTransfer:
         self.tents = Tents.of(target_neutral)  # for the connected parts (translation) only
         n_v, n_t = len(self.neutral), len(self.triangles)
         inverse = np.linalg.inv(_frames(self.neutral, self.triangles))  # (T, 3, 3): V^-1
-        # T_j = [x_b - x_a, x_c - x_a, x_tip - x_a] V^-1: row (j, c) is column c of T_j.
-        heads = np.concatenate([self.triangles[:, 1:], (n_v + np.arange(n_t))[:, None]], axis=1)
+        # T_j = [x_b - x_a, x_c - x_a, x_tip - x_a] V^-1: row (j, c) is column c of T_j, with
+        # coefficient inverse[j, k, c] on the k-th of (x_b, x_c, x_tip) and minus their sum on x_a.
+        # Each fourth vertex appears only in its own triangle's three rows, through one column
+        # t_j = inverse[j, 2, :]: eliminating it exactly projects those rows' other coefficients
+        # orthogonally to t_j (as stages.vtc does with its tips), leaving the vertices alone.
+        tip = inverse[:, 2, :]
+        along = tip / np.einsum("jc,jc->j", tip, tip)[:, None]
+
+        def projected(coefficients):
+            return coefficients - np.einsum("jc,jc->j", coefficients, tip)[:, None] * along
+
+        at_b, at_c = projected(inverse[:, 0, :]), projected(inverse[:, 1, :])
+        at_a = -(at_b + at_c)
         rows, cols, vals = [], [], []
         for c in range(3):
-            for k in range(3):
-                rows += [3 * np.arange(n_t) + c] * 2
-                cols += [heads[:, k], self.triangles[:, 0]]
-                vals += [inverse[:, k, c], -inverse[:, k, c]]
+            rows += [3 * np.arange(n_t) + c] * 3
+            cols += [self.triangles[:, 1], self.triangles[:, 2], self.triangles[:, 0]]
+            vals += [at_b[:, c], at_c[:, c], at_a[:, c]]
         self.matrix = sp.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n_t, n_v + n_t)
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n_t, n_v)
         )
-        normal = (self.matrix.T @ self.matrix).tocsr()
-        # The fourth vertices appear only in their own triangle's rows: eliminate them exactly.
-        self._coupling = normal[:n_v, n_v:].tocsr()
-        self._tip_inverse = 1.0 / normal.diagonal()[n_v:]
-        reduced = normal[:n_v, :n_v] - self._coupling @ sp.diags(self._tip_inverse) @ self._coupling.T
+        reduced = (self.matrix.T @ self.matrix).tocsr()
         part, active = self.tents.part, self.tents.active
         anchors = np.flatnonzero(active)[np.unique(part[active], return_index=True)[1]]
         diagonal = np.zeros(n_v)
@@ -78,9 +84,8 @@ class DeformationTransfer:
 
     def transfer(self, source_neutral: np.ndarray, source_deformed: np.ndarray) -> np.ndarray:
         gradients = self.source_gradients(source_neutral, source_deformed)
-        rhs = self.matrix.T @ gradients.transpose(0, 2, 1).reshape(-1, 3)
-        n_v = len(self.neutral)
-        solution = self._factor(rhs[:n_v] - self._coupling @ (self._tip_inverse[:, None] * rhs[n_v:]))
+        # R^T P b = R^T b: the projection is already in R = P M
+        solution = self._factor(self.matrix.T @ gradients.transpose(0, 2, 1).reshape(-1, 3))
         tents = self.tents
         goal = tents.part_means(self.neutral) + tents.part_means(source_deformed - source_neutral)
         active = tents.active
