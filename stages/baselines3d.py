@@ -76,11 +76,20 @@ class DeformationTransfer:
         diagonal[anchors] = reduced.diagonal().mean()
         diagonal[~active] = 1.0
         self._factor = factorize_spd((reduced + sp.diags(diagonal)).tocsc())
+        self._source: tuple[np.ndarray, np.ndarray] | None = None  # (neutral, its V^-1)
 
     def source_gradients(self, neutral: np.ndarray, deformed: np.ndarray) -> np.ndarray:
         """S = V' V^-1 per triangle, (T, 3, 3)."""
         check_finite(deformed, "source frame")
-        return _frames(deformed, self.triangles) @ np.linalg.inv(_frames(neutral, self.triangles))
+        return _frames(deformed, self.triangles) @ self._source_inverse(neutral)
+
+    def _source_inverse(self, neutral: np.ndarray) -> np.ndarray:
+        """V^-1 of the source neutral's triangles, inverted once per source neutral (as VTC's
+        SourceNeutral is): inverting them every frame was over half of this method's frame time."""
+        if self._source is None or not np.array_equal(self._source[0], neutral):
+            neutral = np.array(neutral, dtype=np.float64)
+            self._source = (neutral, np.linalg.inv(_frames(neutral, self.triangles)))
+        return self._source[1]
 
     def transfer(self, source_neutral: np.ndarray, source_deformed: np.ndarray) -> np.ndarray:
         gradients = self.source_gradients(source_neutral, source_deformed)
