@@ -8,7 +8,7 @@
   the target neutral and is factored once (like ours); translation pinned
   per connected part exactly as in :mod:`stages.vtc`, so it does not drift.
   Polygons are fanned into triangles.
-- :func:`expression_cloning`: Noh & Neumann 2001. Each source vertex's motion
+- :class:`ExpressionCloning`: Noh & Neumann 2001. Each source vertex's motion
   vector is carried to its target partner, rotated by the rotation between
   the two local frames (normal and first ring edge) and scaled by the ratio
   of their local sizes (mean ring-edge length), the paper's adjustment of
@@ -117,15 +117,24 @@ def _local_frames(tents: Tents, vertices: np.ndarray) -> tuple[np.ndarray, np.nd
     return frames, size
 
 
-def expression_cloning(
-    source_neutral: np.ndarray, source_deformed: np.ndarray, target_neutral: Mesh, tents: Tents | None = None
-) -> np.ndarray:
-    """Noh & Neumann's motion vectors, adjusted in direction and magnitude to the target's geometry."""
-    tents = tents or Tents.of(target_neutral)
-    check_finite(source_deformed, "source frame")
-    source_frames, source_size = _local_frames(tents, source_neutral)
-    target_frames, target_size = _local_frames(tents, target_neutral.vertices)
-    motion = source_deformed - source_neutral
-    rotation = target_frames @ source_frames.transpose(0, 2, 1)  # source frame -> target frame
-    scale = np.where(source_size > 0, target_size / np.maximum(source_size, 1e-300), 1.0)
-    return target_neutral.vertices + scale[:, None] * np.einsum("vij,vj->vi", rotation, motion)
+class ExpressionCloning:
+    """Noh & Neumann's motion vectors, adjusted in direction and magnitude to the target's geometry.
+
+    The per-vertex rotation (source local frame to target local frame) and
+    scale depend only on the two neutrals, so they are computed once, and a
+    frame costs one rotation of its motion vectors.
+    """
+
+    def __init__(self, source_neutral: np.ndarray, target_neutral: Mesh, tents: Tents | None = None):
+        tents = tents or Tents.of(target_neutral)
+        self.source_neutral = np.asarray(source_neutral, dtype=np.float64)
+        self.target_neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
+        source_frames, source_size = _local_frames(tents, self.source_neutral)
+        target_frames, target_size = _local_frames(tents, self.target_neutral)
+        self.rotation = target_frames @ source_frames.transpose(0, 2, 1)  # source frame -> target frame
+        self.scale = np.where(source_size > 0, target_size / np.maximum(source_size, 1e-300), 1.0)
+
+    def transfer(self, source_deformed: np.ndarray) -> np.ndarray:
+        check_finite(source_deformed, "source frame")
+        motion = source_deformed - self.source_neutral
+        return self.target_neutral + self.scale[:, None] * np.einsum("vij,vj->vi", self.rotation, motion)

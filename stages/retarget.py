@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.align import apply_transform
-from stages.baselines3d import DeformationTransfer, expression_cloning
+from stages.baselines3d import DeformationTransfer, ExpressionCloning
 from stages.cylindrical import CylinderFrame
 from stages.files import write_text_atomically
 from stages.landmarks3d import closest_points
@@ -137,8 +137,11 @@ class Retargeter:
         self.method = method
         self.solver = VTCSolver(resampled_target, solves=frames)
         self.source = SourceNeutral(self.solver.tents, reduced_source.vertices)
-        self.resampled = resampled_target
-        self.baseline = DeformationTransfer(resampled_target) if method == "deformation_transfer" else None
+        self.baseline = None
+        if method == "deformation_transfer":
+            self.baseline = DeformationTransfer(resampled_target)
+        elif method == "expression_cloning":
+            self.baseline = ExpressionCloning(self.source.vertices, resampled_target, self.solver.tents)
         self.binding = None
         self.hidden_motion = None
         if aligned_target is not None:
@@ -157,7 +160,7 @@ class Retargeter:
         elif self.method == "deformation_transfer":
             result = self.baseline.transfer(self.source.vertices, deformed)
         else:
-            result = expression_cloning(self.source.vertices, deformed, self.resampled, self.solver.tents)
+            result = self.baseline.transfer(deformed)
         if self.binding is None:
             return result
         corners, weights, offsets = self.binding

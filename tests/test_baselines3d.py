@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.baselines3d import DeformationTransfer, expression_cloning
+from stages.baselines3d import DeformationTransfer, ExpressionCloning
 from stages.vtc import vtc_transfer
 from tests.meshes import expression, quad_grid
 
@@ -21,7 +21,7 @@ def test_self_mapping_is_exact(method):
     if method == "deformation_transfer":
         result = DeformationTransfer(grid).transfer(grid.vertices, frame)
     else:
-        result = expression_cloning(grid.vertices, frame, grid)
+        result = ExpressionCloning(grid.vertices, grid).transfer(frame)
     assert np.abs(result - frame).max() <= 1e-8 * size(grid.vertices)
 
 
@@ -45,7 +45,7 @@ def test_on_ict_faces_vtc_comes_closest_to_the_additive_reference(ict):
     errors = {
         "vtc": vtc_transfer(source.vertices, frame, target),
         "deformation_transfer": DeformationTransfer(target).transfer(source.vertices, frame),
-        "expression_cloning": expression_cloning(source.vertices, frame, target),
+        "expression_cloning": ExpressionCloning(source.vertices, target).transfer(frame),
     }
     mean = {name: np.linalg.norm(out - reference, axis=1).mean() for name, out in errors.items()}
     # measured: vtc 0.026 cm, deformation transfer 0.031 cm, expression cloning 0.035 cm
