@@ -14,8 +14,9 @@
   of their local sizes (mean ring-edge length), the paper's adjustment of
   direction and magnitude to the local geometry.
 
-Both take meshes in one topology (the reduced source and the resampled target
-after topology correction, or two meshes sharing a topology), aligned.
+Both are built from the source and target neutrals, in one topology (the
+reduced source and the resampled target after topology correction, or two
+meshes sharing a topology), aligned; ``transfer(frame)`` maps one source frame.
 """
 
 from __future__ import annotations
@@ -39,9 +40,10 @@ def _frames(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 
 class DeformationTransfer:
-    """Sumner & Popovic's system for one target neutral, factored once."""
+    """Sumner & Popovic's system for one target neutral, factored once; the source
+    neutral's triangle frames inverted once, as VTC's SourceNeutral is."""
 
-    def __init__(self, target_neutral: Mesh):
+    def __init__(self, source_neutral: np.ndarray, target_neutral: Mesh):
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
         check_finite(self.neutral, "target neutral")
         self.triangles = target_neutral.triangles()
@@ -76,27 +78,20 @@ class DeformationTransfer:
         diagonal[anchors] = reduced.diagonal().mean()
         diagonal[~active] = 1.0
         self._factor = factorize_spd((reduced + sp.diags(diagonal)).tocsc())
-        self._source: tuple[np.ndarray, np.ndarray] | None = None  # (neutral, its V^-1)
+        self.source_neutral = np.asarray(source_neutral, dtype=np.float64)
+        self._source_inverse = np.linalg.inv(_frames(self.source_neutral, self.triangles))
 
-    def source_gradients(self, neutral: np.ndarray, deformed: np.ndarray) -> np.ndarray:
+    def source_gradients(self, deformed: np.ndarray) -> np.ndarray:
         """S = V' V^-1 per triangle, (T, 3, 3)."""
         check_finite(deformed, "source frame")
-        return _frames(deformed, self.triangles) @ self._source_inverse(neutral)
+        return _frames(deformed, self.triangles) @ self._source_inverse
 
-    def _source_inverse(self, neutral: np.ndarray) -> np.ndarray:
-        """V^-1 of the source neutral's triangles, inverted once per source neutral (as VTC's
-        SourceNeutral is): inverting them every frame was over half of this method's frame time."""
-        if self._source is None or not np.array_equal(self._source[0], neutral):
-            neutral = np.array(neutral, dtype=np.float64)
-            self._source = (neutral, np.linalg.inv(_frames(neutral, self.triangles)))
-        return self._source[1]
-
-    def transfer(self, source_neutral: np.ndarray, source_deformed: np.ndarray) -> np.ndarray:
-        gradients = self.source_gradients(source_neutral, source_deformed)
+    def transfer(self, source_deformed: np.ndarray) -> np.ndarray:
+        gradients = self.source_gradients(source_deformed)
         # R^T P b = R^T b: the projection is already in R = P M
         solution = self._factor(self.matrix.T @ gradients.transpose(0, 2, 1).reshape(-1, 3))
         tents = self.tents
-        goal = tents.part_means(self.neutral) + tents.part_means(source_deformed - source_neutral)
+        goal = tents.part_means(self.neutral) + tents.part_means(source_deformed - self.source_neutral)
         active = tents.active
         solution[active] += (goal - tents.part_means(solution))[tents.part[active]]
         solution[~active] = self.neutral[~active]

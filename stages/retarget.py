@@ -139,7 +139,7 @@ class Retargeter:
         self.source = SourceNeutral(self.solver.tents, reduced_source.vertices)
         self.baseline = None
         if method == "deformation_transfer":
-            self.baseline = DeformationTransfer(resampled_target)
+            self.baseline = DeformationTransfer(self.source.vertices, resampled_target)
         elif method == "expression_cloning":
             self.baseline = ExpressionCloning(self.source.vertices, resampled_target, self.solver.tents)
         self.binding = None
@@ -157,8 +157,6 @@ class Retargeter:
         if self.method == "vtc":
             source = self.source
             result = self.solver.solve(source.transforms(deformed), source.part_displacement(deformed))
-        elif self.method == "deformation_transfer":
-            result = self.baseline.transfer(self.source.vertices, deformed)
         else:
             result = self.baseline.transfer(deformed)
         if self.binding is None:

@@ -19,7 +19,7 @@ def test_self_mapping_is_exact(method):
     grid = quad_grid()
     frame = expression(grid)
     if method == "deformation_transfer":
-        result = DeformationTransfer(grid).transfer(grid.vertices, frame)
+        result = DeformationTransfer(grid.vertices, grid).transfer(frame)
     else:
         result = ExpressionCloning(grid.vertices, grid).transfer(frame)
     assert np.abs(result - frame).max() <= 1e-8 * size(grid.vertices)
@@ -28,13 +28,13 @@ def test_self_mapping_is_exact(method):
 def test_deformation_transfer_is_pinned_and_does_not_drift():
     source = quad_grid()
     target = source.with_vertices(source.vertices * [1.1, 0.95, 1.3] + [30.0, -5.0, 2.0])
-    solver = DeformationTransfer(target)
+    solver = DeformationTransfer(source.vertices, target)
     for strength in (0.3, 1.0):
         frame = expression(source, strength)
-        result = solver.transfer(source.vertices, frame)
+        result = solver.transfer(frame)
         expected = target.vertices.mean(0) + (frame - source.vertices).mean(0)
         np.testing.assert_allclose(result.mean(0), expected, atol=1e-9 * size(target.vertices))
-    np.testing.assert_allclose(solver.transfer(source.vertices, source.vertices), target.vertices, atol=1e-9)
+    np.testing.assert_allclose(solver.transfer(source.vertices), target.vertices, atol=1e-9)
 
 
 def test_on_ict_faces_vtc_comes_closest_to_the_additive_reference(ict):
@@ -44,7 +44,7 @@ def test_on_ict_faces_vtc_comes_closest_to_the_additive_reference(ict):
     reference = target.vertices + (frame - source.vertices)
     errors = {
         "vtc": vtc_transfer(source.vertices, frame, target),
-        "deformation_transfer": DeformationTransfer(target).transfer(source.vertices, frame),
+        "deformation_transfer": DeformationTransfer(source.vertices, target).transfer(frame),
         "expression_cloning": ExpressionCloning(source.vertices, target).transfer(frame),
     }
     mean = {name: np.linalg.norm(out - reference, axis=1).mean() for name, out in errors.items()}
