@@ -135,18 +135,20 @@ class Retargeter:
             raise ValueError(f"unknown 3D method {method!r}; choose one of {', '.join(METHODS)}")
         self.kept = kept
         self.method = method
-        self.solver = VTCSolver(resampled_target, solves=frames)
-        self.source = SourceNeutral(self.solver.tents, reduced_source.vertices)
-        self.baseline = None
-        if method == "deformation_transfer":
-            self.baseline = DeformationTransfer(self.source.vertices, resampled_target)
-        elif method == "expression_cloning":
-            self.baseline = ExpressionCloning(self.source.vertices, resampled_target, self.solver.tents)
+        tents = Tents.of(resampled_target)
+        self.solver = self.source = self.baseline = None
+        if method == "vtc":
+            self.solver = VTCSolver(resampled_target, tents=tents, solves=frames)
+            self.source = SourceNeutral(tents, reduced_source.vertices)
+        elif method == "deformation_transfer":
+            self.baseline = DeformationTransfer(reduced_source.vertices, resampled_target)
+        else:
+            self.baseline = ExpressionCloning(reduced_source.vertices, resampled_target, tents)
         self.binding = None
         self.hidden_motion = None
         if aligned_target is not None:
             target_tents = Tents.of(target_topology)
-            self.binding = bind_to_surface(target_tents, aligned_target, resampled_target, self.solver.tents)
+            self.binding = bind_to_surface(target_tents, aligned_target, resampled_target, tents)
             self.aligned_target = aligned_target
             if hidden is not None and hidden.any():
                 self.hidden_motion = HiddenMotion(target_tents, hidden)
