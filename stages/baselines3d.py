@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from stages.mesh_io import Mesh
-from stages.vtc import DegenerateMeshError, Tents, check_finite, factorize_spd
+from stages.vtc import DegenerateMeshError, Tents, check_finite, factorize_spd, project_off
 
 
 def _frames(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -43,11 +43,11 @@ class DeformationTransfer:
     """Sumner & Popovic's system for one target neutral, factored once; the source
     neutral's triangle frames inverted once, as VTC's SourceNeutral is."""
 
-    def __init__(self, source_neutral: np.ndarray, target_neutral: Mesh):
+    def __init__(self, source_neutral: np.ndarray, target_neutral: Mesh, tents: Tents | None = None):
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
         check_finite(self.neutral, "target neutral")
         self.triangles = target_neutral.triangles()
-        self.tents = Tents.of(target_neutral)  # for the connected parts (translation) only
+        self.tents = tents or Tents.of(target_neutral)  # for the connected parts (translation) only
         n_v, n_t = len(self.neutral), len(self.triangles)
         inverse = np.linalg.inv(_frames(self.neutral, self.triangles))  # (T, 3, 3): V^-1
         # T_j = [x_b - x_a, x_c - x_a, x_tip - x_a] V^-1: row (j, c) is column c of T_j, with
@@ -56,12 +56,7 @@ class DeformationTransfer:
         # t_j = inverse[j, 2, :]: eliminating it exactly projects those rows' other coefficients
         # orthogonally to t_j (as stages.vtc does with its tips), leaving the vertices alone.
         tip = inverse[:, 2, :]
-        along = tip / np.einsum("jc,jc->j", tip, tip)[:, None]
-
-        def projected(coefficients):
-            return coefficients - np.einsum("jc,jc->j", coefficients, tip)[:, None] * along
-
-        at_b, at_c = projected(inverse[:, 0, :]), projected(inverse[:, 1, :])
+        at_b, at_c = project_off(inverse[:, 0, :], tip), project_off(inverse[:, 1, :], tip)
         at_a = -(at_b + at_c)
         rows, cols, vals = [], [], []
         for c in range(3):

@@ -141,7 +141,7 @@ class Retargeter:
             self.solver = VTCSolver(resampled_target, tents=tents, solves=frames)
             self.source = SourceNeutral(tents, reduced_source.vertices)
         elif method == "deformation_transfer":
-            self.baseline = DeformationTransfer(reduced_source.vertices, resampled_target)
+            self.baseline = DeformationTransfer(reduced_source.vertices, resampled_target, tents)
         else:
             self.baseline = ExpressionCloning(reduced_source.vertices, resampled_target, tents)
         self.binding = None

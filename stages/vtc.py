@@ -239,6 +239,22 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def project_off(coefficients: np.ndarray, eliminated: np.ndarray) -> np.ndarray:
+    """Rows of (N, 3) ``coefficients`` projected orthogonally to the matching rows of ``eliminated``.
+
+    How an unknown that appears in only one group of three rows, through the
+    coefficient column ``eliminated``, is eliminated exactly: minimising over
+    it leaves those rows' residual projected off that column (VTC's tips, the
+    fourth vertices of deformation transfer). A zero column (normals that
+    cancel, as on some non-manifold fans) constrains nothing: nothing to
+    project out there.
+    """
+    squared = np.einsum("ec,ec->e", eliminated, eliminated)
+    dots = np.einsum("ec,ec->e", coefficients, eliminated)
+    along = np.divide(dots, squared, out=np.zeros(len(squared)), where=squared > 0)
+    return coefficients - along[:, None] * eliminated
+
+
 def _row_norms(rows: np.ndarray) -> np.ndarray:
     """Euclidean norms of the rows of an (N, 3) array: np.linalg.norm(rows, axis=1), same sums, faster."""
     squared = rows * rows
@@ -419,14 +435,7 @@ class VTCSolver:
     def _assemble(self, ring_rows: np.ndarray, tip_rows: np.ndarray) -> sp.csr_matrix:
         """R (3V, V): each tent's ring coefficients, projected orthogonally to its tip's."""
         tents = self.tents
-        tip = tip_rows[tents.tail]
-        tip_squared = np.einsum("ec,ec->e", tip, tip)
-        # a tip of zero length (normals that cancel, as on some non-manifold
-        # fans) constrains nothing: nothing to project out there
-        along = np.divide(
-            np.einsum("ec,ec->e", ring_rows, tip), tip_squared, out=np.zeros(len(tip)), where=tip_squared > 0
-        )
-        projected = ring_rows - along[:, None] * tip
+        projected = project_off(ring_rows, tip_rows[tents.tail])
         at_vertex = -(tents.ring_sum @ projected)  # the vertex's own coefficient: minus its ring's sum
         active = np.flatnonzero(tents.active)
         rows, cols, vals = [], [], []
