@@ -265,11 +265,12 @@ def vtc_appearance(
     """
     source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
     expressive_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
-    # (every tent touching a solved pixel counts, so "everywhere" is the face's whole crop)
+    t_rows, t_cols = crop_box(geometry.face, FACE_MARGIN)  # the target pixels the solve covers
+    # (every tent touching a solved pixel counts, so "everywhere" is that whole crop)
     transformed = geometry.features
     if source_margin:
         transformed = np.zeros_like(geometry.face)
-        transformed[crop_box(geometry.face, FACE_MARGIN)] = True
+        transformed[t_rows, t_cols] = True
     # per-pixel source transforms, on a crop around the pixels the transformed ones will read
     where = geometry.target_to_source[transformed]
     hs, ws = source_y.shape
@@ -282,7 +283,6 @@ def vtc_appearance(
     transforms = transforms.reshape(rows.stop - rows.start, cols.stop - cols.start, 9).astype(np.float32)
     # the target: its face pixels (on a crop) take the transform of their source pixel
     target_yuv = rgb_to_yuv(geometry.target_warped)
-    t_rows, t_cols = crop_box(geometry.face, FACE_MARGIN)
     face = geometry.face[t_rows, t_cols]
     lookup = geometry.target_to_source[t_rows, t_cols] - [cols.start, rows.start]
     sampled = remap(transforms, lookup.astype(np.float32)).reshape(-1, 3, 3).astype(np.float64)
