@@ -12,7 +12,10 @@ own exterior as its boundary and the source's transforms in the margin too
 the target is the source); and the time of each method's appearance step, with VTC's
 solve (sparse factorization and back-substitution) on its own; then feral's
 and cholespy's time for the first person's system, and the same timing at the
-full 1350 x 1350. Photos: DeBruine & Jones (2017), CC BY 4.0.
+full 1350 x 1350. Before that: the lighting checks (a synthetic pair with a
+known answer, the source side-lit; the cross-person pairs again onto their
+target under a multiplicative side light) and the cross-person sheets.
+Photos: DeBruine & Jones (2017), CC BY 4.0.
 """
 
 from __future__ import annotations
@@ -50,12 +53,16 @@ def scores(result, truth, mask):
     return figures["psnr"], figures["ssim"]
 
 
-def luminance_shift(result, geometry) -> float:
-    """How much a result brightens (+) or darkens (-) the face, on average, against the warped target."""
+def luminance_change(result, geometry) -> np.ndarray:
+    """Per pixel, how much a result brightens (+) or darkens (-) the warped target's luminance."""
     from stages.image_io import rgb_to_yuv
 
-    change = rgb_to_yuv(result)[..., 0] - rgb_to_yuv(geometry.target_warped)[..., 0]
-    return float(change[geometry.features].mean())
+    return rgb_to_yuv(result)[..., 0] - rgb_to_yuv(geometry.target_warped)[..., 0]
+
+
+def luminance_shift(result, geometry) -> float:
+    """How much a result brightens (+) or darkens (-) the face, on average, against the warped target."""
+    return float(luminance_change(result, geometry)[geometry.features].mean())
 
 
 def lighting_experiment() -> None:
@@ -123,6 +130,53 @@ solving: list[float] = []  # seconds of each back-substitution through such a fa
 factored_systems: list = []  # each size's first factored system, for compare_solvers()
 
 
+def side_light(image: np.ndarray, landmarks) -> np.ndarray:
+    """A strong, smooth side light: a multiplicative gradient, 1 at the face's left edge, 1/4 at its right."""
+    x = landmarks.points[:, 0]
+    across = np.clip((np.arange(image.shape[1]) - x.min()) / (x.max() - x.min()), 0, 1)
+    return np.broadcast_to(np.exp(np.log(0.25) * across)[None, :, None], image.shape).astype(np.float32)
+
+
+def relit_target_experiment(london: Path, pairs: list[tuple[str, str]]) -> None:
+    """The issue's lighting check on real photos: each transfer again onto its target under a side light.
+
+    A method that keeps the target's light gives, on the relit target, its
+    result on the unlit target times the (warped) light. Printed per method:
+    PSNR / SSIM of the relit result against that, and how strongly the relit
+    result carries the expression's luminance change (over the warped target)
+    against the unlit one, in the face's brighter and darker halves (least
+    squares factor; the light there for comparison).
+    """
+    print("-- cross-person onto the target under a side light (1 to 1/4 across the face): "
+          "relit result against light x unlit result, psnr/ssim; "
+          "expression change carried, bright | dark half")  # fmt: skip
+    for a, b in pairs:
+        neutral = load(london / "neutral_front" / f"{a}_03.jpg", (311, 419))
+        smile = load(london / "smiling_front" / f"{a}_08.jpg", (311, 419))
+        target = load(london / "neutral_front" / f"{b}_03.jpg", (311, 419))
+        marks = [detect_landmarks_2d(x, name) for x, name in ((neutral, a), (smile, a), (target, b))]
+        light = side_light(target, marks[2])
+        unlit = frame_geometry(neutral, marks[0], smile, marks[1], target, marks[2])
+        lit = frame_geometry(neutral, marks[0], smile, marks[1], target * light, marks[2])
+        # the light as the target moves it: the same warp, through the same landmarks
+        warped_light = frame_geometry(neutral, marks[0], smile, marks[1], light, marks[2]).target_warped
+        face = lit.features
+        centre = marks[2].points[:, 0].mean()
+        halves = [face & (np.arange(face.shape[1]) < centre), face & (np.arange(face.shape[1]) >= centre)]
+        row = []
+        for name, method in (("vtc", vtc_appearance), ("eri", eri_appearance)):
+            plain, relit = method(unlit), method(lit)
+            psnr, ssim = scores(relit, np.clip(plain * warped_light, 0, 1), face)
+            change_plain = luminance_change(plain, unlit)
+            change_relit = luminance_change(relit, lit)
+            carried = [
+                (change_relit[h] * change_plain[h]).sum() / (change_plain[h] ** 2).sum() for h in halves
+            ]
+            row.append(f"{name} {psnr:5.1f} dB / {ssim:.3f}, {carried[0]:.2f} | {carried[1]:.2f}")
+        lights = " | ".join(f"{warped_light[..., 0][h].mean():.2f}" for h in halves)
+        print(f"   {a}->{b}: " + "; ".join(row) + f" (light {lights})")
+
+
 def timed_factorization(factorize):
     """``stages.vtc.factorize_spd``, recording how long each factorization and each solve takes."""
 
@@ -171,7 +225,9 @@ def main() -> None:
     factorize = stages.vtc.factorize_spd
     stages.vtc.factorize_spd = timed_factorization(factorize)
     lighting_experiment()
-    save_sheets(args.london, [("001", "004"), ("004", "001"), ("002", "009"), ("012", "006")], args.sheets)
+    pairs = [("001", "004"), ("004", "001"), ("002", "009"), ("012", "006")]
+    save_sheets(args.london, pairs, args.sheets)
+    relit_target_experiment(args.london, pairs)
     sizes = [(311, 419)] + ([None] if args.full_size else [])
     for size in sizes:
         label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"
