@@ -5,9 +5,11 @@
 Source: the ICT face region of one identity, remeshed to ~20k vertices; target:
 another identity, remeshed likewise (another topology). Prints each stage's
 time in-process (files not counted; the landmark render is not part of it),
-the sum from alignment through the factored system, and the per-frame cost:
-for a capture (the factor serves many frames) and for a single pose (the
-faster factorization, see stages.vtc.factorize_spd).
+the sum from alignment through the factored system, and the per-frame cost
+(frames solved in batches, as stages.retarget solves them): for a whole
+capture in one job (the factor serves many frames), for a workflow job of 25
+frames (config ``frames_per_job``) and for a single pose (the sparse solver
+depends on the count, see stages.vtc.factorize_spd).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from stages.remesh import remesh  # noqa: E402
 from stages.resample import hidden_vertices, resample, sample_exact, sample_mesh_image  # noqa: E402
 from stages.retarget import Retargeter  # noqa: E402
 from stages.topology import correct_topology  # noqa: E402
+from stages.vtc import FRAMES_PER_SOLVE  # noqa: E402
 
 
 def timed(times: dict, name: str, function):
@@ -77,15 +80,15 @@ def main() -> None:
     reduced, kept = timed(times, "topology correction", lambda: correct_topology(source, matched))
     resampled = reduced.with_vertices(points[kept])
     hidden = hidden_vertices(aligned, frame)
-    frames = [source.vertices + 0.01 * k * np.sin(source.vertices) for k in range(20)]
+    frames = [source.vertices + 0.01 * k * np.sin(source.vertices) for k in range(24)]
     per_frame = {}
     # the factor's solver depends on how many frames it serves (stages.vtc.factorize_spd)
-    for label, count in (("a capture", None), ("a single pose", 1)):
+    for label, count in (("a capture in one job", None), ("a job of 25 frames", 25), ("a single pose", 1)):
         retarget = timed(times, f"factored system + binding, {label}", lambda count=count: Retargeter(
             reduced, kept, resampled, aligned.vertices, target, hidden, frames=count))  # fmt: skip
         start = time.perf_counter()
-        for f in frames:
-            retarget.frame(f)
+        for first in range(0, len(frames), FRAMES_PER_SOLVE):  # batched, as stages.retarget solves them
+            retarget.frames(frames[first : first + FRAMES_PER_SOLVE])
         per_frame[label] = (time.perf_counter() - start) / len(frames)
     for name, seconds in times.items():
         print(f"  {name:<44} {seconds * 1e3:8.0f} ms")

@@ -18,7 +18,8 @@ Each size runs in a fresh subprocess, so its peak RSS is its own:
 
 - solve: what ``stages.transfer.transfer`` does, in memory (alignment, target
   factored once, per frame the source transforms and one back-substitution);
-  the frames are made one at a time and their making is not timed;
+  the frames are solved in batches of ``FRAMES_PER_SOLVE`` as the stage
+  does, and their making is not timed;
 - cli: ``python -m stages.transfer`` on files in a temporary folder (source
   frames binary PLY, as ``stages.ict_capture`` writes them; neutrals and so the
   outputs in ``--cli-format``), once with one frame and once with all of them;
@@ -223,7 +224,7 @@ def peak_mb() -> float:
 
 def child_solve(args) -> dict:
     from stages.align import apply_transform, similarity_transform
-    from stages.vtc import SourceNeutral, VTCSolver
+    from stages.vtc import FRAMES_PER_SOLVE, SourceNeutral, VTCSolver
 
     kit, base, actor, target, weights = ict_data(args)
     baseline = rss_mb()
@@ -241,14 +242,13 @@ def child_solve(args) -> dict:
 
     solve_time = 0.0
     first_error = None
-    for k, frame_weights in enumerate(weights):
-        frame = frame_vertices(kit, actor, frame_weights, S)
+    for first in range(0, len(weights), FRAMES_PER_SOLVE):  # batched, as stages.transfer solves them
+        batch = [frame_vertices(kit, actor, w, S) for w in weights[first : first + FRAMES_PER_SOLVE]]
         start = time.perf_counter()
-        deformed = apply_transform(to_target, frame)
-        result = solver.solve(source.transforms(deformed), source.part_displacement(deformed))
+        results = solver.solve(*source.frames([apply_transform(to_target, f) for f in batch]))
         solve_time += time.perf_counter() - start
-        if k == 0:  # the performance starts at rest: the result must be the target itself
-            first_error = float(np.abs(result - target_mesh.vertices).max()) if not frame_weights else None
+        if first == 0 and not weights[0]:  # the performance starts at rest: the result must be the target
+            first_error = float(np.abs(results[0] - target_mesh.vertices).max())
     return {
         "vertices": target_mesh.n_vertices,
         "polygons": target_mesh.n_faces,

@@ -4,7 +4,8 @@
 
 Prints, for the face region (~9.4k vertices, 9.2k quads) and its triangulated
 twin (18k triangles) and for the full head (~26.7k vertices): the factorization
-time, the per-frame compute (source transforms + solve), the same frame done
+time, the per-frame compute (source transforms + solve, in batches of
+``FRAMES_PER_SOLVE`` frames as the stages solve them), the same frame done
 naively (the system rebuilt and refactored every frame, as public
 deformation-transfer code does), their ratio measured in this run, and the
 per-frame cost of the `stages.transfer` command line over many frames (reading
@@ -29,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from stages.ict_facekit import ICTFaceKit  # noqa: E402
 from stages.mesh_io import Mesh, write_mesh  # noqa: E402
-from stages.vtc import SourceNeutral, VTCSolver  # noqa: E402
+from stages.vtc import FRAMES_PER_SOLVE, SourceNeutral, VTCSolver  # noqa: E402
 
 
 def expression_frames(kit: ICTFaceKit, n: int, n_vertices: int) -> list[np.ndarray]:
@@ -57,12 +58,9 @@ def bench_mesh(label: str, neutral: Mesh, frames: list[np.ndarray], naive_frames
     solver = VTCSolver(neutral)
     source = SourceNeutral(solver.tents, neutral.vertices)
 
-    def one_frame(frame):
-        return solver.solve(source.transforms(frame), source.part_displacement(frame))
-
     start = time.perf_counter()
-    for frame in frames:
-        one_frame(frame)
+    for first in range(0, len(frames), FRAMES_PER_SOLVE):  # batched, as stages.transfer solves them
+        solver.solve(*source.frames(frames[first : first + FRAMES_PER_SOLVE]))
     per_frame = (time.perf_counter() - start) / len(frames)
 
     def naive(frame):
@@ -87,11 +85,12 @@ def bench_solvers(label: str, neutral: Mesh, frames: list[np.ndarray]) -> None:
         factor = best_of(3, lambda solves=solves: VTCSolver(neutral, solves=solves))
         solver = VTCSolver(neutral, solves=solves)
         source = SourceNeutral(solver.tents, neutral.vertices)
-        transforms = [(source.transforms(f), source.part_displacement(f)) for f in frames[:20]]
+        # in batches of FRAMES_PER_SOLVE frames, one back-substitution each, as the stages solve them
+        batches = [source.frames(frames[i : i + FRAMES_PER_SOLVE]) for i in range(0, 24, FRAMES_PER_SOLVE)]
         start = time.perf_counter()
-        for q, shift in transforms:
+        for q, shift in batches:
             solver.solve(q, shift)
-        figures[name] = factor, (time.perf_counter() - start) / len(transforms)
+        figures[name] = factor, (time.perf_counter() - start) / 24
     (many_factor, many_solve), (few_factor, few_solve) = figures["cholespy"], figures["feral"]
     even = (many_factor - few_factor) / (few_solve - many_solve) if few_solve > many_solve else float("inf")
     print(
@@ -138,7 +137,9 @@ def main() -> None:
     bench_mesh(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames, naive_frames=5)
     bench_mesh(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames, naive_frames=3)
 
-    print("\nsparse solvers (stages.vtc.factorize_spd), factor + solve of one frame:")
+    print(
+        f"\nsparse solvers (stages.vtc.factorize_spd), factor, then per frame in batches of {FRAMES_PER_SOLVE}:"
+    )
     bench_solvers(f"ICT face region, {face.n_faces} quads", face, face_frames)
     bench_solvers(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames)
     bench_solvers(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames)

@@ -28,6 +28,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,7 @@ from stages.landmarks3d import closest_points
 from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
 from stages.resample import hidden_vertices
 from stages.transfer import output_paths, read_frames
-from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd
+from stages.vtc import FRAMES_PER_SOLVE, DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd
 
 METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
@@ -155,18 +156,25 @@ class Retargeter:
 
     def frame(self, source_frame: np.ndarray) -> np.ndarray:
         """Deformed resampled target (reduced source topology), or the target's own vertices."""
-        deformed = source_frame[self.kept]
+        return self.frames([source_frame])[0]
+
+    def frames(self, source_frames: Sequence[np.ndarray]) -> np.ndarray:
+        """:meth:`frame` for several frames at once (N, ..., 3): VTC solves them as one batch."""
+        deformed = [frame[self.kept] for frame in source_frames]
         if self.method == "vtc":
-            source = self.source
-            result = self.solver.solve(source.transforms(deformed), source.part_displacement(deformed))
+            results = self.solver.solve(*self.source.frames(deformed))
         else:
-            result = self.baseline.transfer(deformed)
+            results = np.stack([self.baseline.transfer(frame) for frame in deformed])
         if self.binding is None:
-            return result
+            return results
         corners, weights, offsets = self.binding
-        moved = np.einsum("nk,nkd->nd", weights, result[corners]) + offsets
+        moved = np.einsum("nk,fnkd->fnd", weights, results[:, corners]) + offsets
         if self.hidden_motion is not None:
-            moved = self.aligned_target + self.hidden_motion.extend(moved - self.aligned_target)
+            # every frame's displacement as columns of one (N, 3 frames) array: one solve
+            n, frames = len(offsets), len(deformed)
+            displacement = (moved - self.aligned_target).transpose(1, 0, 2).reshape(n, 3 * frames)
+            extended = self.hidden_motion.extend(displacement).reshape(n, frames, 3).transpose(1, 0, 2)
+            moved = self.aligned_target + extended
         return moved
 
 
@@ -192,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--timing-out",
         type=Path,
-        help="also write each frame's solve time in seconds (JSON; file I/O excluded)",
+        help="also write each frame's solve time in seconds (JSON; file I/O excluded; "
+        "frames solved together share their batch's time)",
     )
     parser.add_argument(
         "--method", choices=METHODS, default="vtc", help="VTC or a baseline (paper Sect. VII)"
@@ -221,11 +230,15 @@ def main(argv: list[str] | None = None) -> int:
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)
         results, seconds = [], []
-        for frame, path in zip(frames, outputs, strict=True):
+        for first in range(0, len(frames), FRAMES_PER_SOLVE):
+            batch = frames[first : first + FRAMES_PER_SOLVE]
             start = time.perf_counter()
-            results.append(apply_transform(to_target, retarget.frame(frame)))
-            seconds.append(time.perf_counter() - start)  # the solve and carry-back, not the file I/O
-            writer.write(results[-1], path)
+            moved = [apply_transform(to_target, m) for m in retarget.frames(batch)]
+            # each frame's share of its batch's solve and carry-back, not the file I/O
+            seconds += [(time.perf_counter() - start) / len(batch)] * len(batch)
+            for vertices, path in zip(moved, outputs[first : first + len(batch)], strict=True):
+                writer.write(vertices, path)
+            results += moved
         if args.points_out:
             tmp = args.points_out.with_name(f".{args.points_out.stem}.tmp.npz")
             np.savez(tmp, names=np.array([p.stem for p in args.source_frames]), points=np.stack(results))

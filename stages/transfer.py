@@ -18,13 +18,14 @@ import argparse
 import sys
 import time
 from collections.abc import Iterable, Iterator
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
 
 from stages.align import apply_transform, similarity_transform
 from stages.mesh_io import Mesh, MeshError, MeshWriter, obj_face_lines, obj_vertices, read_mesh
-from stages.vtc import DegenerateMeshError, SourceNeutral, VTCSolver, check_finite
+from stages.vtc import FRAMES_PER_SOLVE, DegenerateMeshError, SourceNeutral, VTCSolver, check_finite
 
 
 def transfer(
@@ -37,7 +38,8 @@ def transfer(
 
     Frames with a length (a list, an array) tell the solver how many solves
     its factor serves (it picks the sparse solver by that); an iterator
-    counts as many.
+    counts as many. Frames are solved in batches of FRAMES_PER_SOLVE, each one
+    back-substitution.
     """
     if not source_neutral.same_topology(target_neutral):
         raise MeshError(
@@ -49,9 +51,9 @@ def transfer(
     solves = len(source_frames) if hasattr(source_frames, "__len__") else None
     solver = VTCSolver(target_neutral, solves=solves)
     source = SourceNeutral(solver.tents, apply_transform(to_target, source_neutral.vertices))
-    for frame in source_frames:
-        deformed = apply_transform(to_target, frame)
-        yield solver.solve(source.transforms(deformed), source.part_displacement(deformed))
+    frames = iter(source_frames)
+    while batch := [apply_transform(to_target, f) for f in islice(frames, FRAMES_PER_SOLVE)]:
+        yield from solver.solve(*source.frames(batch))
 
 
 def check_frame_topology(source_neutral: Mesh, frame: Mesh, path: Path) -> None:

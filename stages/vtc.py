@@ -40,6 +40,7 @@ displacement over that part. Self-mapping is then exact, and no frame drifts.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -345,6 +346,14 @@ class SourceNeutral:
         """The source's mean displacement over each connected part, (P, 3)."""
         return self.tents.part_means(deformed - self.vertices)
 
+    def frames(self, deformed: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Several frames' transforms (F, V, 3, 3) and part displacements (F, P, 3), for one
+        batched :meth:`VTCSolver.solve`."""
+        return (
+            np.stack([self.transforms(frame) for frame in deformed]),
+            np.stack([self.part_displacement(frame) for frame in deformed]),
+        )
+
 
 class VTCSolver:
     """The target side of Eq. 5-7, built and factored once from the target neutral.
@@ -465,45 +474,70 @@ class VTCSolver:
         The energy is a sum over x, y and z, each with the same matrix:
         ``coordinates`` picks those to solve for (the 2D analogy solves only
         the height, its luminance), and the result has just those columns.
+
+        Several frames at once: transforms (N, V, 3, 3), part displacements
+        (N, P, 3) and fixed positions (N, F, 3) give (N, V, 3). They are one
+        back-substitution with 3N right-hand sides, which both sparse solvers
+        do faster per frame than N solves (:data:`FRAMES_PER_SOLVE`).
         """
         tents = self.tents
         axes = list(coordinates)
+        batch = transforms.ndim == 4
+        if not batch:
+            transforms = transforms[None]
+            part_displacement = None if part_displacement is None else part_displacement[None]
+            fixed_positions = None if fixed_positions is None else fixed_positions[None]
+        n_frames, k = len(transforms), len(axes)
         if part_displacement is None:
-            part_displacement = np.zeros((tents.n_parts, 3))
-        part_displacement = part_displacement[:, axes]
-        # b[(v, c), r] = Q[v][r, c]: rows of M are columns of Q. (SourceNeutral's
-        # transforms are a transposed view, so this reshape copies nothing.)
-        targets = transforms.transpose(0, 2, 1).reshape(-1, 3)
+            part_displacement = np.zeros((n_frames, tents.n_parts, 3))
+
+        def by_vertex(values: np.ndarray) -> np.ndarray:
+            """(N, V, 3) per-frame values as (V, N k): columns (frame, coordinate), frame-major."""
+            return values[:, :, axes].transpose(1, 0, 2).reshape(-1, n_frames * k)
+
+        # b[(v, c), (f, r)] = Q_f[v][r, c]: rows of M are columns of Q. (SourceNeutral's
+        # transforms are a transposed view, so for one frame this reshape copies nothing.)
         if axes != [0, 1, 2]:
-            targets = targets[:, axes]
+            transforms = transforms[:, :, axes, :]
+        targets = transforms.transpose(1, 3, 0, 2).reshape(3 * self.n_vertices, n_frames * k)
         if self._fixed_columns is None:
             solution = self._factor(self._free_columns_t @ targets)
         else:
             if fixed_positions is None:
                 raise ValueError("this solver has fixed vertices: pass their fixed_positions")
-            fixed_positions = fixed_positions[:, axes]
+            fixed_positions = by_vertex(fixed_positions)
             targets = targets - self._fixed_columns @ fixed_positions
-            solution = np.empty((self.n_vertices, len(axes)))
+            solution = np.empty((self.n_vertices, n_frames * k))
             solution[self.fixed] = fixed_positions
             solution[self._free] = self._factor(self._free_columns_t @ targets)
         floating = self._floating
         if floating.any():
-            goal = self._neutral_part_means[:, axes] + part_displacement
+            goal = np.tile(self._neutral_part_means[:, axes], (1, n_frames)) + by_vertex(part_displacement)
             shift = (goal - tents.part_means(solution))[np.maximum(tents.part, 0)]
             np.add(solution, shift, out=solution, where=floating[:, None])
         loose = self._loose
-        solution[loose] = self.neutral[loose][:, axes] + part_displacement.mean(axis=0)
-        return solution
+        solution[loose] = np.tile(self.neutral[loose][:, axes], (1, n_frames)) + (
+            part_displacement[:, :, axes].mean(axis=1).ravel()
+        )
+        solution = solution.reshape(self.n_vertices, n_frames, k).transpose(1, 0, 2)
+        return solution if batch else solution[0]
 
+
+# How many frames one back-substitution carries where a job has them (3 right-hand
+# sides each). Per frame on ICT's face region and head, feral's block solve of 24
+# right-hand sides costs 2.6-2.8x less than its column-by-column solves, and
+# cholespy's 1.5-1.7x less than a frame at a time; neither gains much beyond
+# (batches of 4-32 frames measured). The batch's results take 8 x V x 3 doubles.
+FRAMES_PER_SOLVE = 8
 
 # Up to this many solves (frames) per factor, feral's faster factorization
-# clearly outweighs its slower solves. ``python benchmarks/bench_vtc.py``
-# prints where they break even on ICT's face region, its triangulated twin
-# and its head: after 12-18 frames in two runs (feral solving column by
-# column; 8-11 with one block solve). Kept well below that: a job of a few
-# frames more (the evaluation's 8 expressions) gains little from feral's
-# factorization and keeps cholespy's fast per-frame solves.
-FEW_SOLVES = 4
+# outweighs its slower solves. ``python benchmarks/bench_vtc.py`` prints where
+# they break even, with the frames solved in batches: after 35 and 31 frames on
+# ICT's face region and head (1735 on the face's triangulated twin), where one
+# frame at a time gave 9-21. The threshold is the workflow's default job,
+# ``frames_per_job: 25``: jobs factor with feral, and a whole capture solved in
+# one process takes cholespy's faster solves.
+FEW_SOLVES = 25
 
 
 def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
@@ -513,12 +547,14 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
     (None: many); a frame's x, y and z are one solve. Two sparse direct
     solvers, each where it is the faster one:
 
-    - a factor that serves many frames (a 3D target factored once for all the
-      frames of a job): cholespy's Cholesky (CHOLMOD, simplicial). On ICT's
-      26.7k-vertex head it factors in about 0.35 s and solves a frame in 9-11 ms.
-    - up to FEW_SOLVES (a single pose; the 2D analogy, whose every frame warps
-      the target anew and is solved once): feral's multifrontal LDL^T, which
-      factors the same systems 1.3-4.3x faster but solves 1.7-2.4x slower.
+    - a factor that serves many frames (a 3D target factored once for a whole
+      capture): cholespy's Cholesky (CHOLMOD, simplicial). On ICT's 26.7k-vertex
+      head it factors in 0.38-0.44 s and solves a frame in 5.6 ms in batches
+      of FRAMES_PER_SOLVE.
+    - up to FEW_SOLVES (a workflow job, a single pose; the 2D analogy, whose
+      every frame warps the target anew and is solved once): feral's
+      multifrontal LDL^T, which factors the same systems 1.3-4.3x faster
+      (0.24-0.25 s on the head) but solves 1.0-1.8x slower in batches.
 
     A matrix that is not positive definite raises ValueError.
     """
@@ -532,10 +568,11 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
             raise ValueError(f"the matrix is not positive definite ({inertia})")
 
         def solve_few(rhs: np.ndarray) -> np.ndarray:
-            # Column by column: feral solves three 1-D right-hand sides in about
-            # 10 ms on the 18k-vertex face, one (n, 3) block in about 15 ms.
+            # Up to three right-hand sides column by column: feral solves three 1-D
+            # ones in about 10 ms on the 18k-vertex face, one (n, 3) block in about
+            # 15 ms. From four on, its block solve is the faster.
             rhs = np.asarray(rhs, dtype=np.float64)
-            if rhs.ndim == 1:
+            if rhs.ndim == 1 or rhs.shape[1] >= 4:
                 return solver.solve(np.ascontiguousarray(rhs))
             return np.column_stack([solver.solve(np.ascontiguousarray(column)) for column in rhs.T])
 

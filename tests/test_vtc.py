@@ -213,6 +213,30 @@ def test_both_sparse_solvers_give_the_same_frame():
     assert np.abs(results[1] - results[0]).max() <= 1e-10 * face_size(neutral)
 
 
+@pytest.mark.parametrize("solves", [None, 1])
+def test_frames_solved_together_are_each_frames_own_solve(solves):
+    # a mesh with two parts and an isolated vertex: every per-frame term of the batch is exercised
+    grid = quad_grid()
+    other = grid.vertices + [0.0, 0.0, 2.0]
+    neutral = Mesh(
+        np.concatenate([grid.vertices, other, [[9.0, 9.0, 9.0]]]),
+        np.concatenate([grid.face_vertex_counts] * 2),
+        np.concatenate([grid.face_vertex_indices, grid.face_vertex_indices + grid.n_vertices]),
+    )
+    neutral = neutral.with_vertices(
+        neutral.vertices + np.random.default_rng(5).normal(scale=0.01, size=neutral.vertices.shape)
+    )
+    solver = VTCSolver(neutral, solves=solves)
+    source = SourceNeutral(solver.tents, neutral.vertices)
+    frames = [expression(neutral, amount) + [0.1 * amount, 0.0, 0.0] for amount in (0.2, 0.5, 1.0, -0.3)]
+    one_by_one = [solver.solve(source.transforms(f), source.part_displacement(f)) for f in frames]
+    together = solver.solve(*source.frames(frames))
+    assert together.shape == (len(frames), neutral.n_vertices, 3)
+    assert np.abs(together - np.stack(one_by_one)).max() <= 1e-12 * face_size(neutral)
+    # a self-map, exact but for the isolated vertex (it moves by the mean displacement)
+    assert np.abs(together[-1][:-1] - frames[-1][:-1]).max() <= 1e-8 * face_size(neutral)
+
+
 def test_solving_one_coordinate_gives_that_column_of_the_full_solve():
     neutral = jittered_sphere()
     solver = VTCSolver(neutral)
