@@ -137,9 +137,8 @@ def main() -> None:
     bench_mesh(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames, naive_frames=5)
     bench_mesh(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames, naive_frames=3)
 
-    print(
-        f"\nsparse solvers (stages.vtc.factorize_spd), factor, then per frame in batches of {FRAMES_PER_SOLVE}:"
-    )
+    batches = f"in batches of {FRAMES_PER_SOLVE}"
+    print(f"\nsparse solvers (stages.vtc.factorize_spd), factor, then per frame {batches}:")
     bench_solvers(f"ICT face region, {face.n_faces} quads", face, face_frames)
     bench_solvers(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames)
     bench_solvers(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames)
