@@ -33,7 +33,7 @@ from stages.remesh import remesh  # noqa: E402
 from stages.resample import hidden_vertices, resample, sample_exact, sample_mesh_image  # noqa: E402
 from stages.retarget import Retargeter  # noqa: E402
 from stages.topology import correct_topology  # noqa: E402
-from stages.vtc import FRAMES_PER_SOLVE  # noqa: E402
+from stages.vtc import frames_per_solve  # noqa: E402
 
 
 def timed(times: dict, name: str, function):
@@ -87,8 +87,9 @@ def main() -> None:
         retarget = timed(times, f"factored system + binding, {label}", lambda count=count: Retargeter(
             reduced, kept, resampled, aligned.vertices, target, hidden, frames=count))  # fmt: skip
         start = time.perf_counter()
-        for first in range(0, len(frames), FRAMES_PER_SOLVE):  # batched, as stages.retarget solves them
-            retarget.frames(frames[first : first + FRAMES_PER_SOLVE])
+        size = frames_per_solve(max(resampled.n_vertices, target.n_vertices))
+        for first in range(0, len(frames), size):  # batched, as stages.retarget solves them
+            retarget.frames(frames[first : first + size])
         per_frame[label] = (time.perf_counter() - start) / len(frames)
     for name, seconds in times.items():
         print(f"  {name:<44} {seconds * 1e3:8.0f} ms")

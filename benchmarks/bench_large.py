@@ -18,7 +18,7 @@ Each size runs in a fresh subprocess, so its peak RSS is its own:
 
 - solve: what ``stages.transfer.transfer`` does, in memory (alignment, target
   factored once, per frame the source transforms and one back-substitution);
-  the frames are solved in batches of ``FRAMES_PER_SOLVE`` as the stage
+  the frames are solved in batches (``frames_per_solve``) as the stage
   does, and their making is not timed;
 - cli: ``python -m stages.transfer`` on files in a temporary folder (source
   frames binary PLY, as ``stages.ict_capture`` writes them; neutrals and so the
@@ -224,7 +224,7 @@ def peak_mb() -> float:
 
 def child_solve(args) -> dict:
     from stages.align import apply_transform, similarity_transform
-    from stages.vtc import FRAMES_PER_SOLVE, SourceNeutral, VTCSolver
+    from stages.vtc import SourceNeutral, VTCSolver, frames_per_solve
 
     kit, base, actor, target, weights = ict_data(args)
     baseline = rss_mb()
@@ -242,8 +242,9 @@ def child_solve(args) -> dict:
 
     solve_time = 0.0
     first_error = None
-    for first in range(0, len(weights), FRAMES_PER_SOLVE):  # batched, as stages.transfer solves them
-        batch = [frame_vertices(kit, actor, w, S) for w in weights[first : first + FRAMES_PER_SOLVE]]
+    size = frames_per_solve(target_mesh.n_vertices)
+    for first in range(0, len(weights), size):  # batched, as stages.transfer solves them
+        batch = [frame_vertices(kit, actor, w, S) for w in weights[first : first + size]]
         start = time.perf_counter()
         results = solver.solve(*source.frames([apply_transform(to_target, f) for f in batch]))
         solve_time += time.perf_counter() - start

@@ -5,7 +5,7 @@
 Prints, for the face region (~9.4k vertices, 9.2k quads) and its triangulated
 twin (18k triangles) and for the full head (~26.7k vertices): the factorization
 time, the per-frame compute (source transforms + solve, in batches of
-``FRAMES_PER_SOLVE`` frames as the stages solve them), the same frame done
+``frames_per_solve`` frames as the stages solve them), the same frame done
 naively (the system rebuilt and refactored every frame, as public
 deformation-transfer code does), their ratio measured in this run, and the
 per-frame cost of the `stages.transfer` command line over many frames (reading
@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from stages.ict_facekit import ICTFaceKit  # noqa: E402
 from stages.mesh_io import Mesh, write_mesh  # noqa: E402
-from stages.vtc import FRAMES_PER_SOLVE, SourceNeutral, VTCSolver  # noqa: E402
+from stages.vtc import SourceNeutral, VTCSolver, frames_per_solve  # noqa: E402
 
 
 def expression_frames(kit: ICTFaceKit, n: int, n_vertices: int) -> list[np.ndarray]:
@@ -58,9 +58,10 @@ def bench_mesh(label: str, neutral: Mesh, frames: list[np.ndarray], naive_frames
     solver = VTCSolver(neutral)
     source = SourceNeutral(solver.tents, neutral.vertices)
 
+    size = frames_per_solve(neutral.n_vertices)
     start = time.perf_counter()
-    for first in range(0, len(frames), FRAMES_PER_SOLVE):  # batched, as stages.transfer solves them
-        solver.solve(*source.frames(frames[first : first + FRAMES_PER_SOLVE]))
+    for first in range(0, len(frames), size):  # batched, as stages.transfer solves them
+        solver.solve(*source.frames(frames[first : first + size]))
     per_frame = (time.perf_counter() - start) / len(frames)
 
     def naive(frame):
@@ -85,8 +86,9 @@ def bench_solvers(label: str, neutral: Mesh, frames: list[np.ndarray]) -> None:
         factor = best_of(3, lambda solves=solves: VTCSolver(neutral, solves=solves))
         solver = VTCSolver(neutral, solves=solves)
         source = SourceNeutral(solver.tents, neutral.vertices)
-        # in batches of FRAMES_PER_SOLVE frames, one back-substitution each, as the stages solve them
-        batches = [source.frames(frames[i : i + FRAMES_PER_SOLVE]) for i in range(0, 24, FRAMES_PER_SOLVE)]
+        # in batches, one back-substitution each, as the stages solve them
+        size = frames_per_solve(neutral.n_vertices)
+        batches = [source.frames(frames[i : i + size]) for i in range(0, 24, size)]
         start = time.perf_counter()
         for q, shift in batches:
             solver.solve(q, shift)
@@ -137,7 +139,8 @@ def main() -> None:
     bench_mesh(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames, naive_frames=5)
     bench_mesh(f"ICT full head, {kit.neutral.n_faces} polygons", kit.neutral, head_frames, naive_frames=3)
 
-    batches = f"in batches of {FRAMES_PER_SOLVE}"
+    on_face, on_head = frames_per_solve(face.n_vertices), frames_per_solve(kit.neutral.n_vertices)
+    batches = f"in batches of {on_face} ({on_head} on the head)"
     print(f"\nsparse solvers (stages.vtc.factorize_spd), factor, then per frame {batches}:")
     bench_solvers(f"ICT face region, {face.n_faces} quads", face, face_frames)
     bench_solvers(f"ICT face region, {face_tris.n_faces} triangles", face_tris, face_frames)

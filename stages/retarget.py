@@ -41,7 +41,7 @@ from stages.landmarks3d import closest_points
 from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
 from stages.resample import hidden_vertices
 from stages.transfer import output_paths, read_frames
-from stages.vtc import FRAMES_PER_SOLVE, DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd
+from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd, frames_per_solve
 
 METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
@@ -230,8 +230,9 @@ def main(argv: list[str] | None = None) -> int:
         writer = MeshWriter(template, suffix)
         args.out_dir.mkdir(parents=True, exist_ok=True)
         results, seconds = [], []
-        for first in range(0, len(frames), FRAMES_PER_SOLVE):
-            batch = frames[first : first + FRAMES_PER_SOLVE]
+        size = frames_per_solve(max(resampled.n_vertices, template.n_vertices))
+        for first in range(0, len(frames), size):
+            batch = frames[first : first + size]
             start = time.perf_counter()
             moved = [apply_transform(to_target, m) for m in retarget.frames(batch)]
             # each frame's share of its batch's solve and carry-back, not the file I/O

@@ -25,7 +25,7 @@ import numpy as np
 
 from stages.align import apply_transform, similarity_transform
 from stages.mesh_io import Mesh, MeshError, MeshWriter, obj_face_lines, obj_vertices, read_mesh
-from stages.vtc import FRAMES_PER_SOLVE, DegenerateMeshError, SourceNeutral, VTCSolver, check_finite
+from stages.vtc import DegenerateMeshError, SourceNeutral, VTCSolver, check_finite, frames_per_solve
 
 
 def transfer(
@@ -38,8 +38,8 @@ def transfer(
 
     Frames with a length (a list, an array) tell the solver how many solves
     its factor serves (it picks the sparse solver by that); an iterator
-    counts as many. Frames are solved in batches of FRAMES_PER_SOLVE, each one
-    back-substitution.
+    counts as many. Frames are solved in batches (``frames_per_solve``), each
+    one back-substitution.
     """
     if not source_neutral.same_topology(target_neutral):
         raise MeshError(
@@ -51,8 +51,8 @@ def transfer(
     solves = len(source_frames) if hasattr(source_frames, "__len__") else None
     solver = VTCSolver(target_neutral, solves=solves)
     source = SourceNeutral(solver.tents, apply_transform(to_target, source_neutral.vertices))
-    frames = iter(source_frames)
-    while batch := [apply_transform(to_target, f) for f in islice(frames, FRAMES_PER_SOLVE)]:
+    frames, size = iter(source_frames), frames_per_solve(target_neutral.n_vertices)
+    while batch := [apply_transform(to_target, f) for f in islice(frames, size)]:
         yield from solver.solve(*source.frames(batch))
 
 

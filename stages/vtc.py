@@ -478,7 +478,7 @@ class VTCSolver:
         Several frames at once: transforms (N, V, 3, 3), part displacements
         (N, P, 3) and fixed positions (N, F, 3) give (N, V, 3). They are one
         back-substitution with 3N right-hand sides, which both sparse solvers
-        do faster per frame than N solves (:data:`FRAMES_PER_SOLVE`).
+        do faster per frame than N solves (:func:`frames_per_solve`).
         """
         tents = self.tents
         axes = list(coordinates)
@@ -527,14 +527,25 @@ class VTCSolver:
 # sides each). Per frame on ICT's face region and head, feral's block solve of 24
 # right-hand sides costs 2.6-2.8x less than its column-by-column solves, and
 # cholespy's 1.5-1.7x less than a frame at a time; neither gains much beyond
-# (batches of 4-32 frames measured). The batch's results take 8 x V x 3 doubles.
+# (batches of 4-32 frames measured). A batch holds about 250 bytes per vertex
+# and frame: on large meshes, where cholespy's solve gains only 1.2x (100k
+# vertices), a batch of 8 frames added 200 MB to the peak, so batches hold at
+# most BATCH_VERTEX_FRAMES vertices x frames (7 frames on ICT's 26.7k-vertex
+# head, one at 100k).
 FRAMES_PER_SOLVE = 8
+BATCH_VERTEX_FRAMES = 200_000
+
+
+def frames_per_solve(n_vertices: int) -> int:
+    """How many frames of a mesh of ``n_vertices`` to solve together (1 to FRAMES_PER_SOLVE)."""
+    return max(1, min(FRAMES_PER_SOLVE, BATCH_VERTEX_FRAMES // max(n_vertices, 1)))
+
 
 # Up to this many solves (frames) per factor, feral's faster factorization
 # outweighs its slower solves. ``python benchmarks/bench_vtc.py`` prints where
-# they break even, with the frames solved in batches: after 35 and 31 frames on
-# ICT's face region and head (1735 on the face's triangulated twin), where one
-# frame at a time gave 9-21. The threshold is the workflow's default job,
+# they break even, with the frames solved in batches: after 35-88 and 31-62
+# frames on ICT's face region and head (70-1735 on the face's triangulated twin;
+# two runs), where one frame at a time gave 9-21. The threshold is the workflow's default job,
 # ``frames_per_job: 25``: jobs factor with feral, and a whole capture solved in
 # one process takes cholespy's faster solves.
 FEW_SOLVES = 25
@@ -550,7 +561,7 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
     - a factor that serves many frames (a 3D target factored once for a whole
       capture): cholespy's Cholesky (CHOLMOD, simplicial). On ICT's 26.7k-vertex
       head it factors in 0.38-0.44 s and solves a frame in 5.6 ms in batches
-      of FRAMES_PER_SOLVE.
+      (``frames_per_solve``).
     - up to FEW_SOLVES (a workflow job, a single pose; the 2D analogy, whose
       every frame warps the target anew and is solved once): feral's
       multifrontal LDL^T, which factors the same systems 1.3-4.3x faster
