@@ -42,6 +42,11 @@ on the neutral, so the figures need no landmark detection on results.
         --out-json M.json --out-csv M.csv
     python -m stages.metrics --photos --target-neutral T.png --target-landmarks T.json
         --results R.png ... --references R.png ... --out-json M.json --out-csv M.csv
+    python -m stages.metrics --merge M_chunk_000.json ... --out-json M.json --out-csv M.csv
+
+The workflow scores a 3D capture chunk by chunk, as it transfers it, so that an
+edited frame rescores only its chunk; ``--merge`` joins the chunks' tables in
+order and recomputes the summary over all frames.
 """
 
 from __future__ import annotations
@@ -320,16 +325,19 @@ def summary(rows: list[dict]) -> dict:
     return out
 
 
-def write_outputs(rows: list[dict], names: list[str], info: dict, json_path: Path, csv_path: Path) -> None:
-    """The per-frame table as CSV and, with the summary, as JSON; each written atomically."""
+def write_outputs(
+    rows: list[dict], names: list[str], info: dict, json_path: Path, csv_path: Path | None
+) -> None:
+    """The per-frame table, with the summary, as JSON and (given a path) as CSV; each written atomically."""
     named = [{"frame": name} | row for name, row in zip(names, rows, strict=True)]
     document = info | {"summary": summary(rows), "frames": named}
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=list(named[0]) if named else ["frame"], lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(named)
     write_text_atomically(json_path, json.dumps(document, indent=1) + "\n")
-    write_text_atomically(csv_path, text.getvalue())
+    if csv_path is not None:
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=list(named[0]) if named else ["frame"], lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(named)
+        write_text_atomically(csv_path, text.getvalue())
 
 
 def read_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:
@@ -351,8 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--source-neutral", type=Path)
     parser.add_argument("--source-frames", nargs="*", type=Path, default=[])
     parser.add_argument("--source-landmarks", type=Path)
-    parser.add_argument("--target-neutral", required=True, type=Path)
-    parser.add_argument("--target-landmarks", required=True, type=Path)
+    parser.add_argument("--target-neutral", type=Path)
+    parser.add_argument("--target-landmarks", type=Path)
     parser.add_argument(
         "--points", nargs="*", type=Path, default=[], help="3D: the transfer jobs' .npz files"
     )
@@ -361,12 +369,23 @@ def main(argv: list[str] | None = None) -> int:
         "--references", nargs="*", type=Path, default=[], help="a reference per frame, or none"
     )
     parser.add_argument("--label", default="{}", help="JSON object recorded with the figures (pair, method)")
+    parser.add_argument(
+        "--merge", nargs="+", type=Path, help="join these chunks' JSON outputs instead of scoring frames"
+    )
     parser.add_argument("--out-json", required=True, type=Path)
-    parser.add_argument("--out-csv", required=True, type=Path)
+    parser.add_argument("--out-csv", type=Path, help="the per-frame table as CSV too")
     args = parser.parse_args(argv)
+    if not args.merge and not (args.target_neutral and args.target_landmarks):
+        parser.error("--target-neutral and --target-landmarks are required unless --merge is given")
     info = json.loads(args.label)
     try:
-        if args.photos:
+        if args.merge:
+            rows, names = [], []
+            for path in args.merge:
+                for row in json.loads(path.read_text())["frames"]:
+                    names.append(row.pop("frame"))
+                    rows.append(row)
+        elif args.photos:
             from stages.analogy2d import landmarks_2d
 
             target_landmarks = read_landmarks(args.target_landmarks, dims=2).points

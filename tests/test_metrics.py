@@ -188,3 +188,18 @@ def test_a_mesh_without_triangles_area_is_not_counted_as_flipped():
     moved = mesh.vertices.copy()
     moved[2, 1] = -1.0  # the degenerate triangle gains area: no neutral normal to compare with
     assert check(moved)["flipped_faces"] == 0
+
+
+def test_chunks_scored_apart_and_joined_give_the_table_of_one_run(tmp_path):
+    rows = [{"psnr": 30.0 + k / 3, "ssim": 0.9 + k / 300} for k in range(5)]
+    names = [f"f{k:04d}" for k in range(5)]
+    info = {"capture": "a", "target": "b", "method": "vtc"}
+    metrics.write_outputs(rows, names, info, tmp_path / "whole.json", tmp_path / "whole.csv")
+    chunks = [tmp_path / "chunk_000.json", tmp_path / "chunk_001.json"]
+    metrics.write_outputs(rows[:2], names[:2], {}, chunks[0], None)
+    metrics.write_outputs(rows[2:], names[2:], {}, chunks[1], None)
+    assert not (tmp_path / "chunk_000.csv").exists()
+    out = ["--out-json", str(tmp_path / "joined.json"), "--out-csv", str(tmp_path / "joined.csv")]
+    assert metrics.main(["--merge", *map(str, chunks), "--label", json.dumps(info), *out]) == 0
+    for kind in ("json", "csv"):  # the summary is recomputed over all frames
+        assert (tmp_path / f"joined.{kind}").read_bytes() == (tmp_path / f"whole.{kind}").read_bytes()

@@ -170,6 +170,8 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
         expected |= {
             f"{rule}_actor_{t}_vtc": 1 for rule in ("metrics", "pictures") for t in ("broad", "narrow")
         }
+        # (the figures are scored per chunk, then joined: only that chunk is scored again)
+        expected |= {f"metrics_actor_{t}_vtc_001": 1 for t in ("broad", "narrow")}
         expected |= {"sheet_actor_broad_f0003": 1, "sheet_actor_narrow_f0003": 1, "evaluation": 1}
         assert planned_jobs(finished_run) == expected
     finally:
@@ -186,6 +188,7 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
                     "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
         expected.update({f"transfer_actor_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)})
         expected |= {"metrics_actor_broad_vtc": 1, "pictures_actor_broad_vtc": 1, "evaluation": 1}
+        expected |= {f"metrics_actor_broad_vtc_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)}
         expected |= {f"sheet_actor_broad_{f}": 1 for f in PICTURED}
         assert planned_jobs(finished_run) == expected
     finally:

@@ -349,16 +349,25 @@ def photo_landmark_files(capture, chunk):
 # -- evaluation (evaluate.smk) ---------------------------------------------------------------------
 
 
-def metrics_inputs_3d(capture, target, method):
+def metrics_inputs_3d(capture, target, method, k):
+    """What scoring chunk k of a 3D pair reads: its frames, their results and references."""
+    first = sum(len(chunk) for chunk in chunks(capture)[:k])
+    frames = chunks(capture)[k]
+    refs = references(capture, target)
     return {
         "source": CAPTURES[capture][0],
-        "frames": CAPTURES[capture][1],
+        "frames": frames,
         "source_landmarks": pair_dir(capture, target) / "landmarks" / "source.json",
         "target": TARGETS[target],
         "target_landmarks": pair_dir(capture, target) / "landmarks" / "target.json",
-        "points": chunk_files(capture, target, method, "points", ".npz"),
-        "references": references(capture, target),
+        "points": chunk_files(capture, target, method, "points", ".npz")[k],
+        "references": refs[first : first + len(frames)] if refs else [],
     }
+
+
+def chunks_holding(capture, names):
+    """Indices of the capture's chunks that hold any of the named frames."""
+    return [k for k, chunk in enumerate(chunks(capture)) if any(f.stem in names for f in chunk)]
 
 
 def photo_results(capture, target, method):

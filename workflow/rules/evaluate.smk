@@ -43,11 +43,35 @@ for _capture, _target in (pair for pair in PAIRS if evaluated(pair[1])):
 
             continue
 
+        # 3D: scored chunk by chunk (an edited frame rescores only its chunk), then joined
+        _scored = [_out / "metrics" / f"{chunk_name(k)}.json" for k in range(len(chunks(_capture)))]
+        for _k, _scored_chunk in enumerate(_scored):
+
+            rule:
+                name:
+                    f"metrics_{rule_id(_capture)}_{rule_id(_target)}_{_method}_{_k:03d}"
+                input:
+                    **metrics_inputs_3d(_capture, _target, _method, _k),
+                output:
+                    _scored_chunk,
+                log:
+                    _out / "logs" / f"metrics_{chunk_name(_k)}.log",
+                conda:
+                    CONDA_ENV
+                resources:
+                    mem_mb=2000,
+                    runtime=20,
+                shell:
+                    "python -m stages.metrics --source-neutral {input.source:q} --source-frames {input.frames:q}"
+                    " --source-landmarks {input.source_landmarks:q} --target-neutral {input.target:q}"
+                    " --target-landmarks {input.target_landmarks:q} --points {input.points:q}"
+                    " --references {input.references:q} --out-json {output:q} 2> {log:q}"
+
         rule:
             name:
                 f"metrics_{rule_id(_capture)}_{rule_id(_target)}_{_method}"
             input:
-                **metrics_inputs_3d(_capture, _target, _method),
+                _scored,
             output:
                 json=_out / "metrics.json",
                 csv=report(_out / "metrics.csv", caption=f"{REPORT}/metrics_3d.rst", category="Figures per frame",
@@ -59,13 +83,10 @@ for _capture, _target in (pair for pair in PAIRS if evaluated(pair[1])):
             params:
                 label=_label,
             resources:
-                mem_mb=2000,
-                runtime=20,
+                mem_mb=1000,
+                runtime=5,
             shell:
-                "python -m stages.metrics --source-neutral {input.source:q} --source-frames {input.frames:q}"
-                " --source-landmarks {input.source_landmarks:q} --target-neutral {input.target:q}"
-                " --target-landmarks {input.target_landmarks:q} --points {input.points:q}"
-                " --references {input.references:q} --label {params.label:q}"
+                "python -m stages.metrics --merge {input:q} --label {params.label:q}"
                 " --out-json {output.json:q} --out-csv {output.csv:q} 2> {log:q}"
 
         _frames = picture_frames(_capture)
@@ -79,7 +100,9 @@ for _capture, _target in (pair for pair in PAIRS if evaluated(pair[1])):
             input:
                 template=TARGETS[_target],
                 landmarks=_pair / "landmarks" / "target.json",
-                points=chunk_files(_capture, _target, _method, "points", ".npz"),
+                # only the chunks that hold the pictured frames: editing another frame leaves these be
+                points=[chunk_files(_capture, _target, _method, "points", ".npz")[k]
+                        for k in chunks_holding(_capture, _frames)],
                 references=[_by_stem[f] for f in _frames] if _refs else [],
             output:
                 views=[report(p, caption=f"{REPORT}/views.rst", category="Result views",
