@@ -1,11 +1,11 @@
 # Facial expression analogy (Song et al.): capture folders in, USD animations out.
-# Configuration: config/config.yaml (keys in config/README.md). Run: snakemake --cores 2
+# Configuration: config/config.yaml (keys and defaults in config/README.md). Run: snakemake --cores 2
 
 from pathlib import Path
 
 
-# The defaults, found beside this file whatever the working directory (-d);
-# --configfile and --config override them key by key.
+# Your settings, found beside this file whatever the working directory (-d); the defaults
+# live in workflow/schemas/config.schema.yaml. --configfile and --config override key by key.
 configfile: str(Path(workflow.basedir) / "config" / "config.yaml")
 
 
@@ -14,7 +14,7 @@ report: "workflow/report/workflow.rst"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/demo.smk"
+include: "workflow/rules/inputs.smk"
 include: "workflow/rules/correspondence.smk"
 include: "workflow/rules/transfer.smk"
 include: "workflow/rules/export.smk"

@@ -1,6 +1,7 @@
 """2D analogy on the Face Research Lab London Set: the paper's robustness check and timings.
 
-    python benchmarks/bench_2d.py [--london ../shared/data/london-face-set] [--people 001 004 ...]
+    python benchmarks/bench_2d.py [--london ../shared/data/london-face-set] [--people 001 004 ...] \\
+        [--full-size] [--sheets DIR] [--out FILE]
 
 For each person, A's neutral -> smile is mapped onto A's own neutral photo
 (paper Fig. 15): the result should reproduce A's smiling photo (aligned into
@@ -30,9 +31,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stages.analogy2d import detect_landmarks_2d, eri_appearance, frame_geometry, vtc_appearance  # noqa: E402
-from stages.image_io import read_image, write_image  # noqa: E402
-from stages.metrics import image_scores  # noqa: E402
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.analogy2d import eri_appearance, frame_geometry, vtc_appearance  # noqa: E402
+from stages.core.image_io import read_image, write_image  # noqa: E402
+from stages.core.photo_landmarks import detect_landmarks_2d  # noqa: E402
+from stages.evaluation.metrics import image_scores  # noqa: E402
 
 
 def load(path: Path, size: tuple[int, int] | None):
@@ -55,7 +58,7 @@ def scores(result, truth, mask):
 
 def luminance_change(result, geometry) -> np.ndarray:
     """Per pixel, how much a result brightens (+) or darkens (-) the warped target's luminance."""
-    from stages.image_io import rgb_to_yuv
+    from stages.core.image_io import rgb_to_yuv
 
     return rgb_to_yuv(result)[..., 0] - rgb_to_yuv(geometry.target_warped)[..., 0]
 
@@ -65,12 +68,12 @@ def luminance_shift(result, geometry) -> float:
     return float(luminance_change(result, geometry)[geometry.features].mean())
 
 
-def lighting_experiment() -> None:
+def lighting_experiment() -> list[list]:
     """The paper's claim against ERI, with a known answer: one synthetic person, the source pair
     lit from the side and darker, the target lit from the front; the truth is the expression
     rendered under the target's light."""
-    from stages.landmarks3d import render_front
-    from stages.synthetic_face import _pixels, actor, demo_weights, expression_landmarks
+    from stages.core.render import render_front
+    from stages.datasets.demo import _pixels, actor, demo_weights, expression_landmarks
 
     face, weights = actor(), demo_weights(30)[12]  # smile and brow raise
     front, up = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
@@ -104,9 +107,10 @@ def lighting_experiment() -> None:
     )
     print("   " + ", ".join(f"{name} {' / '.join(f'{x:.3g}' for x in scores(out, truth, geometry.features))}"
                            for name, out in rows))  # fmt: skip
+    return [[name, *(float(f"{x:.3g}") for x in scores(out, truth, geometry.features))] for name, out in rows]
 
 
-def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> None:
+def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> list[list]:
     """Side-by-side pictures: source neutral, source smiling, target, VTC, ERI."""
     folder.mkdir(parents=True, exist_ok=True)
     shifts = []
@@ -123,6 +127,7 @@ def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> Non
     print("   mean luminance change in the face over the warped target (0-1), VTC | ERI: " + ", ".join(
         f"{a}->{b} {v:+.3f} | {e:+.3f}" for (a, b), (v, e) in zip(pairs, shifts, strict=True)))  # fmt: skip
     print("   photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0")
+    return [[f"{a} -> {b}", round(v, 3), round(e, 3)] for (a, b), (v, e) in zip(pairs, shifts, strict=True)]
 
 
 factoring: list[float] = []  # seconds of each sparse factorization in the step being timed
@@ -137,7 +142,7 @@ def side_light(image: np.ndarray, landmarks) -> np.ndarray:
     return np.broadcast_to(np.exp(np.log(0.25) * across)[None, :, None], image.shape).astype(np.float32)
 
 
-def relit_target_experiment(london: Path, pairs: list[tuple[str, str]]) -> None:
+def relit_target_experiment(london: Path, pairs: list[tuple[str, str]]) -> list[list]:
     """The issue's lighting check on real photos: each transfer again onto its target under a side light.
 
     A method that keeps the target's light gives, on the relit target, its
@@ -150,6 +155,7 @@ def relit_target_experiment(london: Path, pairs: list[tuple[str, str]]) -> None:
     print("-- cross-person onto the target under a side light (1 to 1/4 across the face): "
           "relit result against light x unlit result, psnr/ssim; "
           "expression change carried, bright | dark half")  # fmt: skip
+    table = []
     for a, b in pairs:
         neutral = load(london / "neutral_front" / f"{a}_03.jpg", (311, 419))
         smile = load(london / "smiling_front" / f"{a}_08.jpg", (311, 419))
@@ -173,12 +179,16 @@ def relit_target_experiment(london: Path, pairs: list[tuple[str, str]]) -> None:
                 (change_relit[h] * change_plain[h]).sum() / (change_plain[h] ** 2).sum() for h in halves
             ]
             row.append(f"{name} {psnr:5.1f} dB / {ssim:.3f}, {carried[0]:.2f} | {carried[1]:.2f}")
+            lights_mean = [round(warped_light[..., 0][h].mean(), 2) for h in halves]
+            table.append([f"{a} -> {b}", name, round(psnr, 1), round(ssim, 3), round(carried[0], 2),
+                          round(carried[1], 2), *lights_mean])  # fmt: skip
         lights = " | ".join(f"{warped_light[..., 0][h].mean():.2f}" for h in halves)
         print(f"   {a}->{b}: " + "; ".join(row) + f" (light {lights})")
+    return table
 
 
 def timed_factorization(factorize):
-    """``stages.vtc.factorize_spd``, recording how long each factorization and each solve takes."""
+    """``stages.core.vtc.factorize_spd``, recording how long each factorization and each solve takes."""
 
     def factorize_and_time(matrix, *args, **kwargs):
         start = time.perf_counter()
@@ -197,7 +207,7 @@ def timed_factorization(factorize):
     return factorize_and_time
 
 
-def compare_solvers(factorize, matrix, repeats: int = 3) -> None:
+def compare_solvers(factorize, matrix, repeats: int = 3) -> tuple[int, float, float]:
     """Factor one 2D system with each of factorize_spd's solvers, interleaved; one solve each."""
     rhs = matrix @ np.ones(matrix.shape[0])
     times = {1: [], None: []}
@@ -209,6 +219,7 @@ def compare_solvers(factorize, matrix, repeats: int = 3) -> None:
     once, many = np.median(times[1]), np.median(times[None])
     print(f"   that system ({matrix.shape[0]} unknowns), factor + one solve, median of {repeats}: "
           f"feral {once:.2f} s, cholespy {many:.2f} s ({many / once:.1f}x)")  # fmt: skip
+    return matrix.shape[0], float(once), float(many)
 
 
 def main() -> None:
@@ -219,19 +230,48 @@ def main() -> None:
     parser.add_argument(
         "--sheets", type=Path, default=ROOT / "results" / "bench_2d", help="where pictures go"
     )
+    add_out_argument(parser, "bench_2d")
     args = parser.parse_args()
-    import stages.vtc
+    figures = Figures("bench_2d")
+    import stages.core.vtc
 
-    factorize = stages.vtc.factorize_spd
-    stages.vtc.factorize_spd = timed_factorization(factorize)
-    lighting_experiment()
+    factorize = stages.core.vtc.factorize_spd
+    stages.core.vtc.factorize_spd = timed_factorization(factorize)
+    figures.table(
+        "lighting_synthetic",
+        "Different lighting (synthetic; source side-lit, target front-lit), against the truth",
+        ["method", "PSNR (dB)", "SSIM"],
+    ).extend(lighting_experiment())
     pairs = [("001", "004"), ("004", "001"), ("002", "009"), ("012", "006")]
-    save_sheets(args.london, pairs, args.sheets)
-    relit_target_experiment(args.london, pairs)
+    figures.table(
+        "cross_person_luminance",
+        "Cross-person pairs (311 x 419): mean luminance change in the face over the warped target (0-1)",
+        ["pair", "VTC", "ERI"],
+    ).extend(save_sheets(args.london, pairs, args.sheets))
+    figures.table(
+        "cross_person_relit",
+        "Cross-person pairs onto the target under a side light (1 to 1/4 across the face): the relit result "
+        "against light x unlit result, and the share of the expression's luminance change carried",
+        ["pair", "method", "PSNR (dB)", "SSIM", "carried, bright half", "carried, dark half",
+         "light, bright half", "light, dark half"],
+    ).extend(relit_target_experiment(args.london, pairs))  # fmt: skip
     sizes = [(311, 419)] + ([None] if args.full_size else [])
     for size in sizes:
         label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"
         print(f"-- {label}: person: VTC psnr/ssim (time) | ERI psnr/ssim (time) | warp only psnr/ssim")
+        key = label.replace(" x ", "x")
+        score_rows = figures.table(
+            f"self_map_scores_{key}",
+            f"{label}: each person's smile onto their own neutral, PSNR (dB) / SSIM inside the face",
+            ["person", "VTC PSNR", "VTC SSIM", "ERI PSNR", "ERI SSIM", "warp PSNR", "warp SSIM",
+             "VTC given the exterior PSNR", "VTC given the exterior SSIM", "ERI unfiltered PSNR",
+             "ERI unfiltered SSIM"],
+        )  # fmt: skip
+        time_rows = figures.table(
+            f"self_map_times_{key}",
+            f"{label}: time of each method's appearance step (s); VTC's solve = factor + back-substitution",
+            ["person", "VTC", "VTC solve", "VTC factor", "VTC back-substitution", "ERI"],
+        )
         diagnoses = ("vtc given the smile's exterior", "eri unfiltered")
         totals = {name: [] for name in ("vtc", "eri", "warp") + diagnoses}
         factored_systems.clear()
@@ -245,6 +285,7 @@ def main() -> None:
                 continue
             geometry = frame_geometry(neutral, n_marks, smile, s_marks, neutral, n_marks)
             row = []
+            score_row, time_row = [person], [person]
             for name, method in (("vtc", vtc_appearance), ("eri", eri_appearance)):
                 factoring.clear()
                 solving.clear()
@@ -260,9 +301,15 @@ def main() -> None:
                     else ""
                 )
                 row.append(f"{psnr:5.1f} dB / {ssim:.3f} ({elapsed:.2f} s{factored})")
+                score_row += [round(psnr, 1), round(ssim, 3)]
+                time_row.append(round(elapsed, 2))
+                if name == "vtc":
+                    time_row += [round(sum(factoring) + sum(solving), 2), round(sum(factoring), 2),
+                                 round(sum(solving), 3)] if factoring else [None, None, None]  # fmt: skip
             psnr, ssim = scores(geometry.target_warped, geometry.source_expressive, geometry.features)
             totals["warp"].append((psnr, ssim))
             print(f"{person}: " + " | ".join(row) + f" | {psnr:5.1f} dB / {ssim:.3f}")
+            score_row += [round(psnr, 1), round(ssim, 3)]
             # what each method loses on a self-map: VTC its boundary, ERI its filter
             given = vtc_appearance(geometry, exterior=geometry.source_expressive, source_margin=True)
             unfiltered = eri_appearance(geometry, blur=0)
@@ -271,10 +318,23 @@ def main() -> None:
             print("      VTC given the smile's exterior, the source's transforms everywhere: "
                   "{:5.1f} dB / {:.3f} | ERI unfiltered: {:5.1f} dB / {:.3f}".format(
                       *totals[diagnoses[0]][-1], *totals[diagnoses[1]][-1]))  # fmt: skip
+            for name in diagnoses:
+                score_row += [round(totals[name][-1][0], 1), round(totals[name][-1][1], 3)]
+            score_rows.append(score_row)
+            time_rows.append(time_row)
         means = {k: np.mean(v, axis=0) for k, v in totals.items() if v}
         print("mean: " + ", ".join(f"{k} {m[0]:.1f} dB / {m[1]:.3f}" for k, m in means.items()))
+        figures.table(
+            f"self_map_means_{key}", f"{label}: mean over the people", ["result", "PSNR (dB)", "SSIM"]
+        ).extend([k, round(m[0], 1), round(m[1], 3)] for k, m in means.items())
         if factored_systems:
-            compare_solvers(factorize, factored_systems[0])
+            unknowns, once, many = compare_solvers(factorize, factored_systems[0])
+            figures.table(
+                f"solvers_{key}",
+                f"{label}: the first person's system, factor + one solve, median of 3",
+                ["unknowns", "feral (s)", "cholespy (s)", "ratio"],
+            ).append([unknowns, round(once, 2), round(many, 2), round(many / once, 1)])
+    figures.write(args.out)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Time of each 3D correspondence stage on ~20k-vertex meshes (ICT FaceKit, remeshed).
 
-    python benchmarks/bench_correspondence.py [--ict ../shared/data/ict-facekit] [--width 2048]
+    python benchmarks/bench_correspondence.py [--ict ../shared/data/ict-facekit] [--width 2048] [--out FILE]
 
 Source: the ICT face region of one identity, remeshed to ~20k vertices; target:
 another identity, remeshed likewise (another topology). Prints each stage's
@@ -9,7 +9,7 @@ the sum from alignment through the factored system, and the per-frame cost
 (frames solved in batches, as stages.retarget solves them): for a whole
 capture in one job (the factor serves many frames), for a workflow job of 25
 frames (config ``frames_per_job``) and for a single pose (the sparse solver
-depends on the count, see stages.vtc.factorize_spd).
+depends on the count, see stages.core.vtc.factorize_spd).
 """
 
 from __future__ import annotations
@@ -24,16 +24,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stages.align import apply_transform, similarity_transform  # noqa: E402
-from stages.cylindrical import cylindrical_mesh, face_frame  # noqa: E402
-from stages.ict_facekit import ICTFaceKit  # noqa: E402
-from stages.landmarks3d import Landmarks, closest_points  # noqa: E402
-from stages.mesh_image import ImageExtent, mesh_image  # noqa: E402
-from stages.remesh import remesh  # noqa: E402
-from stages.resample import hidden_vertices, resample, sample_exact, sample_mesh_image  # noqa: E402
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.core.cylinder import (  # noqa: E402
+    cylindrical_mesh,
+    face_frame,
+    hidden_vertices,  # noqa: E402
+)
+from stages.core.landmarks import Landmarks, closest_points  # noqa: E402
+from stages.core.mesh_image_file import ImageExtent  # noqa: E402
+from stages.core.similarity import apply_transform, similarity_transform  # noqa: E402
+from stages.core.vtc import frames_per_solve  # noqa: E402
+from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
+from stages.datasets.remesh import remesh  # noqa: E402
+from stages.mesh_image import mesh_image  # noqa: E402
+from stages.resample import resample, sample_exact, sample_mesh_image  # noqa: E402
 from stages.retarget import Retargeter  # noqa: E402
 from stages.topology import correct_topology  # noqa: E402
-from stages.vtc import frames_per_solve  # noqa: E402
 
 
 def timed(times: dict, name: str, function):
@@ -47,7 +53,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
     parser.add_argument("--width", type=int, default=2048)
+    add_out_argument(parser, "bench_correspondence")
     args = parser.parse_args()
+    figures = Figures("bench_correspondence")
     kit = ICTFaceKit(args.ict)
     indices = kit.info["idx_to_landmark_verts"]
 
@@ -59,6 +67,8 @@ def main() -> None:
     source, source_landmarks = person({"identity000": 1.0, "identity004": -0.7})
     target, target_landmarks = person({"identity002": 1.4, "identity005": -1.0})
     print(f"source {source.n_vertices} vertices, target {target.n_vertices} vertices")
+    figures.number("source vertices", source.n_vertices)
+    figures.number("target vertices", target.n_vertices)
     times = {}
     to_source = timed(
         times, "alignment", lambda: similarity_transform(target_landmarks.points, source_landmarks.points)
@@ -82,7 +92,7 @@ def main() -> None:
     hidden = hidden_vertices(aligned, frame)
     frames = [source.vertices + 0.01 * k * np.sin(source.vertices) for k in range(24)]
     per_frame = {}
-    # the factor's solver depends on how many frames it serves (stages.vtc.factorize_spd)
+    # the factor's solver depends on how many frames it serves (stages.core.vtc.factorize_spd)
     for label, count in (("a capture in one job", None), ("a job of 25 frames", 25), ("a single pose", 1)):
         retarget = timed(times, f"factored system + binding, {label}", lambda count=count: Retargeter(
             reduced, kept, resampled, aligned.vertices, target, hidden, frames=count))  # fmt: skip
@@ -91,8 +101,15 @@ def main() -> None:
         for first in range(0, len(frames), size):  # batched, as stages.retarget solves them
             retarget.frames(frames[first : first + size])
         per_frame[label] = (time.perf_counter() - start) / len(frames)
+    stage_rows = figures.table("stages", "Each stage's time, in-process", ["stage", "time (ms)"])
     for name, seconds in times.items():
         print(f"  {name:<44} {seconds * 1e3:8.0f} ms")
+        stage_rows.append([name, round(seconds * 1e3)])
+    path_rows = figures.table(
+        "paths",
+        "Alignment through the factored system, and then per frame (VTC solve + carrying back)",
+        ["case", "mesh image path (s)", "without the render (s)", "exact path (s)", "per frame (ms)"],
+    )
     for label in per_frame:
         steps = [k for k in times if "factored" not in k or label in k]
         chain = [k for k in steps if "exact" not in k]
@@ -102,6 +119,9 @@ def main() -> None:
               f"{sum(times[k] for k in chain):.2f} s ({without_render:.2f} s without the render); "
               f"exact path: {exact_chain:.2f} s; per frame (VTC solve + carrying back onto the target): "
               f"{per_frame[label] * 1e3:.1f} ms")  # fmt: skip
+        path_rows.append([label, round(sum(times[k] for k in chain), 2), round(without_render, 2),
+                          round(exact_chain, 2), round(per_frame[label] * 1e3, 1)])  # fmt: skip
+    figures.write(args.out)
 
 
 if __name__ == "__main__":

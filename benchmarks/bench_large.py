@@ -2,7 +2,7 @@
 
     python benchmarks/bench_large.py [--ict ../shared/data/ict-facekit] [--frames 300] \\
         [--sizes 25000 50000 100000] [--base head|face] [--cli-format obj|ply] [--no-cli] \\
-        [--retarget N]
+        [--retarget N] [--out FILE]
 
 The meshes are the ICT FaceKit head (or its face region) made denser by quad
 midpoint subdivision: each polygon of n corners becomes n quads through its
@@ -21,7 +21,7 @@ Each size runs in a fresh subprocess, so its peak RSS is its own:
   the frames are solved in batches (``frames_per_solve``) as the stage
   does, and their making is not timed;
 - cli: ``python -m stages.transfer`` on files in a temporary folder (source
-  frames binary PLY, as ``stages.ict_capture`` writes them; neutrals and so the
+  frames binary PLY, as ``stages.datasets.ict_capture`` writes them; neutrals and so the
   outputs in ``--cli-format``), once with one frame and once with all of them;
   per frame is the slope between the two; its peak RSS is the command's own.
 
@@ -29,7 +29,7 @@ Each size runs in a fresh subprocess, so its peak RSS is its own:
 ICT data loaded) / vertices: constant across sizes when memory grows linearly.
 
 ``--retarget N`` also times the cross-topology path at the largest size: the
-ICT capture's 9.4k-vertex face region retargeted through ``stages.correspond``
+ICT capture's 9.4k-vertex face region retargeted through ``stages.chain``
 (exact sampler) onto the subdivided head of another identity, N frames.
 """
 
@@ -51,9 +51,10 @@ import scipy.sparse as sp
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stages.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
-from stages.ict_facekit import ICTFaceKit  # noqa: E402
-from stages.mesh_io import Mesh, MeshWriter, write_mesh  # noqa: E402
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.core.mesh_io import Mesh, MeshWriter, write_mesh  # noqa: E402
+from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
+from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
 
 # --- subdivision -------------------------------------------------------------------------------
 
@@ -223,8 +224,8 @@ def peak_mb() -> float:
 
 
 def child_solve(args) -> dict:
-    from stages.align import apply_transform, similarity_transform
-    from stages.vtc import SourceNeutral, VTCSolver, frames_per_solve
+    from stages.core.similarity import apply_transform, similarity_transform
+    from stages.core.vtc import SourceNeutral, VTCSolver, frames_per_solve
 
     kit, base, actor, target, weights = ict_data(args)
     baseline = rss_mb()
@@ -309,9 +310,9 @@ def child_cli(args) -> dict:
 
 
 def child_retarget(args) -> dict:
-    from stages.correspond import correspond
-    from stages.ict_capture import landmarks_of
-    from stages.landmarks3d import Landmarks, closest_points
+    from stages.chain import correspond
+    from stages.core.landmarks import Landmarks, closest_points
+    from stages.datasets.ict_capture import landmarks_of
 
     kit, base, actor, target, weights = ict_data(args)
     face = kit.face_region(kit.vertices(identity=ACTOR))
@@ -375,6 +376,7 @@ def main() -> None:
     parser.add_argument("--retarget", type=int, default=0, metavar="N", help="cross-topology check, N frames")
     parser.add_argument("--child", choices=["solve", "cli", "retarget"], help=argparse.SUPPRESS)
     parser.add_argument("--size", type=int, help=argparse.SUPPRESS)
+    add_out_argument(parser, "bench_large")
     args = parser.parse_args()
     if args.child:
         child = {"solve": child_solve, "cli": child_cli, "retarget": child_retarget}[args.child]
@@ -382,6 +384,13 @@ def main() -> None:
         return
 
     print(f"ICT FaceKit {args.base}, midpoint-subdivided; {args.frames} frames; one process per size")
+    figures = Figures("bench_large")
+    rows = figures.table(
+        "sizes",
+        f"ICT FaceKit {args.base}, midpoint-subdivided; {args.frames} frames; one process per size",
+        ["vertices", "factor (s)", "solve (ms/frame)", "CLI (ms/frame)", "peak (MB)", "bytes/vertex",
+         "CLI peak (MB)", "CLI bytes/vertex/frame", "rest frame error"],
+    )  # fmt: skip
     header = (
         f"{'vertices':>9} {'factor s':>9} {'solve ms/f':>11} {'CLI ms/f':>9} {'peak MB':>8} "
         f"{'B/vertex':>9} {'CLI peak MB':>12} {'CLI B/v/f':>10} {'rest err':>9}"
@@ -406,18 +415,38 @@ def main() -> None:
             f"{per_vertex:>9.0f} {cli_peak} {cli_pvf} {err if err is None else f'{err:.0e}':>9}",
             flush=True,
         )
+        rows.append([
+            v, round(solve["factor_s"], 2), round(solve["solve_ms"], 1),
+            round(cli["cli_ms"], 1) if cli else None, round(solve["peak_mb"]), round(per_vertex),
+            round(cli["cli_peak_mb"]) if cli else None,
+            round((cli["cli_peak_mb"] - cli["cli_one_peak_mb"]) * 2**20 / v / (args.frames - 1), 1)
+            if cli else None,
+            None if err is None else float(f"{err:.0e}"),
+        ])  # fmt: skip
         print(f"  solve: {json.dumps(solve)}", file=sys.stderr)
         if cli:
             print(f"  cli: {json.dumps(cli)}", file=sys.stderr)
     if args.retarget:
         result = run_child(args, "retarget", max(args.sizes))
         print(
-            f"\ncross-topology (stages.correspond, exact sampler): ICT face {result['source_vertices']} "
+            f"\ncross-topology (stages.chain.correspond, exact sampler): "
+            f"ICT face {result['source_vertices']} "
             f"vertices onto {result['vertices']}: correspondence {result['correspond_s']:.1f} s, "
             f"retargeter setup {result['setup_s']:.1f} s, {result['frame_ms']:.0f} ms/frame "
             f"({result['frames']} frames), peak {result['peak_mb']:.0f} MB "
             f"(after setup {result['peak_after_setup_mb']:.0f}, interpreter {result['baseline_mb']:.0f})"
         )
+        retarget = figures.table(
+            "retarget",
+            "Cross-topology (stages.chain.correspond, exact sampler): the ICT face onto the largest size",
+            ["source vertices", "target vertices", "correspondence (s)", "retargeter setup (s)",
+             "per frame (ms)", "frames", "peak (MB)", "peak after setup (MB)", "interpreter (MB)"],
+        )  # fmt: skip
+        retarget.append([result["source_vertices"], result["vertices"], round(result["correspond_s"], 1),
+                         round(result["setup_s"], 1), round(result["frame_ms"]), result["frames"],
+                         round(result["peak_mb"]), round(result["peak_after_setup_mb"]),
+                         round(result["baseline_mb"])])  # fmt: skip
+    figures.write(args.out)
 
 
 if __name__ == "__main__":

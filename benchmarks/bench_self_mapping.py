@@ -1,7 +1,7 @@
 """Where a self-mapping through the correspondence chain loses the paper's E = 0.1 %.
 
     snakemake --cores 2 --configfile config/evaluate.yaml     # first: the evaluation's results
-    python benchmarks/bench_self_mapping.py [--capture ict_actor] [--target actor_remeshed]
+    python benchmarks/bench_self_mapping.py [--capture ict_actor] [--target actor_remeshed] [--out FILE]
 
 Reads the evaluation's folders (``config/evaluate.yaml``: captures, targets,
 results) and splits the error of one pair into its stages:
@@ -31,17 +31,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stages.align import apply_transform  # noqa: E402
-from stages.cylindrical import CylinderFrame  # noqa: E402
-from stages.landmarks3d import closest_points, read_landmarks  # noqa: E402
-from stages.mesh_io import read_mesh  # noqa: E402
-from stages.metrics import error_bins, per_vertex_error  # noqa: E402
-from stages.resample import hidden_vertices  # noqa: E402
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.core.cylinder import CylinderFrame, hidden_vertices  # noqa: E402
+from stages.core.landmarks import closest_points, read_landmarks  # noqa: E402
+from stages.core.mesh_io import read_mesh  # noqa: E402
+from stages.core.similarity import apply_transform  # noqa: E402
+from stages.evaluation.metrics import error_bins, per_vertex_error  # noqa: E402
 from stages.retarget import Retargeter, read_alignment  # noqa: E402
 
 
 def percent_bins(error: np.ndarray) -> str:
     return ", ".join(f"{name} {share:.1%}" for name, share in error_bins(error).items())
+
+
+def percent_values(error: np.ndarray) -> list[float]:
+    return [round(share * 100, 1) for share in error_bins(error).values()]
 
 
 def main() -> None:
@@ -50,7 +54,9 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=ROOT / "results_evaluation")
     parser.add_argument("--capture", default="ict_actor")
     parser.add_argument("--target", default="actor_remeshed")
+    add_out_argument(parser, "bench_self_mapping")
     args = parser.parse_args()
+    figures = Figures("bench_self_mapping")
     capture = args.evaluation / "captures" / args.capture
     target_dir = args.evaluation / "targets" / args.target
     pair = args.results / args.capture / args.target
@@ -69,18 +75,38 @@ def main() -> None:
     off = np.linalg.norm(on_source - target.vertices, axis=1)
     print(f"{args.capture} -> {args.target} (cm)")
     print(f"  target vertices off the source surface: mean {off.mean():.2e}, max {off.max():.2e}")
+    figures.number("pair", f"{args.capture} -> {args.target}")
+    figures.number("target vertices off the source surface, mean (cm)", float(f"{off.mean():.2e}"))
+    figures.number("target vertices off the source surface, max (cm)", float(f"{off.max():.2e}"))
     marks = np.linalg.norm(
         apply_transform(to_source, read_landmarks(target_dir / "landmarks.json").points)
         - read_landmarks(capture / "landmarks.json").points,
         axis=1,
     )
     print(f"  aligned target landmarks to the source's: mean {marks.mean():.4f}, max {marks.max():.4f}")
+    figures.number("aligned target landmarks to the source's, mean (cm)", round(marks.mean(), 4))
+    figures.number("aligned target landmarks to the source's, max (cm)", round(marks.max(), 4))
     foot, _, _ = closest_points(source, resampled.vertices)
     slide = np.linalg.norm(foot - source.vertices[kept], axis=1)
     normal = np.linalg.norm(resampled.vertices - foot, axis=1)
     print(
         f"  resampled target to the source neutral: along the surface mean {slide.mean():.4f} "
         f"(p95 {np.percentile(slide, 95):.4f}), off it mean {normal.mean():.4f}"
+    )
+    figures.number(
+        "resampled target to the source neutral, along the surface, mean (cm)", round(slide.mean(), 4)
+    )
+    figures.number(
+        "resampled target to the source neutral, along the surface, p95 (cm)",
+        round(np.percentile(slide, 95), 4),
+    )
+    figures.number(
+        "resampled target to the source neutral, off the surface, mean (cm)", round(normal.mean(), 4)
+    )
+    bins = figures.table(
+        "frames",
+        "Per frame: share of the moving vertices in each of the paper's E bins (%)",
+        ["frame", "E measured", *error_bins(np.zeros(0)).keys()],
     )
     shared = Retargeter(reduced, kept, resampled)
     hidden = hidden_vertices(aligned, frame)
@@ -105,6 +131,10 @@ def main() -> None:
         print(f"    E on the shared topology     {percent_bins(error_shared)}")
         print(f"    E on the target's mesh       {percent_bins(error_own)}")
         print(f"    the same, with a perfect correspondence {percent_bins(error_perfect)}")
+        bins.append([path.stem, "on the shared topology", *percent_values(error_shared)])
+        bins.append([path.stem, "on the target's mesh", *percent_values(error_own)])
+        bins.append([path.stem, "the same, with a perfect correspondence", *percent_values(error_perfect)])
+    figures.write(args.out)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
 """The workflow's wall times on the ICT configuration: cold, no-op rerun, one edited frame.
 
-    python benchmarks/bench_workflow.py [--ict ../shared/data/ict-facekit] [--frames 300] [--cores 2]
+    python benchmarks/bench_workflow.py [--ict ../shared/data/ict-facekit] [--frames 300] [--cores 2] \\
+        [--frames-per-job 25] [--out FILE]
 
 Builds the ICT capture (300 frames of the 9.4k-vertex face region; two target
 identities, one remeshed) in a temporary working directory, then times
 ``snakemake --cores 2`` from empty results, a rerun with nothing changed, and
-a rerun after changing the content of one frame, each for one target and for
-both.
+a rerun after changing the content of one frame (the middle one), each for
+one target and for both.
 """
 
 from __future__ import annotations
@@ -21,8 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stages.ict_capture import CAPTURE, TARGETS  # noqa: E402
-from stages.mesh_io import read_mesh, write_mesh  # noqa: E402
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.core.mesh_io import read_mesh, write_mesh  # noqa: E402
+from stages.datasets.ict_capture import CAPTURE, TARGETS  # noqa: E402
 
 
 def run(workdir: Path, cores: int, config: Path, extra: list[str]) -> float:
@@ -42,22 +44,32 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--cores", type=int, default=2)
     parser.add_argument("--frames-per-job", type=int, default=25)
+    add_out_argument(parser, "bench_workflow")
     args = parser.parse_args()
+    figures = Figures("bench_workflow")
+    rows = figures.table(
+        "runs",
+        "Wall time of `snakemake` on the ICT configuration",
+        ["targets", "frames", "frames per job", "cores", "cold (s)", "no-op rerun (s)",
+         "one frame edited (s)"],
+    )  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
         config = workdir / "ict.yaml"
         config.write_text(
-            f"demo: false\nict_capture: {{dir: '{args.ict.resolve()}', frames: {args.frames}}}\n"
-            "captures_dir: ict/captures\ntargets_dir: ict/targets\nresults_dir: results\n"
+            f"inputs: ict_capture\nict_facekit_dir: '{args.ict.resolve()}'\n"
+            f"ict_capture_frames: {args.frames}\nresults_dir: results\n"
             f"frames_per_job: {args.frames_per_job}\n"
         )
         start = time.perf_counter()
         inputs = [str(workdir / "ict" / "captures" / CAPTURE / "neutral.obj")]
         inputs += [str(workdir / "ict" / "targets" / t / "neutral.obj") for t in TARGETS]
-        run(workdir, args.cores, config, ["--until", "ict_capture", "ict_targets"])
+        run(workdir, args.cores, config, ["--until", "build_inputs"])
+        built = time.perf_counter() - start
         print(f"building the ICT inputs ({args.frames} frames, {len(TARGETS)} targets): "
-              f"{time.perf_counter() - start:.1f} s (not counted below)")  # fmt: skip
-        frame = workdir / "ict" / "captures" / CAPTURE / "frames" / "f0150.ply"
+              f"{built:.1f} s (not counted below)")  # fmt: skip
+        figures.number("building the ICT inputs, not counted in the runs (s)", round(built, 1))
+        frame = workdir / "ict" / "captures" / CAPTURE / "frames" / f"f{args.frames // 2:04d}.ply"  # f0150
         for targets in ([next(iter(TARGETS))], list(TARGETS)):
             pairs = "[" + ", ".join(f"{{capture: {CAPTURE}, target: {t}}}" for t in targets) + "]"
             pair_config = workdir / f"pairs{len(targets)}.yaml"
@@ -70,8 +82,11 @@ def main() -> None:
             print(f"{len(targets)} target(s), {args.frames} frames in jobs of {args.frames_per_job}, "
                   f"--cores {args.cores}: cold {cold:.1f} s, "
                   f"no-op rerun {noop:.1f} s, one frame edited {edit:.1f} s")  # fmt: skip
+            rows.append([len(targets), args.frames, args.frames_per_job, args.cores,
+                         round(cold, 1), round(noop, 1), round(edit, 1)])  # fmt: skip
             for path in (workdir / "results").glob("*"):
                 subprocess.run(["rm", "-rf", str(path)], check=True)
+    figures.write(args.out)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,8 @@
 # A 300-frame capture built from the ICT FaceKit model onto two other
-# identities, one remeshed (stages/ict_capture.py). Run from the repository root:
+# identities, one remeshed (stages/datasets/ict_capture.py), built into ict/.
+# Run from the repository root:
 #   snakemake --cores 2 --configfile config/ict.yaml
-# The model is not part of this project: `ict_capture.dir` points at it.
-demo: false
-ict_capture:
-  dir: ../shared/data/ict-facekit
-  frames: 300
-captures_dir: ict/captures
-targets_dir: ict/targets
+# The model is not part of this project: ict_facekit_dir points at it.
+inputs: ict_capture
+ict_facekit_dir: ../shared/data/ict-facekit
 results_dir: results_ict
-frames_per_job: 25

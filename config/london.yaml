@@ -1,15 +1,13 @@
-# The 2D evaluation on the Face Research Lab London Set (stages/london_evaluation.py): each
+# The 2D evaluation on the Face Research Lab London Set (stages/datasets/london.py): each
 # person's neutral-to-smile onto their own neutral (the paper's Fig. 15; their smiling photo
 # is the reference) and onto other people's, by VTC and by expression ratio images.
 # Run from the repository root (needs MediaPipe for the landmarks, see the README):
 #   snakemake --cores 2 --configfile config/london.yaml
 # Photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0.
-demo: false
-london_evaluation:
-  dir: ../shared/data/london-face-set
-  people: ["001", "002", "004", "006", "009", "012"]
-captures_dir: london/captures
-targets_dir: london/targets
+# Built into london/.
+inputs: london_evaluation
+london_set_dir: ../shared/data/london-face-set
+london_people: ["001", "002", "004", "006", "009", "012"]
 results_dir: results_london
 method: [vtc, eri]
 pairs:

@@ -45,66 +45,25 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import Delaunay
 
-from stages.align import apply_transform, similarity_transform
-from stages.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
-from stages.landmarks3d import (
+from stages.core.cli import run_stage
+from stages.core.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
+from stages.core.landmarks import (
     JAW,
     LandmarkError,
     Landmarks,
-    facemesh_landmarks,
-    facemesh_points,
-    read_landmarks,
     shared_extras,
     write_landmarks,
 )
-from stages.mesh_io import Mesh
-from stages.vtc import SourceNeutral, Tents, VTCSolver
+from stages.core.mesh_io import Mesh
+from stages.core.photo_landmarks import FACE_MARGIN, face_mask, landmarks_2d
+from stages.core.similarity import apply_transform, similarity_transform
+from stages.core.vtc import SourceNeutral, Tents, VTCSolver
 
 HEIGHT_SCALE = 255.0  # luminance units per pixel spacing: Y in 8-bit steps
 CONTOUR_PULL = 0.04  # jaw-line points move this fraction towards the face centre
-FACE_MARGIN = 8  # pixels around the landmarks' hull solved for; the rest is held fixed
 
 
 # -- landmarks -----------------------------------------------------------------------------------
-
-
-def detect_landmarks_2d(rgb: np.ndarray, source: str) -> Landmarks:
-    """68 iBUG points (+ forehead, cheeks) in pixels, by FaceMesh."""
-    image = (np.clip(rgb, 0, 1) * 255).astype(np.uint8)
-    pixels = facemesh_points(image)
-    if pixels is None:
-        raise LandmarkError(
-            f"{source}: no face found; write a landmarks.json beside the photo (schema in the README)"
-        )
-    in_pixels = pixels * [image.shape[1], image.shape[0]]
-    return facemesh_landmarks(pixels, in_pixels)
-
-
-def given_landmarks_2d(photo: Path) -> Landmarks | None:
-    """``<photo stem>.landmarks.json``, or ``landmarks.json`` beside a neutral, checked; None if neither."""
-    for candidate in (photo.with_suffix(".landmarks.json"), photo.with_name("landmarks.json")):
-        if candidate.is_file() and (candidate.name != "landmarks.json" or photo.stem == "neutral"):
-            return read_landmarks(candidate, dims=2)
-    return None
-
-
-def check_inside_image(landmarks: Landmarks, photo: Path, rgb: np.ndarray) -> None:
-    everything = landmarks.feature_points(sorted(landmarks.extra))
-    h, w = rgb.shape[:2]
-    if (everything < 0).any() or (everything[:, 0] >= w).any() or (everything[:, 1] >= h).any():
-        raise LandmarkError(
-            f"{photo}: landmarks lie outside the {w} x {h} image; give them in this photo's pixels "
-            "(x right, y down from the top-left corner)"
-        )
-
-
-def landmarks_2d(photo: Path, rgb: np.ndarray) -> Landmarks:
-    """``<photo stem>.landmarks.json`` or ``landmarks.json`` beside the photo, else detected; checked."""
-    landmarks = given_landmarks_2d(photo)
-    if landmarks is None:
-        landmarks = detect_landmarks_2d(rgb, str(photo))
-    check_inside_image(landmarks, photo, rgb)
-    return landmarks
 
 
 # -- geometry ------------------------------------------------------------------------------------
@@ -155,17 +114,6 @@ def warp(image: np.ndarray, from_points: np.ndarray, to_points: np.ndarray) -> n
     return remap(
         image, backward_map(np.concatenate([to_points, border]), np.concatenate([from_points, border]), w, h)
     )
-
-
-def face_mask(points: np.ndarray, shape: tuple[int, int], margin: int = FACE_MARGIN) -> np.ndarray:
-    """Pixels inside the landmarks' convex hull, grown by ``margin``."""
-    import cv2
-
-    mask = np.zeros(shape, np.uint8)
-    cv2.fillConvexPoly(mask, cv2.convexHull(points.astype(np.float32)).astype(np.int32), 1)
-    if margin:
-        mask = cv2.dilate(mask, np.ones((2 * margin + 1, 2 * margin + 1), np.uint8))
-    return mask.astype(bool)
 
 
 # -- image grids (paper Sect. VI-A) --------------------------------------------------------------
@@ -331,8 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         "photos to override) and, per frame, the warped target and the source warped to the expression",
     )
     parser.add_argument("--target-landmarks-out", type=Path, help="also write the target's landmarks used")
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         source, _ = read_image(args.source_neutral)
         target, target_info = read_image(args.target_neutral)
         source_landmarks = landmarks_2d(args.source_neutral, source)
@@ -356,11 +304,9 @@ def main(argv: list[str] | None = None) -> int:
                 write_landmarks(landmarks, keep / "landmarks" / f"{path.stem}.json")
                 write_image(keep / f"{path.stem}_target_warped.png", geometry.target_warped)
                 write_image(keep / f"{path.stem}_source_warped.png", geometry.source_warped)
-    except (ImageError, LandmarkError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    print(f"{args.method}: {len(frames)} frames to {args.out_dir}", file=sys.stderr)
-    return 0
+        print(f"{args.method}: {len(frames)} frames to {args.out_dir}", file=sys.stderr)
+
+    return run_stage(parser, argv, work, errors=(ImageError, LandmarkError, ValueError))
 
 
 if __name__ == "__main__":

@@ -21,20 +21,27 @@ OBJ whose last line is cut off is refused.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from stages.files import write_text_atomically
-from stages.image_io import ImageError, read_image
-from stages.landmarks3d import LandmarkError
-from stages.mesh_io import OBJ_FACE_LINES, OBJ_VERTEX_LINES, PLY_TYPES, Mesh, MeshError, ply_header, read_mesh
-from stages.transfer import check_frame_topology
-from stages.vtc import DegenerateMeshError, check_finite
+from stages.core.cli import run_stage
+from stages.core.files import write_json_atomically
+from stages.core.frames import check_frame_topology
+from stages.core.image_io import ImageError, read_image
+from stages.core.landmarks import LandmarkError
+from stages.core.mesh_io import (
+    OBJ_VERTEX_LINES,
+    PLY_TYPES,
+    Mesh,
+    MeshError,
+    off_words,
+    read_mesh,
+    read_mesh_header,
+)
+from stages.core.vtc import DegenerateMeshError, check_finite
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
 SCALE_LIMIT = 2.0  # a frame's size against the neutral's, either way
@@ -67,20 +74,10 @@ def _obj_cut_off(data: bytes) -> str | None:
     return None
 
 
-def _ply_header(data: bytes) -> tuple[str, int, list[tuple[str, str]], int] | None:
-    """(format, vertex count, vertex properties (name, type), offset of the data) of a PLY file."""
-    header = ply_header(data)
-    if header is None:
-        return None
-    fmt, elements, body = header
-    if not elements or elements[0][0] != "vertex":
-        return None  # vertices after another element: not worth decoding here
-    return fmt, elements[0][1], [(words[-1], words[0]) for words in elements[0][2]], body
-
-
 def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray | None]:
     """The vertex count the file declares and its raw coordinates, where the format makes that cheap."""
     suffix = path.suffix.lower()
+    header = read_mesh_header(path, data)
     if suffix == ".obj":
         lines = OBJ_VERTEX_LINES.findall(data)
         rows = []
@@ -92,20 +89,24 @@ def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray 
         coordinates = np.array([r + [math.nan] * (3 - len(r)) for r in rows], dtype=np.float64)
         return len(lines), coordinates.reshape(-1, 3)
     if suffix == ".off":
-        words = re.sub(rb"#[^\n]*", b"", data).split()
-        if words[:1] != [b"OFF"]:
+        words = off_words(data)
+        if words[:1] != [b"OFF"] or header.vertices is None:
             return None, None  # COFF, NOFF, ...: other columns per vertex
+        count = header.vertices
         try:
-            count = int(words[1])
             values = np.array([float(w) for w in words[4 : 4 + 3 * count]])
-        except (IndexError, ValueError):
+        except ValueError:
             return None, None
         return count, values.reshape(-1, 3) if len(values) == 3 * count else None
     if suffix == ".ply":
-        header = _ply_header(data)
-        if header is None:
+        if not header.ply_vertex_properties:
             return None, None
-        fmt, count, properties, body = header
+        fmt, count, properties, body = (
+            header.ply_format,
+            header.vertices,
+            header.ply_vertex_properties,
+            header.ply_data_offset,
+        )
         names = [name for name, _ in properties]
         if not {"x", "y", "z"} <= set(names) or any(t == "list" for _, t in properties):
             return count, None
@@ -127,10 +128,7 @@ def _declared_vertices(path: Path, data: bytes) -> tuple[int | None, np.ndarray 
 
 def _declared_faces(path: Path, data: bytes) -> int | None:
     """The face count an OBJ or PLY file declares (None for other formats)."""
-    if path.suffix.lower() == ".obj":
-        return len(OBJ_FACE_LINES.findall(data))
-    header = ply_header(data) if path.suffix.lower() == ".ply" else None
-    return next((count for name, count, _ in header[1] if name == "face"), None) if header else None
+    return read_mesh_header(path, data).faces if path.suffix.lower() in (".obj", ".ply") else None
 
 
 def read_checked_mesh(path: Path) -> Mesh:
@@ -185,7 +183,7 @@ def check_meshes(neutral_path: Path, frame_paths: list[Path]) -> dict:
 
 
 def check_photos(neutral_path: Path, frame_paths: list[Path]) -> dict:
-    from stages.analogy2d import check_inside_image, given_landmarks_2d
+    from stages.core.photo_landmarks import check_inside_image, given_landmarks_2d
 
     neutral, _ = read_image(neutral_path)
     height, width = neutral.shape[:2]
@@ -211,17 +209,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--neutral", required=True, type=Path)
     parser.add_argument("--frames", nargs="*", type=Path, default=[])
     parser.add_argument("--out", required=True, type=Path)
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         if args.neutral.suffix.lower() in IMAGE_SUFFIXES:
             report = check_photos(args.neutral, args.frames)
         else:
             report = check_meshes(args.neutral, args.frames)
-    except (MeshError, ImageError, DegenerateMeshError, LandmarkError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    write_text_atomically(args.out, json.dumps(report, indent=1) + "\n")
-    return 0
+        write_json_atomically(args.out, report)
+
+    return run_stage(parser, argv, work, errors=(MeshError, ImageError, DegenerateMeshError, LandmarkError))
 
 
 if __name__ == "__main__":

@@ -26,55 +26,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from stages.cylindrical import CylinderFrame
-from stages.mesh_io import Mesh, MeshError, read_mesh
-
-MARGIN = 0.02  # fraction of the extent added on every side
-
-
-@dataclass(frozen=True)
-class ImageExtent:
-    """The rectangle of unrolled (s = u * radius, v) space an image covers, and its size."""
-
-    s0: float
-    s1: float
-    v0: float
-    v1: float
-    width: int
-    height: int
-
-    @classmethod
-    def around(cls, unrolled: np.ndarray, width: int) -> ImageExtent:
-        low, high = unrolled[:, :2].min(0), unrolled[:, :2].max(0)
-        pad = MARGIN * (high - low)
-        low, high = low - pad, high + pad
-        height = max(1, round(width * (high[1] - low[1]) / (high[0] - low[0])))
-        return cls(float(low[0]), float(high[0]), float(low[1]), float(high[1]), int(width), int(height))
-
-    def pixel_centres(self) -> tuple[np.ndarray, np.ndarray]:
-        s = self.s0 + (np.arange(self.width) + 0.5) * (self.s1 - self.s0) / self.width
-        v = self.v1 - (np.arange(self.height) + 0.5) * (self.v1 - self.v0) / self.height
-        return s, v
-
-    def to_pixel(self, s: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous (column, row) coordinates of (s, v), pixel centres at integers."""
-        col = (np.asarray(s) - self.s0) / (self.s1 - self.s0) * self.width - 0.5
-        row = (self.v1 - np.asarray(v)) / (self.v1 - self.v0) * self.height - 0.5
-        return col, row
-
-    def to_json(self) -> dict:
-        return dict(s0=self.s0, s1=self.s1, v0=self.v0, v1=self.v1, width=self.width, height=self.height)
-
-    @classmethod
-    def from_json(cls, data: dict) -> ImageExtent:
-        return cls(**{k: data[k] for k in ("s0", "s1", "v0", "v1", "width", "height")})
+from stages.core.cli import run_stage
+from stages.core.cylinder import CylinderFrame
+from stages.core.files import write_json_atomically
+from stages.core.mesh_image_file import ImageExtent, write_exr
+from stages.core.mesh_io import Mesh, MeshError, read_mesh
 
 
 def render_radius(unrolled: Mesh, extent: ImageExtent) -> np.ndarray:
@@ -122,38 +83,6 @@ def mesh_image(unrolled: Mesh, frame: CylinderFrame, extent: ImageExtent) -> tup
     return xyz, covered
 
 
-def write_exr(path: Path, xyz: np.ndarray, covered: np.ndarray, extent: ImageExtent) -> None:
-    import OpenImageIO as oiio
-
-    pixels = np.concatenate([xyz, covered[..., None].astype(np.float32)], axis=2)
-    spec = oiio.ImageSpec(extent.width, extent.height, 4, oiio.FLOAT)
-    spec.channelnames = ("R", "G", "B", "A")
-    spec.attribute("compression", "zip")
-    spec.attribute("expression_analogy:extent", json.dumps(extent.to_json()))
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    out = oiio.ImageOutput.create(str(tmp))
-    if out is None or not out.open(str(tmp), spec):
-        raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
-    ok = out.write_image(pixels)
-    out.close()
-    if not ok:
-        raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
-    tmp.replace(path)
-
-
-def read_exr(path: Path) -> tuple[np.ndarray, np.ndarray, ImageExtent]:
-    import OpenImageIO as oiio
-
-    image = oiio.ImageInput.open(str(path))
-    if image is None:
-        raise OSError(f"{path}: cannot read the mesh image ({oiio.geterror()})")
-    spec = image.spec()
-    pixels = image.read_image(oiio.FLOAT)
-    extent = ImageExtent.from_json(json.loads(spec.getattribute("expression_analogy:extent")))
-    image.close()
-    return pixels[..., :3], pixels[..., 3] > 0.5, extent
-
-
 def write_coverage_png(path: Path, covered: np.ndarray) -> None:
     import OpenImageIO as oiio
 
@@ -170,21 +99,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--width", type=int, default=2048, help="pixels across; height follows the aspect")
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--coverage", type=Path, help="also write the coverage mask as an 8-bit PNG")
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         unrolled = read_mesh(args.cylindrical_mesh)
-    except MeshError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
-    extent = ImageExtent.around(unrolled.vertices[np.unique(unrolled.face_vertex_indices)], args.width)
-    xyz, covered = mesh_image(unrolled, frame, extent)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_exr(args.out, xyz, covered, extent)
-    args.out.with_name(args.out.name + ".json").write_text(json.dumps(extent.to_json(), indent=1) + "\n")
-    if args.coverage:
-        write_coverage_png(args.coverage, covered)
-    return 0
+        frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
+        extent = ImageExtent.around(unrolled.vertices[np.unique(unrolled.face_vertex_indices)], args.width)
+        xyz, covered = mesh_image(unrolled, frame, extent)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_exr(args.out, xyz, covered, extent)
+        write_json_atomically(args.out.with_name(args.out.name + ".json"), extent.to_json())
+        if args.coverage:
+            write_coverage_png(args.coverage, covered)
+
+    return run_stage(parser, argv, work, errors=(MeshError,))
 
 
 if __name__ == "__main__":

@@ -39,16 +39,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import Delaunay
 
-from stages.cylindrical import CylinderFrame
-from stages.landmarks3d import LandmarkError, Landmarks, read_landmarks, shared_extras
-from stages.mesh_image import ImageExtent, read_exr
-from stages.mesh_io import Mesh, MeshError, read_mesh
-
-
-def unrolled(frame: CylinderFrame, points: np.ndarray) -> np.ndarray:
-    """(s = u * radius, v) of world points, (N, 2)."""
-    uvr = frame.project(points)
-    return np.stack([uvr[:, 0] * frame.radius, uvr[:, 1]], axis=1)
+from stages.core.cli import run_stage
+from stages.core.cylinder import CylinderFrame, hidden_vertices, unrolled
+from stages.core.files import write_json_atomically, write_npz_atomically
+from stages.core.landmarks import LandmarkError, Landmarks, read_landmarks, shared_extras
+from stages.core.mesh_image_file import ImageExtent, read_exr
+from stages.core.mesh_io import Mesh, MeshError, read_mesh
 
 
 def bounding_corners(sv: np.ndarray) -> np.ndarray:
@@ -119,32 +115,6 @@ def sample_exact(target_unrolled: Mesh, target_points: np.ndarray, sv: np.ndarra
     return points, matched
 
 
-def hidden_vertices(mesh: Mesh, frame: CylinderFrame) -> np.ndarray:
-    """Vertices behind another part of the same mesh when seen from outside the cylinder.
-
-    The cylinder maps only the outermost surface one to one (inner lips, the
-    underside of the chin, nostrils are covered by other surface at the same
-    (u, v)); such a source vertex has no partner through the mesh image, so
-    it is unmatched rather than matched to the wrong surface.
-    """
-    import open3d as o3d
-
-    from stages.cylindrical import cylindrical_mesh
-
-    flat = cylindrical_mesh(mesh, frame)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(flat.vertices.astype(np.float32)), o3d.core.Tensor(flat.triangles().astype(np.uint32))
-    )
-    top = float(flat.vertices[:, 2].max()) + 1.0
-    rays = np.zeros((mesh.n_vertices, 6), dtype=np.float32)
-    rays[:, :2], rays[:, 2], rays[:, 5] = flat.vertices[:, :2], top, -1.0
-    outermost = top - scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-    # A visible vertex is hit at its own radius, up to float32 rounding of the scene.
-    tolerance = 1e-4 * float(np.ptp(flat.vertices[:, 2])) + 1e-5 * top
-    return ~(outermost <= flat.vertices[:, 2] + tolerance)
-
-
 def resample(
     source: Mesh,
     source_landmarks: Landmarks,
@@ -181,55 +151,53 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target-cylindrical", required=True, type=Path)
     parser.add_argument("--sampler", choices=["mesh_image", "exact"], default="mesh_image")
     parser.add_argument("--out", required=True, type=Path)
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         source = read_mesh(args.source_mesh)
         target = read_mesh(args.target_mesh)
         target_unrolled = read_mesh(args.target_cylindrical)
         source_landmarks = read_landmarks(args.source_landmarks)
         target_landmarks = read_landmarks(args.target_landmarks)
-    except (MeshError, LandmarkError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
-    xyz, covered, extent = read_exr(args.mesh_image)
+        frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
+        xyz, covered, extent = read_exr(args.mesh_image)
 
-    def image_sampler(sv):
-        return sample_mesh_image(xyz, covered, extent, sv)
+        def image_sampler(sv):
+            return sample_mesh_image(xyz, covered, extent, sv)
 
-    def exact_sampler(sv):
-        return sample_exact(target_unrolled, target.vertices, sv)
+        def exact_sampler(sv):
+            return sample_exact(target_unrolled, target.vertices, sv)
 
-    image_points, image_matched = resample(
-        source, source_landmarks, target, target_landmarks, frame, image_sampler
-    )
-    exact_points, exact_matched = resample(
-        source, source_landmarks, target, target_landmarks, frame, exact_sampler
-    )
-    both = image_matched & exact_matched
-    error = np.linalg.norm(image_points[both] - exact_points[both], axis=1)
-    chosen = (image_points, image_matched) if args.sampler == "mesh_image" else (exact_points, exact_matched)
-    report = {
-        "sampler": args.sampler,
-        "source_vertices": int(len(source.vertices)),
-        "matched": int(chosen[1].sum()),
-        "mesh_image_vs_exact": {
-            "mean": float(error.mean()) if len(error) else None,
-            "p95": float(np.percentile(error, 95)) if len(error) else None,
-            "max": float(error.max()) if len(error) else None,
-            "matched_only_by_one": int((image_matched ^ exact_matched).sum()),
-        },
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.stem}.tmp.npz")
-    np.savez(tmp, matched=chosen[1], target_points=chosen[0], exact_points=exact_points)
-    tmp.replace(args.out)
-    args.out.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")
-    print(
-        f"resampled: {report['matched']} of {report['source_vertices']} source vertices matched",
-        file=sys.stderr,
-    )
-    return 0
+        image_points, image_matched = resample(
+            source, source_landmarks, target, target_landmarks, frame, image_sampler
+        )
+        exact_points, exact_matched = resample(
+            source, source_landmarks, target, target_landmarks, frame, exact_sampler
+        )
+        both = image_matched & exact_matched
+        error = np.linalg.norm(image_points[both] - exact_points[both], axis=1)
+        chosen = (
+            (image_points, image_matched) if args.sampler == "mesh_image" else (exact_points, exact_matched)
+        )
+        report = {
+            "sampler": args.sampler,
+            "source_vertices": int(len(source.vertices)),
+            "matched": int(chosen[1].sum()),
+            "mesh_image_vs_exact": {
+                "mean": float(error.mean()) if len(error) else None,
+                "p95": float(np.percentile(error, 95)) if len(error) else None,
+                "max": float(error.max()) if len(error) else None,
+                "matched_only_by_one": int((image_matched ^ exact_matched).sum()),
+            },
+        }
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_npz_atomically(args.out, matched=chosen[1], target_points=chosen[0], exact_points=exact_points)
+        write_json_atomically(args.out.with_suffix(".json"), report)
+        print(
+            f"resampled: {report['matched']} of {report['source_vertices']} source vertices matched",
+            file=sys.stderr,
+        )
+
+    return run_stage(parser, argv, work, errors=(MeshError, LandmarkError))
 
 
 if __name__ == "__main__":

@@ -33,15 +33,22 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.align import apply_transform
-from stages.baselines3d import DeformationTransfer, ExpressionCloning
-from stages.cylindrical import CylinderFrame
-from stages.files import write_text_atomically
-from stages.landmarks3d import closest_points
-from stages.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
-from stages.resample import hidden_vertices
-from stages.transfer import output_paths, read_frames
-from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, factorize_spd, frames_per_solve
+from stages.core.baselines3d import DeformationTransfer, ExpressionCloning
+from stages.core.cli import run_stage
+from stages.core.cylinder import CylinderFrame, hidden_vertices
+from stages.core.files import write_json_atomically, write_npz_atomically
+from stages.core.frames import output_paths, read_frames
+from stages.core.landmarks import closest_points
+from stages.core.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
+from stages.core.similarity import apply_transform
+from stages.core.vtc import (
+    DegenerateMeshError,
+    SourceNeutral,
+    Tents,
+    VTCSolver,
+    factorize_spd,
+    frames_per_solve,
+)
 
 METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
@@ -206,8 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--method", choices=METHODS, default="vtc", help="VTC or a baseline (paper Sect. VII)"
     )
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         source_neutral = read_mesh(args.source_neutral)
         target_neutral = read_mesh(args.target_neutral)
         reduced = read_mesh(args.reduced_source)
@@ -241,17 +248,14 @@ def main(argv: list[str] | None = None) -> int:
                 writer.write(vertices, path)
             results += moved
         if args.points_out:
-            tmp = args.points_out.with_name(f".{args.points_out.stem}.tmp.npz")
-            np.savez(tmp, names=np.array([p.stem for p in args.source_frames]), points=np.stack(results))
-            tmp.replace(args.points_out)
+            names = np.array([p.stem for p in args.source_frames])
+            write_npz_atomically(args.points_out, names=names, points=np.stack(results))
         if args.timing_out:
             timing = {"frames": [p.stem for p in args.source_frames], "seconds": seconds}
-            write_text_atomically(args.timing_out, json.dumps(timing, indent=1) + "\n")
-    except (MeshError, DegenerateMeshError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    print(f"retargeted {len(outputs)} frames to {args.out_dir}", file=sys.stderr)
-    return 0
+            write_json_atomically(args.timing_out, timing)
+        print(f"retargeted {len(outputs)} frames to {args.out_dir}", file=sys.stderr)
+
+    return run_stage(parser, argv, work, errors=(MeshError, DegenerateMeshError, ValueError))
 
 
 if __name__ == "__main__":

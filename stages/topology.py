@@ -18,7 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.mesh_io import Mesh, MeshError, read_mesh, write_mesh
+from stages.core.cli import run_stage
+from stages.core.files import write_npy_atomically
+from stages.core.mesh_io import Mesh, MeshError, read_mesh, write_mesh
 
 
 def correct_topology(source: Mesh, matched: np.ndarray) -> tuple[Mesh, np.ndarray]:
@@ -45,21 +47,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out-source", required=True, type=Path)
     parser.add_argument("--out-target", required=True, type=Path)
     parser.add_argument("--out-index-map", required=True, type=Path)
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         source = read_mesh(args.source_mesh)
         data = np.load(args.correspondence)
         reduced, kept = correct_topology(source, data["matched"])
-    except (MeshError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    for path in (args.out_source, args.out_target, args.out_index_map):
-        path.parent.mkdir(parents=True, exist_ok=True)
-    write_mesh(reduced, args.out_source)
-    write_mesh(reduced.with_vertices(data["target_points"][kept]), args.out_target)
-    np.save(args.out_index_map, kept)
-    print(f"topology: kept {len(kept)} of {source.n_vertices} source vertices", file=sys.stderr)
-    return 0
+        for path in (args.out_source, args.out_target, args.out_index_map):
+            path.parent.mkdir(parents=True, exist_ok=True)
+        write_mesh(reduced, args.out_source)
+        write_mesh(reduced.with_vertices(data["target_points"][kept]), args.out_target)
+        write_npy_atomically(args.out_index_map, kept)
+        print(f"topology: kept {len(kept)} of {source.n_vertices} source vertices", file=sys.stderr)
+
+    return run_stage(parser, argv, work, errors=(MeshError, ValueError))
 
 
 if __name__ == "__main__":

@@ -18,15 +18,16 @@ as the transfer chunks write them.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from stages.mesh_io import Mesh, MeshError, read_mesh
-from stages.vtc import Tents
+from stages.core.cli import run_stage
+from stages.core.files import atomic_path
+from stages.core.mesh_io import Mesh, MeshError, read_mesh
+from stages.core.vtc import Tents
 
 
 def prim_name(text: str) -> str:
@@ -50,43 +51,42 @@ def write_animation(
 
     if frames.ndim != 3 or frames.shape[1:] != template.vertices.shape:
         raise ValueError(f"frames must be (F, {template.n_vertices}, 3), got {frames.shape}")
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    stage = Usd.Stage.CreateNew(str(tmp))
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
-    UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
-    stage.SetTimeCodesPerSecond(float(fps))
-    stage.SetFramesPerSecond(float(fps))
-    stage.SetStartTimeCode(start)
-    stage.SetEndTimeCode(start + len(frames) - 1)
-    root = UsdGeom.Xform.Define(stage, Sdf.Path(f"/{prim_name(name)}"))
-    stage.SetDefaultPrim(root.GetPrim())
-    mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild("face"))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices.astype(np.int32)))
-    if template.corner_uvs is not None:
-        uvs, index = np.unique(template.corner_uvs.astype(np.float32), axis=0, return_inverse=True)
-        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-            "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying
-        )
-        st.Set(Vt.Vec2fArray.FromNumpy(uvs))
-        st.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
-    points_attr = mesh.CreatePointsAttr()
-    extent_attr = mesh.CreateExtentAttr()
-    normals_attr = mesh.CreateNormalsAttr()
-    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-    tents = Tents.of(template)
-    for k, points in enumerate(frames):
-        time = Usd.TimeCode(start + k)
-        points32 = points.astype(np.float32)
-        points_attr.Set(Vt.Vec3fArray.FromNumpy(points32), time)
-        low, high = points32.min(0), points32.max(0)
-        extent_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]), time)
-        normals_attr.Set(Vt.Vec3fArray.FromNumpy(tents.vertex_normals(points).astype(np.float32)), time)
-    stage.GetRootLayer().Save()
-    del stage
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
+        UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+        stage.SetTimeCodesPerSecond(float(fps))
+        stage.SetFramesPerSecond(float(fps))
+        stage.SetStartTimeCode(start)
+        stage.SetEndTimeCode(start + len(frames) - 1)
+        root = UsdGeom.Xform.Define(stage, Sdf.Path(f"/{prim_name(name)}"))
+        stage.SetDefaultPrim(root.GetPrim())
+        mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild("face"))
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts.astype(np.int32)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices.astype(np.int32)))
+        if template.corner_uvs is not None:
+            uvs, index = np.unique(template.corner_uvs.astype(np.float32), axis=0, return_inverse=True)
+            st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+                "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying
+            )
+            st.Set(Vt.Vec2fArray.FromNumpy(uvs))
+            st.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
+        points_attr = mesh.CreatePointsAttr()
+        extent_attr = mesh.CreateExtentAttr()
+        normals_attr = mesh.CreateNormalsAttr()
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        tents = Tents.of(template)
+        for k, points in enumerate(frames):
+            time = Usd.TimeCode(start + k)
+            points32 = points.astype(np.float32)
+            points_attr.Set(Vt.Vec3fArray.FromNumpy(points32), time)
+            low, high = points32.min(0), points32.max(0)
+            extent_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]), time)
+            normals_attr.Set(Vt.Vec3fArray.FromNumpy(tents.vertex_normals(points).astype(np.float32)), time)
+        stage.GetRootLayer().Save()
+        del stage
 
 
 def read_chunks(paths: list[Path]) -> tuple[list[str], np.ndarray]:
@@ -110,17 +110,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--meters-per-unit", type=float, default=0.01)
     parser.add_argument("--up-axis", choices=["Y", "Z"], default="Y")
     parser.add_argument("--name", default="result")
-    args = parser.parse_args(argv)
-    try:
+
+    def work(args: argparse.Namespace) -> None:
         template = read_mesh(args.template)
         _, frames = read_chunks(args.points)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         write_animation(args.out, template, frames, args.fps, args.meters_per_unit, args.up_axis, args.name)
-    except (MeshError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    print(f"wrote {len(frames)} frames to {args.out}", file=sys.stderr)
-    return 0
+        print(f"wrote {len(frames)} frames to {args.out}", file=sys.stderr)
+
+    return run_stage(parser, argv, work, errors=(MeshError, ValueError))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from stages.ict_facekit import ICTFaceKit
+from stages.datasets.ict_facekit import ICTFaceKit
 
 ROOT = Path(__file__).resolve().parents[1]
 ICT_DIR = ROOT.parent / "shared" / "data" / "ict-facekit"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages.mesh_io import Mesh
+from stages.core.mesh_io import Mesh
 
 
 def quad_grid(nx: int = 12, ny: int = 10, size: float = 10.0) -> Mesh:

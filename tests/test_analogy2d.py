@@ -9,9 +9,10 @@ import pytest
 
 from stages import analogy2d
 from stages.analogy2d import eri_appearance, frame_geometry, vtc_appearance, warp
-from stages.image_io import read_image, rgb_to_yuv, write_image
-from stages.landmarks3d import Landmarks, render_front
-from stages.synthetic_face import actor
+from stages.core.image_io import read_image, rgb_to_yuv, write_image
+from stages.core.landmarks import Landmarks
+from stages.core.render import render_front
+from stages.datasets.demo import actor
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +91,7 @@ def test_the_stage_writes_the_targets_size_and_bit_depth(photo, tmp_path):
     expressive, expressive_landmarks = expressive_version(rgb, landmarks)
     import json
 
-    from stages.image_io import ImageInfo
+    from stages.core.image_io import ImageInfo
 
     write_image(tmp_path / "neutral.png", rgb, ImageInfo("uint16", 3))
     (tmp_path / "frames").mkdir()
@@ -132,7 +133,7 @@ LONDON = Path(__file__).resolve().parents[2] / "shared" / "data" / "london-face-
 
 @pytest.mark.skipif(not LONDON.is_dir(), reason=f"London Set photos not found at {LONDON}")
 def test_the_london_evaluation_set_has_the_workflow_layout_and_the_papers_size(tmp_path):
-    from stages import london_evaluation
+    from stages.datasets import london as london_evaluation
 
     people = ["001", "004"]
     london_evaluation.write_set(LONDON, people, tmp_path / "captures", tmp_path / "targets")

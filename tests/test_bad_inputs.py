@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stages.image_io import ImageInfo, read_image, write_image
-from stages.mesh_io import read_mesh, write_mesh
-from stages.synthetic_face import write_demo, write_demo_photos
+from stages.core.image_io import ImageInfo, read_image, write_image
+from stages.core.mesh_io import read_mesh, write_mesh
+from stages.datasets.demo import write_demo, write_demo_photos
 from tests.meshes import quad_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(workdir: Path, captures: str = "in/captures", pair: str = "{capture: actor, target: broad}"):
-    config = ["demo=false", f"captures_dir={captures}", "targets_dir=in/targets", "frames_per_job=2"]
+    config = ["inputs=folders", f"captures_dir={captures}", "targets_dir=in/targets", "frames_per_job=2"]
     command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir)]
     command += ["--cores", "2", "--config", *config, f"pairs=[{pair}]"]
     return subprocess.run(command, capture_output=True, text=True)
@@ -362,7 +362,7 @@ def test_a_bad_configuration_stops_before_any_job(tmp_path, config, message):
         "--cores",
         "2",
         "--config",
-        "demo=false",
+        "inputs=folders",
         "captures_dir=in/captures",
         "targets_dir=in/targets",
     ]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.baselines3d import DeformationTransfer, ExpressionCloning
-from stages.vtc import vtc_transfer
+from stages.core.baselines3d import DeformationTransfer, ExpressionCloning
+from stages.core.vtc import vtc_transfer
 from tests.meshes import expression, quad_grid
 
 
@@ -54,8 +54,8 @@ def test_on_ict_faces_vtc_comes_closest_to_the_additive_reference(ict):
 
 @pytest.mark.parametrize("method", ["deformation_transfer", "expression_cloning"])
 def test_baselines_run_through_the_whole_correspondence_chain(method):
-    from stages.correspond import correspond
-    from stages.synthetic_face import BROAD, actor, demo_weights, grid_face
+    from stages.chain import correspond
+    from stages.datasets.demo import BROAD, actor, demo_weights, grid_face
 
     source, target = actor(), grid_face(BROAD, 44, 50, seed=2)
     chain = correspond(source.mesh, source.landmarks(), target.mesh, target.landmarks())

@@ -7,15 +7,16 @@ import json
 import numpy as np
 import pytest
 
-from stages.align import AlignmentError, apply_transform, similarity_transform
-from stages.correspond import correspond
-from stages.cylindrical import cylindrical_mesh, face_frame
-from stages.landmarks3d import LandmarkError, Landmarks, closest_points, read_landmarks, snap_to_surface
-from stages.mesh_image import ImageExtent, mesh_image
-from stages.metrics import error_bins, per_vertex_error
-from stages.remesh import remesh
+from stages.chain import correspond
+from stages.core.cylinder import cylindrical_mesh, face_frame
+from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks, snap_to_surface
+from stages.core.mesh_image_file import ImageExtent
+from stages.core.similarity import AlignmentError, apply_transform, similarity_transform
+from stages.datasets.demo import BROAD, actor, demo_weights, grid_face
+from stages.datasets.remesh import remesh
+from stages.evaluation.metrics import error_bins, per_vertex_error
+from stages.mesh_image import mesh_image
 from stages.resample import sample_exact
-from stages.synthetic_face import BROAD, actor, demo_weights, grid_face
 from stages.topology import correct_topology
 from tests.meshes import quad_grid, random_rigid
 

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stages import job_resources
-from stages.image_io import write_image
-from stages.mesh_io import MeshWriter, write_mesh
-from stages.synthetic_face import write_demo_photos
+from stages.core import job_resources
+from stages.core.image_io import write_image
+from stages.core.mesh_io import MeshWriter, write_mesh
+from stages.datasets.demo import write_demo_photos
 from tests.meshes import quad_grid
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,11 +54,11 @@ def test_the_workflow_asks_for_a_large_photos_memory(tmp_path):
     target = next((tmp_path / "in" / "targets").glob("*/neutral.png"))
     write_image(target, np.zeros((2000, 2000, 3), np.float32))  # a dry run reads only its header
     command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path), "-n"]
-    command += ["--cores", "2", "--config", "demo=false", "captures_dir=in/captures"]
+    command += ["--cores", "2", "--config", "inputs=folders", "captures_dir=in/captures"]
     command += ["targets_dir=in/targets"]
     run = subprocess.run(command, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-2000:]
-    jobs = re.findall(r"rule analogy2d_\w+:.*?resources: [^\n]*mem_mb=(\d+)", run.stdout + run.stderr, re.S)
+    jobs = re.findall(r"rule analogy2d:.*?resources: [^\n]*mem_mb=(\d+)", run.stdout + run.stderr, re.S)
     capture = next((tmp_path / "in" / "captures").iterdir()) / "neutral.png"
     expected = job_resources.photo_job(capture, target, 2)["mem_mb"]
     assert jobs and all(int(mb) == expected for mb in jobs) and expected > 2000

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from stages import landmarks3d
-from stages.landmarks3d import LandmarkError, closest_points, detect_landmarks
-from stages.mesh_io import write_mesh
-from stages.synthetic_face import actor
+from stages.core.landmarks import LandmarkError, closest_points
+from stages.core.mesh_io import write_mesh
+from stages.datasets.demo import actor
+from stages.landmarks3d import detect_landmarks
 from tests.meshes import uv_sphere
 
 needs_mediapipe = pytest.mark.skipif(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.mesh_io import Mesh, MeshError, read_mesh, write_mesh
+from stages.core.mesh_io import Mesh, MeshError, read_mesh, write_mesh
 from tests.meshes import quad_grid, triangulated, uv_sphere
 
 
@@ -129,8 +129,8 @@ def test_writing_is_atomic_and_leaves_no_partial_file(tmp_path):
 def test_a_quad_remesh_reads_back_with_every_polygon(tmp_path, suffix):
     # pymeshlab's own polygon rebuild merges some quads of such a mesh (3596 quads came back as 3584
     # polygons), and on re-reading the merged ones did not return: polygons are read from the file
-    from stages.remesh import remesh
-    from stages.synthetic_face import actor
+    from stages.datasets.demo import actor
+    from stages.datasets.remesh import remesh
 
     quads = remesh(actor().mesh, edge_fraction=0.9, quads=True)
     write_mesh(quads, tmp_path / f"quads{suffix}")

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stages import evaluation, metrics
-from stages.mesh_io import Mesh
+from stages.core.mesh_io import Mesh
+from stages.evaluation import metrics
+from stages.evaluation import table as evaluation
 from tests.meshes import quad_grid
 
 ICT = Path(__file__).resolve().parents[2] / "shared" / "data" / "ict-facekit"
@@ -103,9 +104,9 @@ def test_collapsed_faces_are_counted():
 
 @pytest.mark.skipif(not ICT.is_dir(), reason=f"ICT FaceKit data not found at {ICT}")
 def test_ict_blinks_self_mapping_and_the_known_lid_gaps():
-    from stages.ict_capture import ACTOR, landmarks_of
-    from stages.ict_evaluation import EXPRESSIONS, expressive
-    from stages.ict_facekit import ICTFaceKit
+    from stages.datasets.ict_capture import ACTOR, landmarks_of
+    from stages.datasets.ict_evaluation import EXPRESSIONS, expressive
+    from stages.datasets.ict_facekit import ICTFaceKit
 
     kit = ICTFaceKit(ICT)
     neutral = kit.face_region(kit.vertices(identity=ACTOR))
@@ -137,9 +138,9 @@ def test_ict_blinks_self_mapping_and_the_known_lid_gaps():
 def test_the_model_s_own_blink_on_another_face_keeps_more_of_its_gap_than_the_source():
     """Why the lid figure is also given against the reference: ICT's additive blink on identity b
     (the evaluation's target b, same mesh) leaves a larger share of b's wider neutral gap."""
-    from stages.ict_capture import ACTOR, TARGETS, landmarks_of
-    from stages.ict_evaluation import EXPRESSIONS, expressive
-    from stages.ict_facekit import ICTFaceKit
+    from stages.datasets.ict_capture import ACTOR, TARGETS, landmarks_of
+    from stages.datasets.ict_evaluation import EXPRESSIONS, expressive
+    from stages.datasets.ict_facekit import ICTFaceKit
 
     kit = ICTFaceKit(ICT)
     source = kit.face_region(kit.vertices(identity=ACTOR))

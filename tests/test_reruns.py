@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.synthetic_face import write_demo
+from stages.datasets.demo import write_demo
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ["demo=false", "captures_dir=in/captures", "targets_dir=in/targets", "frames_per_job=3"]
+CONFIG = ["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", "frames_per_job=3"]
 
 
 def command(workdir: Path) -> list[str]:
@@ -38,7 +38,7 @@ def result_files(workdir: Path) -> dict[str, bytes]:
         if path.is_file() and "logs" not in path.parts and not timed:
             data = path.read_bytes()
             if path.suffix == ".exr":
-                from stages.mesh_image import read_exr
+                from stages.core.mesh_image_file import read_exr
 
                 xyz, covered, _ = read_exr(path)
                 data = xyz.tobytes() + covered.tobytes()

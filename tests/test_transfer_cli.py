@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from stages import transfer as transfer_stage
-from stages.align import apply_transform
-from stages.mesh_io import read_mesh, write_mesh
+from stages.core.mesh_io import read_mesh, write_mesh
+from stages.core.similarity import apply_transform
 from tests.meshes import expression, quad_grid, random_rigid
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.align import apply_transform
-from stages.mesh_io import Mesh
+from stages.core.mesh_io import Mesh
+from stages.core.similarity import apply_transform
+from stages.core.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, vtc_transfer
 from stages.transfer import transfer
-from stages.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, vtc_transfer
 from tests.meshes import expression, quad_grid, random_rigid, triangulated, uv_sphere
 
 

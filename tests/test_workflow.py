@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,15 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stages.image_io import read_image
-from stages.mesh_io import read_mesh, write_mesh
-from stages.synthetic_face import write_demo, write_demo_photos
+from stages.core.image_io import read_image
+from stages.core.mesh_io import read_mesh, write_mesh
+from stages.datasets.demo import write_demo, write_demo_photos
 
 ROOT = Path(__file__).resolve().parents[1]
 N_FRAMES, FRAMES_PER_JOB = 6, 2
 PICTURED = ["f0001", "f0003", "f0004"]  # picture_frames auto: a quarter, half, three quarters in
 CONFIG = [
-    "demo=false",
+    "inputs=folders",
     "captures_dir=in/captures",
     "targets_dir=in/targets",
     f"frames_per_job={FRAMES_PER_JOB}",
@@ -39,18 +40,34 @@ def snakemake(workdir: Path, *args: str, config: list[str] = CONFIG) -> subproce
         "--cores",
         "2",
     ]
-    return subprocess.run(command + list(args) + ["--config", *config], capture_output=True, text=True)
+    options = ["--config", *config] if config else []
+    return subprocess.run(command + list(args) + options, capture_output=True, text=True)
+
+
+def dry_run(workdir: Path, config: list[str] = CONFIG) -> str:
+    run = snakemake(workdir, "--dry-run", config=config)
+    assert run.returncode == 0, run.stderr + run.stdout
+    return run.stdout + run.stderr
 
 
 def planned_jobs(workdir: Path) -> dict[str, int]:
     """Rule -> job count that a dry run plans (empty when nothing is to be done)."""
-    run = snakemake(workdir, "--dry-run")
-    assert run.returncode == 0, run.stderr + run.stdout
-    text = run.stdout + run.stderr
+    text = dry_run(workdir)
     if "Nothing to be done" in text:
         return {}
     table = text.split("Job stats:")[1].split("total")[0]
     return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
+
+
+def planned(workdir: Path, rule: str, config: list[str] = CONFIG) -> list[dict[str, str]]:
+    """The wildcards of every job of ``rule`` that a dry run plans."""
+    found = []
+    for block in re.split(r"\n\s*(?:local)?rule ", dry_run(workdir, config))[1:]:
+        name, _, body = block.partition(":")
+        wildcards = re.search(r"^\s*wildcards: (.*)$", body, re.M)
+        if name == rule and wildcards:
+            found.append(dict(item.split("=", 1) for item in wildcards[1].split(", ")))
+    return found
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +107,7 @@ def test_photos_pair_with_photos_and_results_have_the_targets_size(finished_run)
 
 
 def test_every_result_is_scored_and_pictured(finished_run):
-    from stages.image_io import read_image
+    from stages.core.image_io import read_image
 
     for target in ("broad", "narrow", "broad_photo"):
         capture = "actor_photos" if target == "broad_photo" else "actor"
@@ -163,17 +180,19 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
     mesh = read_mesh(frame)
     try:
         write_mesh(mesh.with_vertices(mesh.vertices * 1.001), frame)
-        # f0003 is in the second job of two frames; one such job per target, then their USD files
-        # (and re-checks that chunk's frames: a second's reading)
-        expected = {"check_actor_001": 1, "transfer_actor_001": 2, "usd_export": 2, "all": 1}
-        # ... and the figures and pictures over the sequence, the sheet of that frame, the table
-        expected |= {
-            f"{rule}_actor_{t}_vtc": 1 for rule in ("metrics", "pictures") for t in ("broad", "narrow")
-        }
-        # (the figures are scored per chunk, then joined: only that chunk is scored again)
-        expected |= {f"metrics_actor_{t}_vtc_001": 1 for t in ("broad", "narrow")}
-        expected |= {"sheet_actor_broad_f0003": 1, "sheet_actor_narrow_f0003": 1, "evaluation": 1}
+        # f0003 is in the second job of two frames (chunk_001): that chunk is checked again and
+        # solved again per target, its two frames relinked, then each target's USD ...
+        expected = {"check_frames": 1, "transfer": 2, "frame": 4, "usd_export": 2, "all": 1}
+        # ... and the figures (only that chunk is scored again, then joined), the pictures of the
+        # sequence (f0003 is pictured), the sheet of that frame, the table
+        expected |= {"metrics_chunk": 2, "metrics": 2, "pictures": 2, "sheet": 2, "evaluation": 1}
         assert planned_jobs(finished_run) == expected
+        assert {(j["target"], j["chunk"]) for j in planned(finished_run, "transfer")} == {
+            ("broad", "chunk_001"),
+            ("narrow", "chunk_001"),
+        }
+        assert sorted(j["frame"] for j in planned(finished_run, "frame")) == ["f0002"] * 2 + ["f0003"] * 2
+        assert {j["frame"] for j in planned(finished_run, "sheet")} == {"f0003"}
     finally:
         frame.write_bytes(original)
     assert planned_jobs(finished_run) == {}
@@ -182,15 +201,16 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
 def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(finished_run):
     landmarks = finished_run / "in" / "targets" / "broad" / "landmarks.json"
     original = landmarks.read_text()
+    chunks = N_FRAMES // FRAMES_PER_JOB
     try:
         landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
         expected = {"target_landmarks": 1, "align": 1, "cylindrical_target": 1, "mesh_image": 1,
                     "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
-        expected.update({f"transfer_actor_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)})
-        expected |= {"metrics_actor_broad_vtc": 1, "pictures_actor_broad_vtc": 1, "evaluation": 1}
-        expected |= {f"metrics_actor_broad_vtc_{k:03d}": 1 for k in range(N_FRAMES // FRAMES_PER_JOB)}
-        expected |= {f"sheet_actor_broad_{f}": 1 for f in PICTURED}
+        expected |= {"transfer": chunks, "frame": N_FRAMES, "metrics_chunk": chunks, "metrics": 1}
+        expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
         assert planned_jobs(finished_run) == expected
+        assert all(job["target"] == "broad" for rule in expected if rule not in ("all", "evaluation")
+                   for job in planned(finished_run, rule))  # fmt: skip
     finally:
         landmarks.write_text(original)
 
@@ -200,14 +220,47 @@ def test_editing_a_photo_frames_landmarks_reruns_its_check_and_its_chunk(finishe
     original = landmarks.read_text()
     try:
         landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
-        planned = planned_jobs(finished_run)
         # p0002 is in the second chunk of two photos: its check and its job, then the figures
-        assert planned["check_actor_photos_001"] == 1 and planned["analogy2d_actor_photos_001"] == 1
-        assert "check_actor_photos_000" not in planned and "analogy2d_actor_photos_000" not in planned
-        assert not any(rule.startswith(("transfer_", "check_actor_0")) for rule in planned)
+        assert [j["chunk"] for j in planned(finished_run, "check_frames")] == ["chunk_001"]
+        assert [(j["capture"], j["chunk"]) for j in planned(finished_run, "analogy2d")] == [
+            ("actor_photos", "chunk_001")
+        ]
+        assert "transfer" not in planned_jobs(finished_run)
     finally:
         landmarks.write_text(original)
     assert planned_jobs(finished_run) == {}
+
+
+def test_captures_whose_names_differ_only_in_punctuation_each_get_their_results(tmp_path):
+    """Rule names are fixed; folder names live in wildcards: a-b and a_b are two captures."""
+    write_demo(tmp_path / "in", n_frames=2)
+    actor = tmp_path / "in" / "captures" / "actor"
+    for name in ("a-b", "a_b"):
+        shutil.copytree(actor, actor.with_name(name))
+    shutil.rmtree(actor)
+    config = CONFIG + [
+        "pairs=[{capture: a-b, target: broad}, {capture: a_b, target: broad}]",
+        "metrics=false",
+    ]
+    config += ["pictures=false"]
+    run = snakemake(tmp_path, config=config)
+    assert run.returncode == 0, run.stderr[-3000:]
+    for name in ("a-b", "a_b"):
+        pair = tmp_path / "results" / name / "broad"
+        assert sorted(p.name for p in (pair / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
+        assert (pair / "animation.usdc").is_file()
+
+
+def test_a_built_input_set_never_writes_into_the_users_folders(tmp_path):
+    """inputs: demo builds into demo/; naming your folders without inputs=folders is an error."""
+    write_demo(tmp_path / "in", n_frames=2)
+    before = sorted(p.relative_to(tmp_path) for p in (tmp_path / "in").rglob("*"))
+    run = snakemake(tmp_path, "--dry-run", config=["captures_dir=in/captures", "targets_dir=in/targets"])
+    assert run.returncode != 0
+    assert "captures_dir and targets_dir are read only with inputs: folders" in run.stdout + run.stderr
+    assert sorted(p.relative_to(tmp_path) for p in (tmp_path / "in").rglob("*")) == before
+    plan = dry_run(tmp_path, config=[])
+    assert "demo/captures/actor/neutral.obj" in plan and "in/captures" not in plan
 
 
 def test_usd_is_valid_and_holds_the_frames(finished_run):
@@ -277,7 +330,7 @@ def test_blender_reads_the_animation(finished_run):
         (CONFIG + ["colour=blue"], "Additional properties are not allowed"),
         (CONFIG + ["fps=fast"], "fps"),
         (
-            ["demo=false", "captures_dir=nowhere", "targets_dir=in/targets"],
+            ["inputs=folders", "captures_dir=nowhere", "targets_dir=in/targets"],
             "captures_dir 'nowhere' is not a folder",
         ),
         (CONFIG + ["pairs=[{capture: actor_photos, target: broad}]"], "photos pair with photos"),

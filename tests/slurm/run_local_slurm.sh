@@ -107,7 +107,7 @@ sys.path.insert(0, str(Path(sys.argv[0]).resolve().parent))
 work = Path(sys.argv[1])
 sys.path.insert(0, str(work))
 import numpy as np
-from stages.mesh_image import read_exr
+from stages.core.mesh_image_file import read_exr
 
 def files(root):
     out = {}

@@ -1,16 +1,25 @@
-# Configuration, input discovery and input functions shared by every rule.
+# Configuration, inputs, result paths and the input functions every rule uses.
+#
+# Rules have fixed names; what varies is a wildcard in their paths:
+#   {capture} {target}  a capture folder and a target folder
+#   {method_dir}        where a method writes inside a pair's folder: "" for the paper's VTC,
+#                       "<method>/" for a baseline
+#   {chunk}             a job's frames (chunk_000, chunk_001, ...: frames_per_job each, in time order)
+#   {frame}             a frame's file name without its suffix; {suffix} a result's file suffix
 import json
+import shlex
 import sys
 from pathlib import Path
 
 from snakemake.utils import validate
 
-# `--config demo=false` arrives as the text "false": read such words as booleans.
-for _key in ("demo", "metrics", "pictures", "preview"):
-    if isinstance(config.get(_key), str) and config[_key].lower() in ("true", "false", "yes", "no"):
-        config[_key] = config[_key].lower() in ("true", "yes")
+# `--config metrics=false` arrives as the text "false": read such words as booleans.
+for _key in ("metrics", "pictures", "preview"):
+    if _key in config and str(config[_key]).lower() in ("true", "false", "yes", "no"):
+        config[_key] = str(config[_key]).lower() in ("true", "yes")
 
-validate(config, "../schemas/config.schema.yaml")
+# The schema checks every key and fills in the defaults, which live there alone.
+validate(config, "../schemas/config.schema.yaml", set_default=True)
 
 ROOT = Path(workflow.basedir)
 # Stage scripts run as `python -m stages.<stage>` with the `python` on PATH (the
@@ -18,151 +27,26 @@ ROOT = Path(workflow.basedir)
 # (pip install -e .) or, from the repository root, in ./stages.
 sys.path.insert(0, str(ROOT))
 CONDA_ENV = "../envs/stages.yaml"
+REPORT = "../report"
 
-from stages import ict_capture  # noqa: E402
-from stages.job_resources import mesh_job, photo_job  # noqa: E402
-from stages.synthetic_face import (  # noqa: E402
-    DEMO_CAPTURE,
-    DEMO_PHOTO_CAPTURE,
-    DEMO_PHOTO_FRAMES,
-    DEMO_PHOTO_TARGET,
-    DEMO_TARGETS,
-    demo_frame_names,
-    photo_frame_names,
-)
+from stages.core.job_resources import mesh_job, photo_job  # noqa: E402
+from stages.datasets.registry import ConfigError, is_photo, resolve_inputs  # noqa: E402
 
-MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
-CAPTURES_DIR = Path(config["captures_dir"])
-TARGETS_DIR = Path(config["targets_dir"])
 RESULTS = Path(config["results_dir"])
-DEMO_FRAMES = 30
-
-
-class ConfigError(Exception):
-    pass
-
-
-def is_photo(path):
-    """2D inputs are photos; 3D inputs are meshes."""
-    return Path(path).suffix.lower() in IMAGE_SUFFIXES
-
-
-def demo_photo_references(with_landmarks=False):
-    folder = TARGETS_DIR / DEMO_PHOTO_TARGET / "reference" / DEMO_PHOTO_CAPTURE
-    names = photo_frame_names(DEMO_PHOTO_FRAMES)
-    return [folder / f"{n}{e}" for n in names for e in ((".png", ".landmarks.json") if with_landmarks else (".png",))]
-
-
-def built_references():
-    """{(capture, target): [reference paths]} that built inputs come with: the demo's photos
-    (stages/synthetic_face.py) or the ICT evaluation (stages/ict_evaluation.py)."""
-    if config.get("demo"):
-        return {(DEMO_PHOTO_CAPTURE, DEMO_PHOTO_TARGET): demo_photo_references()}
-    if config.get("london_evaluation") and not (config.get("ict_evaluation") or config.get("ict_capture")):
-        from stages import london_evaluation
-
-        return london_evaluation.reference_paths(TARGETS_DIR, config["london_evaluation"]["people"])
-    if not config.get("ict_evaluation") or config.get("ict_capture"):
-        return {}
-    from stages import ict_evaluation
-
-    dirs = (CAPTURES_DIR, TARGETS_DIR)
-    return {pair: [Path(p) for p in paths] for pair, paths in ict_evaluation.reference_paths(*dirs).items()}
-
-
-def find_neutral(folder):
-    suffixes = MESH_SUFFIXES + IMAGE_SUFFIXES
-    found = [folder / f"neutral{s}" for s in suffixes if (folder / f"neutral{s}").is_file()]
-    if len(found) > 1:
-        raise ConfigError(f"{folder}: several neutral meshes ({', '.join(p.name for p in found)}); keep one")
-    return found[0] if found else None
-
-
-def built_inputs():
-    """Captures and targets that rules of demo.smk write: the synthetic demo or the ICT capture."""
-    if config.get("demo"):
-        folder = CAPTURES_DIR / DEMO_CAPTURE
-        frames = [folder / "frames" / f"{n}.obj" for n in demo_frame_names(DEMO_FRAMES)]
-        targets = {t: TARGETS_DIR / t / f"neutral{s}" for t, s in DEMO_TARGETS.items()}
-        photos = CAPTURES_DIR / DEMO_PHOTO_CAPTURE
-        photo_frames = [photos / "frames" / f"{n}.png" for n in photo_frame_names(DEMO_PHOTO_FRAMES)]
-        targets[DEMO_PHOTO_TARGET] = TARGETS_DIR / DEMO_PHOTO_TARGET / "neutral.png"
-        captures = {DEMO_CAPTURE: (folder / "neutral.obj", frames), DEMO_PHOTO_CAPTURE: (photos / "neutral.png", photo_frames)}
-        return captures, targets
-    if config.get("ict_capture"):
-        folder = CAPTURES_DIR / ict_capture.CAPTURE
-        names = ict_capture.frame_names(config["ict_capture"].get("frames", 300))
-        frames = [folder / "frames" / f"{n}.ply" for n in names]
-        targets = {t: TARGETS_DIR / t / "neutral.obj" for t in ict_capture.TARGETS}
-        return {ict_capture.CAPTURE: (folder / "neutral.obj", frames)}, targets
-    if config.get("ict_evaluation"):
-        from stages import ict_evaluation
-
-        return ict_evaluation.capture_paths(CAPTURES_DIR), ict_evaluation.target_paths(TARGETS_DIR)
-    if config.get("london_evaluation"):
-        from stages import london_evaluation
-
-        people = config["london_evaluation"]["people"]
-        return london_evaluation.capture_paths(CAPTURES_DIR, people), london_evaluation.target_paths(TARGETS_DIR, people)
-    return None, None
-
-
-def built_with_landmarks():
-    """Built inputs that come with their landmark files (the London Set's are detected instead)."""
-    return bool(config.get("demo") or config.get("ict_capture") or config.get("ict_evaluation"))
-
-
-def discover_captures():
-    """{capture: (neutral path, [frame paths in time order])}."""
-    built, _ = built_inputs()
-    if built and not all(n.exists() and all(f.exists() for f in fs) for n, fs in built.values()):
-        return built
-    if not CAPTURES_DIR.is_dir():
-        raise ConfigError(f"captures_dir {str(CAPTURES_DIR)!r} is not a folder")
-    captures = {}
-    for folder in sorted(p for p in CAPTURES_DIR.iterdir() if p.is_dir()):
-        neutral = find_neutral(folder)
-        if neutral is None:
-            continue
-        kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
-        frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
-        if not frames:
-            what = "photos" if is_photo(neutral) else "meshes"
-            raise ConfigError(f"{folder}: no frames (expected {what} in {folder / 'frames'})")
-        captures[folder.name] = (neutral, frames)
-    if not captures:
-        raise ConfigError(f"captures_dir {str(CAPTURES_DIR)!r} holds no capture (a folder with neutral.<ext>)")
-    return captures
-
-
-def discover_targets():
-    """{target: neutral path}."""
-    _, built = built_inputs()
-    if built and not all(p.exists() for p in built.values()):
-        return built
-    if not TARGETS_DIR.is_dir():
-        raise ConfigError(f"targets_dir {str(TARGETS_DIR)!r} is not a folder")
-    targets = {}
-    for folder in sorted(p for p in TARGETS_DIR.iterdir() if p.is_dir()):
-        neutral = find_neutral(folder)
-        if neutral is not None:
-            targets[folder.name] = neutral
-    if not targets:
-        raise ConfigError(f"targets_dir {str(TARGETS_DIR)!r} holds no target (a folder with neutral.<ext>)")
-    return targets
+METHODS_3D = ("vtc", "deformation_transfer", "expression_cloning")
+METHODS_2D = ("vtc", "eri")
 
 
 def select_pairs(captures, targets):
     """The (capture, target) pairs; photos pair with photos, meshes with meshes."""
-    if config.get("pairs", "all") == "all":
+    if config["pairs"] == "all":
         return [(c, t) for c in captures for t in targets if is_photo(captures[c][0]) == is_photo(targets[t])]
     pairs = []
     for pair in config["pairs"]:
         if pair["capture"] not in captures:
-            raise ConfigError(f"pairs: no capture {pair['capture']!r} in {str(CAPTURES_DIR)!r}")
+            raise ConfigError(f"pairs: no capture {pair['capture']!r} among {', '.join(captures)}")
         if pair["target"] not in targets:
-            raise ConfigError(f"pairs: no target {pair['target']!r} in {str(TARGETS_DIR)!r}")
+            raise ConfigError(f"pairs: no target {pair['target']!r} among {', '.join(targets)}")
         if is_photo(captures[pair["capture"]][0]) != is_photo(targets[pair["target"]]):
             kinds = {True: "a 2D capture (photos)", False: "a 3D capture (meshes)"}
             raise ConfigError(
@@ -173,19 +57,15 @@ def select_pairs(captures, targets):
     return pairs
 
 
-METHODS_3D = ("vtc", "deformation_transfer", "expression_cloning")
-METHODS_2D = ("vtc", "eri")
-
-
-def methods():
+def select_methods(pairs):
     """The methods 3D pairs run and those 2D pairs run (config `method`: one or a list).
 
     Each pair runs the listed methods that fit its kind; a kind present that
     none of them fits is an error, so a typo never silently computes nothing.
     """
-    listed = config.get("method", "vtc")
+    listed = config["method"]
     listed = [listed] if isinstance(listed, str) else list(dict.fromkeys(listed))
-    kinds = {is_photo(CAPTURES[c][0]) for c, _ in PAIRS}
+    kinds = {is_photo(CAPTURES[c][0]) for c, _ in pairs}
     chosen = {False: [m for m in listed if m in METHODS_3D], True: [m for m in listed if m in METHODS_2D]}
     names = {False: ("meshes", METHODS_3D), True: ("photos", METHODS_2D)}
     for kind in kinds:
@@ -195,81 +75,114 @@ def methods():
     return chosen[False], chosen[True]
 
 
+try:
+    INPUTS = resolve_inputs(config)
+    CAPTURES, TARGETS = INPUTS.captures, INPUTS.targets
+    PAIRS = select_pairs(CAPTURES, TARGETS)
+    METHODS_FOR_MESHES, METHODS_FOR_PHOTOS = select_methods(PAIRS)
+except ConfigError as error:
+    raise WorkflowError(f"configuration: {error}") from None
+
+
 def method_dir(method):
     """Where a method's results go inside a pair's folder: the paper's at the top, a baseline in its own folder."""
     return "" if method == "vtc" else f"{method}/"
 
 
-try:
-    CAPTURES = discover_captures()
-    TARGETS = discover_targets()
-    PAIRS = select_pairs(CAPTURES, TARGETS)
-    METHODS_FOR_MESHES, METHODS_FOR_PHOTOS = methods()
-except ConfigError as error:
-    raise WorkflowError(f"configuration: {error}") from None
+METHOD_OF_DIR = {method_dir(m): m for m in METHODS_3D + METHODS_2D}
+
+
+# -- result paths: every path is spelt once, here ---------------------------------------------------
+
+
+def pair_file(name):
+    """<results_dir>/<capture>/<target>/<name>, as a pattern."""
+    return str(RESULTS / "{capture}" / "{target}" / name)
+
+
+def method_file(name):
+    """<results_dir>/<capture>/<target>/<method's folder><name>, as a pattern."""
+    return f"{RESULTS}/{{capture}}/{{target}}/{{method_dir}}{name}"
+
+
+def capture_file(name):
+    """<results_dir>/<capture>/<name>, as a pattern (the capture's input checks)."""
+    return str(RESULTS / "{capture}" / name)
+
+
+def at(pattern, **wildcards):
+    """A pattern's path for these wildcard values."""
+    return Path(pattern.format(**wildcards))
+
+
+# -- inputs ---------------------------------------------------------------------------------------
 
 
 def pair_methods(capture, target):
     return METHODS_FOR_PHOTOS if is_photo(TARGETS[target]) else METHODS_FOR_MESHES
 
 
+def chunk_name(k):
+    return f"chunk_{k:03d}"
+
+
 def chunks(capture):
-    """The capture's frames in jobs of frames_per_job, in time order."""
+    """{chunk name: its frames}: the capture's frames in jobs of frames_per_job, in time order."""
     frames = CAPTURES[capture][1]
-    size = config.get("frames_per_job", 25)
-    return [frames[i : i + size] for i in range(0, len(frames), size)]
+    size = config["frames_per_job"]
+    return {chunk_name(k // size): frames[k : k + size] for k in range(0, len(frames), size)}
 
 
-def landmarks_beside(mesh_path):
-    return mesh_path.with_name("landmarks.json")
+def chunk_of(capture, frame):
+    """The name of the chunk that holds the named frame."""
+    return next(name for name, frames in chunks(capture).items() if any(f.stem == frame for f in frames))
 
 
-def landmark_files(paths):
-    """Those landmark files that exist, or that built inputs will write (the others are detected)."""
-    return [p for p in paths if p.is_file() or built_with_landmarks()]
+def chunk_frames(w):
+    return chunks(w.capture)[w.chunk]
 
 
-def given_landmarks(mesh_path):
-    """The landmarks.json beside a mesh as an input when there is one (else they are detected)."""
-    return landmark_files([landmarks_beside(mesh_path)])
+def source_neutral(w):
+    return CAPTURES[w.capture][0]
 
 
-def pair_dir(capture, target):
-    return RESULTS / capture / target
+def target_neutral(w):
+    return TARGETS[w.target]
 
 
-def pair_file(name):
-    """A per-pair result path pattern: <results_dir>/<capture>/<target>/<name>."""
-    return str(RESULTS / "{capture}" / "{target}" / name)
+def landmarks_beside(path):
+    return path.with_name("landmarks.json")
+
+
+def given_landmarks(path):
+    """The landmarks.json beside a neutral as an input when there is one (else they are detected)."""
+    return INPUTS.exists_or_built([landmarks_beside(path)])
+
+
+def photo_landmark_files(capture, frames):
+    """The landmark files beside a 2D capture's neutral and these frames that exist (or will)."""
+    paths = [landmarks_beside(CAPTURES[capture][0]), *(f.with_suffix(".landmarks.json") for f in frames)]
+    return INPUTS.exists_or_built(paths)
 
 
 def result_suffix(target):
-    """Frames are written like the target neutral, or as OBJ on the reduced source topology."""
-    return TARGETS[target].suffix if config.get("output_topology", "target") == "target" else ".obj"
+    """Frames are written like the target neutral (photos as PNG), or as OBJ on the reduced source topology."""
+    if is_photo(TARGETS[target]):
+        return ".png"
+    return TARGETS[target].suffix if config["output_topology"] == "target" else ".obj"
 
 
 def references(capture, target):
-    """The target folder's reference results for the capture's frames (README: references), or []."""
-    built = built_references()
-    if (capture, target) in built:
-        return built[(capture, target)]
-    folder = TARGETS[target].parent / "reference" / capture
-    if not folder.is_dir():
-        return []
-    suffixes = IMAGE_SUFFIXES if is_photo(TARGETS[target]) else MESH_SUFFIXES
-    found, missing = [], []
-    for frame in CAPTURES[capture][1]:
-        match = [folder / f"{frame.stem}{s}" for s in suffixes if (folder / f"{frame.stem}{s}").is_file()]
-        (found if match else missing).append(match[0] if match else frame.stem)
-    if missing:
-        raise ConfigError(f"{folder}: no reference for frames {', '.join(missing[:5])}; give one per frame or none")
-    return found
+    try:
+        return INPUTS.references(capture, target)
+    except ConfigError as error:
+        raise WorkflowError(f"configuration: {error}") from None
 
 
 def picture_frames(capture):
     """Names of the capture's frames to picture (config `picture_frames`)."""
     names = [f.stem for f in CAPTURES[capture][1]]
-    chosen = config.get("picture_frames", "auto")
+    chosen = config["picture_frames"]
     if chosen == "auto":  # a quarter, half and three quarters into the sequence
         return list(dict.fromkeys(names[min(len(names) - 1, len(names) * k // 4)] for k in (1, 2, 3)))
     return [n for n in chosen if n in names]
@@ -277,123 +190,168 @@ def picture_frames(capture):
 
 def evaluated(target):
     """Results are scored and pictured on the target's own mesh (output_topology: target) or photo."""
-    return is_photo(TARGETS[target]) or config.get("output_topology", "target") == "target"
+    return is_photo(TARGETS[target]) or config["output_topology"] == "target"
+
+
+def labels(w):
+    return {"pair": f"{w.capture} onto {w.target}", "method": METHOD_OF_DIR[w.method_dir]}
+
+
+
+# -- the correspondence rules' inputs (correspondence.smk) ----------------------------------
+
+
+def capture_checks(w):
+    return [at(rules.check_frames.output[0], capture=w.capture, chunk=c) for c in chunks(w.capture)]
+
+
+
+# -- the transfer rules' inputs (transfer.smk) ----------------------------------------------
+
+
+def job_folder(w):
+    """The folder of the job that made this frame (chunks/{chunk}...)."""
+    job = rules.analogy2d if is_photo(TARGETS[w.target]) else rules.transfer
+    return at(str(job.output.frames), **dict(w.items()), chunk=chunk_of(w.capture, w.frame))
+
+
+
+# -- USD export's inputs (export.smk) -------------------------------------------------------
+
+
+def usd_template(w):
+    """The mesh the frames are on: the target's own, or the source reduced by topology correction."""
+    if config["output_topology"] == "target":
+        return TARGETS[w.target]
+    return at(rules.topology.output.source, capture=w.capture, target=w.target)
+
+
+def chunk_points(w):
+    """Every chunk's points of a pair and method, in time order."""
+    suffix = result_suffix(w.target)
+    return [at(rules.transfer.output.points, **dict(w.items()), chunk=c, suffix=suffix) for c in chunks(w.capture)]
+
+
+
+# -- the evaluation rules' inputs and arguments (evaluate.smk) ------------------------------
+
+
+def chunk_references(w):
+    """The references of a chunk's frames (3D), or []."""
+    refs = references(w.capture, w.target)
+    if not refs:
+        return []
+    first = sum(len(frames) for name, frames in chunks(w.capture).items() if name < w.chunk)
+    return refs[first : first + len(chunk_frames(w))]
+
+
+def metrics_inputs(w):
+    """3D: the chunks' scores, joined; 2D: the result photos and what scores them."""
+    if not is_photo(TARGETS[w.target]):
+        return {"scored": [at(rules.metrics_chunk.output[0], **dict(w.items()), chunk=c) for c in chunks(w.capture)]}
+    refs = references(w.capture, w.target)
+    first_chunk = next(iter(chunks(w.capture)))
+    return {
+        "target": TARGETS[w.target],
+        "target_landmarks": at(rules.analogy2d.output.landmarks, **dict(w.items()), chunk=first_chunk),
+        "results": [at(rules.frame.output[0], **dict(w.items()), frame=f.stem, suffix=".png")
+                    for f in CAPTURES[w.capture][1]],
+        "references": refs,
+        "reference_landmarks": INPUTS.exists_or_built([r.with_suffix(".landmarks.json") for r in refs]),
+    }
+
+
+def metrics_arguments(w, input):
+    if "scored" in input.keys():
+        return shlex.join(["--merge", *input.scored])
+    arguments = ["--photos", "--target-neutral", input.target, "--target-landmarks", input.target_landmarks]
+    return shlex.join(arguments + ["--results", *input.results, "--references", *input.references])
+
+
+def pictured_points(w):
+    """Only the chunks that hold the pictured frames: editing another frame leaves the pictures be."""
+    names = set(picture_frames(w.capture))
+    held = [c for c, frames in chunks(w.capture).items() if any(f.stem in names for f in frames)]
+    suffix = result_suffix(w.target)
+    return [at(rules.transfer.output.points, **dict(w.items()), chunk=c, suffix=suffix) for c in held]
+
+
+def pictured_references(w):
+    by_stem = {p.stem: p for p in references(w.capture, w.target)}
+    return [by_stem[f] for f in picture_frames(w.capture)] if by_stem else []
+
+
+def sheet_inputs(w):
+    """Source neutral, source expression, target, then each method's result of the frame."""
+    methods = pair_methods(w.capture, w.target)
+    suffix = result_suffix(w.target)
+    source_frame = next(f for f in CAPTURES[w.capture][1] if f.stem == w.frame)
+    results = [at(rules.frame.output[0], **dict(w.items()), method_dir=method_dir(m), suffix=suffix) for m in methods]
+    pictured = [CAPTURES[w.capture][0], source_frame, TARGETS[w.target], *results]
+    if is_photo(TARGETS[w.target]):
+        return {"pictured": pictured, "landmarks": []}
+    source_marks = at(rules.source_landmarks.output.landmarks, **dict(w.items()))
+    target_marks = at(rules.target_landmarks.output.landmarks, **dict(w.items()))
+    return {"pictured": pictured, "landmarks": [source_marks, source_marks] + [target_marks] * (1 + len(methods))}
+
+
+def evaluated_metrics():
+    return [at(rules.metrics.output.json, capture=c, target=t, method_dir=method_dir(m))
+            for c, t in PAIRS if evaluated(t) for m in pair_methods(c, t)]  # fmt: skip
+
+
+def evaluated_timing():
+    return [at(rules.transfer.output.timing, capture=c, target=t, method_dir=method_dir(m), chunk=k,
+               suffix=result_suffix(t))
+            for c, t in PAIRS if evaluated(t) and not is_photo(TARGETS[t])
+            for m in pair_methods(c, t) for k in chunks(c)]  # fmt: skip
+
+
+
+# -- what `all` asks for --------------------------------------------------------------------------
 
 
 def all_results():
     """Every pair's frames and USD (3D) per method; its metrics and pictures; the evaluation table."""
     files = []
     for capture, target in PAIRS:
-        out = pair_dir(capture, target)
+        names = [f.stem for f in CAPTURES[capture][1]]
+        three_d = not is_photo(TARGETS[target])
         for method in pair_methods(capture, target):
-            folder = out / method_dir(method)
-            if is_photo(TARGETS[target]):
-                files += [folder / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
-            else:
-                files.append(folder / "animation.usdc")
-                files += [folder / "frames" / f"{f.stem}{result_suffix(target)}" for f in CAPTURES[capture][1]]
-            if config.get("metrics", True) and evaluated(target):
-                files.append(folder / "metrics.json")
-            if config.get("pictures", True) and evaluated(target) and not is_photo(TARGETS[target]):
-                views = ("front", "three_quarter", "error") if references(capture, target) else ("front",)
-                files += [folder / "pictures" / f"{f}_{v}.png" for f in picture_frames(capture) for v in views]
-            if config.get("preview", False) and evaluated(target) and not is_photo(TARGETS[target]):
-                files.append(folder / "preview.mp4")
-        if config.get("pictures", True) and evaluated(target):
-            files += [out / "sheets" / f"{name}.png" for name in picture_frames(capture)]
-    if config.get("metrics", True) and any(evaluated(t) for _, t in PAIRS):
-        files.append(RESULTS / "evaluation.md")
+            pair = dict(capture=capture, target=target, method_dir=method_dir(method))
+            suffix = result_suffix(target)
+            files += [at(rules.frame.output[0], **pair, frame=n, suffix=suffix) for n in names]
+            if three_d:
+                files.append(at(rules.usd_export.output[0], **pair))
+            if config["metrics"] and evaluated(target):
+                files.append(at(rules.metrics.output.json, **pair))
+            if config["pictures"] and evaluated(target) and three_d:
+                files.append(at(rules.pictures.output[0], **pair))
+            if config["preview"] and evaluated(target) and three_d:
+                files.append(at(rules.preview.output[0], **pair))
+        if config["pictures"] and evaluated(target):
+            sheets = rules.sheet.output[0]
+            files += [at(sheets, capture=capture, target=target, frame=n) for n in picture_frames(capture)]
+    if config["metrics"] and any(evaluated(t) for _, t in PAIRS):
+        files.append(at(rules.evaluation.output.markdown))
     return files
 
 
-def source_neutral(wildcards):
-    return CAPTURES[wildcards.capture][0]
-
-
-def target_neutral(wildcards):
-    return TARGETS[wildcards.target]
-
-
-def rule_id(text):
-    """A rule name made from a folder name (letters, digits and underscores)."""
-    return "".join(ch if ch.isalnum() else "_" for ch in text)
-
-
-def chunk_name(k):
-    return f"chunk_{k:03d}"
-
-
-def capture_checks(capture):
-    """The check files of a capture's frame chunks (stages/check_inputs.py)."""
-    return [RESULTS / capture / "checks" / f"{chunk_name(k)}.json" for k in range(len(chunks(capture)))]
-
-
-def chunk_files(capture, target, method, folder, ending):
-    """A method's per-chunk files of a pair (points/*.npz, timing/*.json)."""
-    suffix = result_suffix(target)
-    base = RESULTS / capture / target / method_dir(method) / folder
-    return [base / f"{chunk_name(k)}{suffix}{ending}" for k in range(len(chunks(capture)))]
-
-
-def usd_template(wildcards):
-    if config.get("output_topology", "target") == "target":
-        return TARGETS[wildcards.target]
-    return RESULTS / wildcards.capture / wildcards.target / "topology" / "source_reduced.obj"
-
-
-def photo_landmark_files(capture, chunk):
-    """The landmark files beside a 2D capture's neutral and a chunk's frames that exist (or will)."""
-    return landmark_files([landmarks_beside(CAPTURES[capture][0]), *(f.with_suffix(".landmarks.json") for f in chunk)])
-
-
-# -- evaluation (evaluate.smk) ---------------------------------------------------------------------
-
-
-def metrics_inputs_3d(capture, target, method, k):
-    """What scoring chunk k of a 3D pair reads: its frames, their results and references."""
-    first = sum(len(chunk) for chunk in chunks(capture)[:k])
-    frames = chunks(capture)[k]
-    refs = references(capture, target)
-    return {
-        "source": CAPTURES[capture][0],
-        "frames": frames,
-        "source_landmarks": pair_dir(capture, target) / "landmarks" / "source.json",
-        "target": TARGETS[target],
-        "target_landmarks": pair_dir(capture, target) / "landmarks" / "target.json",
-        "points": chunk_files(capture, target, method, "points", ".npz")[k],
-        "references": refs[first : first + len(frames)] if refs else [],
-    }
-
-
-def chunks_holding(capture, names):
-    """Indices of the capture's chunks that hold any of the named frames."""
-    return [k for k, chunk in enumerate(chunks(capture)) if any(f.stem in names for f in chunk)]
-
-
-def photo_results(capture, target, method):
-    return [pair_dir(capture, target) / method_dir(method) / "frames" / f"{f.stem}.png" for f in CAPTURES[capture][1]]
-
-
-def used_target_landmarks_2d(capture, target, method):
-    return pair_dir(capture, target) / method_dir(method) / "intermediates" / "landmarks" / f"{chunk_name(0)}_target.json"
-
-
-def labels(capture, target, method):
-    return {"pair": f"{capture} onto {target}", "method": method}
-
-
-
-# On a cluster these run on the submitting host: they take seconds.
 localrules:
     all,
+    build_inputs,
     check_target,
     align,
     cylindrical_source,
     cylindrical_target,
     topology,
+    frame,
 
 
 wildcard_constraints:
     capture=r"[^/]+",
     target=r"[^/]+",
+    method_dir="|".join(sorted(METHOD_OF_DIR)),  # "" (vtc) or "<baseline>/"
+    chunk=r"chunk_\d+",
+    frame=r"[^/]+",
     suffix=r"\.[A-Za-z0-9]+",

@@ -1,5 +1,24 @@
-# Per (capture, target): input checks -> landmarks (landmarks.json, else detected) -> alignment -> cylindrical projection ->
-# mesh image -> resampling -> topology correction (paper Sect. V-A).
+# Per (capture, target): input checks -> landmarks (landmarks.json, else detected) -> alignment ->
+# cylindrical projection -> mesh image -> resampling -> topology correction (paper Sect. V-A).
+
+
+rule check_frames:
+    """A chunk of a capture's frames, checked before any heavy work (stages/check_inputs.py)."""
+    input:
+        neutral=source_neutral,
+        frames=chunk_frames,
+        # a photo capture's landmark files are checked here too (inside the photo)
+        landmarks=lambda w: photo_landmark_files(w.capture, chunk_frames(w)) if is_photo(source_neutral(w)) else [],
+    output:
+        capture_file("checks/{chunk}.json"),
+    conda:
+        CONDA_ENV
+    log:
+        capture_file("logs/check_{chunk}.log"),
+    shell:
+        "python -m stages.check_inputs --neutral {input.neutral:q} --frames {input.frames:q}"
+        " --out {output:q} 2> {log:q}"
+
 
 rule check_target:
     input:
@@ -18,9 +37,9 @@ rule source_landmarks:
     input:
         # Every frame is checked before any heavy work; ancient: a frame edit re-checks its
         # chunk without rerunning the correspondence, which depends on the neutral only.
-        checked=lambda w: [ancient(p) for p in capture_checks(w.capture)],
+        checked=lambda w: [ancient(p) for p in capture_checks(w)],
         mesh=source_neutral,
-        landmarks=lambda w: given_landmarks(CAPTURES[w.capture][0]),
+        landmarks=lambda w: given_landmarks(source_neutral(w)),
     output:
         landmarks=pair_file("landmarks/source.json"),
         picture=pair_file("landmarks/source.png"),
@@ -29,36 +48,31 @@ rule source_landmarks:
     log:
         pair_file("logs/source_landmarks.log"),
     params:
-        landmarks=lambda w: landmarks_beside(CAPTURES[w.capture][0]),
+        landmarks=lambda w: landmarks_beside(source_neutral(w)),
     shell:
         "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {params.landmarks:q}"
         " --out {output.landmarks:q} --picture {output.picture:q} > {log:q} 2>&1"
 
 
-rule target_landmarks:
+use rule source_landmarks as target_landmarks with:
     input:
-        checked=pair_file("checked_target.json"),
+        checked=rules.check_target.output,
         mesh=target_neutral,
-        landmarks=lambda w: given_landmarks(TARGETS[w.target]),
+        landmarks=lambda w: given_landmarks(target_neutral(w)),
     output:
         landmarks=pair_file("landmarks/target.json"),
         picture=pair_file("landmarks/target.png"),
-    conda:
-        CONDA_ENV
     log:
         pair_file("logs/target_landmarks.log"),
     params:
-        landmarks=lambda w: landmarks_beside(TARGETS[w.target]),
-    shell:
-        "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {params.landmarks:q}"
-        " --out {output.landmarks:q} --picture {output.picture:q} > {log:q} 2>&1"
+        landmarks=lambda w: landmarks_beside(target_neutral(w)),
 
 
 rule align:
     input:
-        source_landmarks=pair_file("landmarks/source.json"),
+        source_landmarks=rules.source_landmarks.output.landmarks,
         target=target_neutral,
-        target_landmarks=pair_file("landmarks/target.json"),
+        target_landmarks=rules.target_landmarks.output.landmarks,
     output:
         transform=pair_file("alignment.json"),
         mesh=pair_file("target_aligned.obj"),
@@ -76,7 +90,7 @@ rule align:
 rule cylindrical_source:
     input:
         mesh=source_neutral,
-        landmarks=pair_file("landmarks/source.json"),
+        landmarks=rules.source_landmarks.output.landmarks,
     output:
         mesh=pair_file("cylindrical/source.obj"),
         frame=pair_file("cylindrical/frame.json"),
@@ -91,8 +105,8 @@ rule cylindrical_source:
 
 rule cylindrical_target:
     input:
-        mesh=pair_file("target_aligned.obj"),
-        landmarks=pair_file("landmarks/source.json"),
+        mesh=rules.align.output.mesh,
+        landmarks=rules.source_landmarks.output.landmarks,
     output:
         pair_file("cylindrical/target.obj"),
     conda:
@@ -106,8 +120,8 @@ rule cylindrical_target:
 
 rule mesh_image:
     input:
-        mesh=pair_file("cylindrical/target.obj"),
-        frame=pair_file("cylindrical/frame.json"),
+        mesh=rules.cylindrical_target.output[0],
+        frame=rules.cylindrical_source.output.frame,
     output:
         image=pair_file("mesh_image.exr"),
         extent=pair_file("mesh_image.exr.json"),
@@ -117,7 +131,7 @@ rule mesh_image:
     log:
         pair_file("logs/mesh_image.log"),
     params:
-        width=config.get("mesh_image_width", 2048),
+        width=config["mesh_image_width"],
     resources:
         mem_mb=2000,
         runtime=10,
@@ -129,12 +143,12 @@ rule mesh_image:
 rule resample:
     input:
         source=source_neutral,
-        source_landmarks=pair_file("landmarks/source.json"),
-        target=pair_file("target_aligned.obj"),
-        target_landmarks=pair_file("landmarks/target_aligned.json"),
-        frame=pair_file("cylindrical/frame.json"),
-        image=pair_file("mesh_image.exr"),
-        cylindrical=pair_file("cylindrical/target.obj"),
+        source_landmarks=rules.source_landmarks.output.landmarks,
+        target=rules.align.output.mesh,
+        target_landmarks=rules.align.output.landmarks,
+        frame=rules.cylindrical_source.output.frame,
+        image=rules.mesh_image.output.image,
+        cylindrical=rules.cylindrical_target.output[0],
     output:
         correspondence=pair_file("correspondence.npz"),
         report=pair_file("correspondence.json"),
@@ -143,7 +157,7 @@ rule resample:
     log:
         pair_file("logs/resample.log"),
     params:
-        sampler=config.get("sampler", "mesh_image"),
+        sampler=config["sampler"],
     shell:
         "python -m stages.resample --source-mesh {input.source:q} --source-landmarks {input.source_landmarks:q}"
         " --target-mesh {input.target:q} --target-landmarks {input.target_landmarks:q} --frame {input.frame:q}"
@@ -154,7 +168,7 @@ rule resample:
 rule topology:
     input:
         source=source_neutral,
-        correspondence=pair_file("correspondence.npz"),
+        correspondence=rules.resample.output.correspondence,
     output:
         source=pair_file("topology/source_reduced.obj"),
         target=pair_file("topology/target_resampled.obj"),

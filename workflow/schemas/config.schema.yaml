@@ -1,22 +1,61 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
-description: Configuration of the expression-analogy workflow (documented in config/README.md)
+description: >-
+  Configuration of the expression-analogy workflow. Every key's default lives
+  here and only here; config/README.md is generated from this file
+  (python workflow/scripts/config_readme.py) and a test keeps the two in step.
 type: object
 additionalProperties: false
 properties:
-  captures_dir: {type: string, minLength: 1, description: folder of capture folders}
-  targets_dir: {type: string, minLength: 1, description: folder of target folders}
-  results_dir: {type: string, minLength: 1, description: where results are written}
-  demo: {type: boolean, default: false, description: write the synthetic demo inputs first}
-  ict_capture:
-    description: build the capture and targets from the ICT FaceKit model first
-    type: object
-    additionalProperties: false
-    required: [dir]
-    properties:
-      dir: {type: string, minLength: 1, description: the ICT FaceKit folder (holding FaceXModel/)}
-      frames: {type: integer, minimum: 2, maximum: 100000, default: 300}
+  inputs:
+    enum: [folders, demo, ict_capture, ict_evaluation, london_evaluation]
+    default: demo
+    description: >-
+      where captures and targets come from: `folders` (your `captures_dir` and
+      `targets_dir`, read and never written), or a set the workflow builds
+      into a folder of its own first: `demo` (the synthetic demo, into `demo/`),
+      `ict_capture` (a 300-frame ICT FaceKit performance onto two identities,
+      into `ict/`), `ict_evaluation` (ICT FaceKit actors, targets and their known
+      answers, into `evaluation/`), `london_evaluation` (London Set photos, into
+      `london/`)
+  captures_dir:
+    type: string
+    minLength: 1
+    description: >-
+      with `inputs: folders`: the folder of capture folders
+      (`<name>/neutral.<ext>`, `<name>/frames/*.<ext>`, `<name>/landmarks.json`)
+  targets_dir:
+    type: string
+    minLength: 1
+    description: >-
+      with `inputs: folders`: the folder of target folders (`<name>/neutral.<ext>`,
+      `<name>/landmarks.json`, optional `<name>/reference/<capture>/<frame>.<ext>`)
+  results_dir: {type: string, minLength: 1, default: results, description: "results go to `<results_dir>/<capture>/<target>/`"}
+  ict_facekit_dir:
+    type: string
+    minLength: 1
+    description: "with `inputs: ict_capture` or `ict_evaluation`: the ICT FaceKit folder (holding `FaceXModel/`)"
+  ict_capture_frames:
+    type: integer
+    minimum: 2
+    maximum: 100000
+    default: 300
+    description: "with `inputs: ict_capture`: frames of the built performance"
+  london_set_dir:
+    type: string
+    minLength: 1
+    description: "with `inputs: london_evaluation`: the Face Research Lab London Set folder (holding `neutral_front/`)"
+  london_people:
+    type: array
+    minItems: 1
+    maxItems: 102
+    uniqueItems: true
+    items: {type: string, pattern: "^[0-9]{3}$"}
+    default: ["001", "002", "004", "006", "009", "012"]
+    description: >-
+      with `inputs: london_evaluation`: the people, each a capture `london_<id>`
+      (neutral, smile) and a target `<id>` with their own smile as its reference
   pairs:
-    description: '"all" or a list of {capture, target}'
+    description: '`all`: every capture onto every target of its kind; or a list of `{capture: NAME, target: NAME}`'
     default: all
     oneOf:
       - {const: all}
@@ -29,41 +68,68 @@ properties:
           properties:
             capture: {type: string, minLength: 1}
             target: {type: string, minLength: 1}
-  fps: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 30}
-  meters_per_unit: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 0.01}
-  up_axis: {enum: [Y, Z], default: Y}
-  frames_per_job: {type: integer, minimum: 1, maximum: 10000, default: 25}
-  mesh_image_width: {type: integer, minimum: 64, maximum: 16384, default: 2048}
-  sampler: {enum: [mesh_image, exact], default: mesh_image}
-  output_topology: {enum: [target, source], default: target}
+  fps:
+    type: number
+    exclusiveMinimum: 0
+    maximum: 1000
+    default: 30
+    description: "frames per second of the capture: USD `timeCodesPerSecond` and `framesPerSecond`"
+  meters_per_unit:
+    type: number
+    exclusiveMinimum: 0
+    maximum: 1000
+    default: 0.01
+    description: "the inputs' unit in metres (0.01: centimetres), USD `metersPerUnit`"
+  up_axis: {enum: [Y, Z], default: Y, description: "USD `upAxis`, the inputs' up direction"}
+  frames_per_job:
+    type: integer
+    minimum: 1
+    maximum: 10000
+    default: 25
+    description: "frames solved by one job; each job starts Python once and factors the VTC system once"
+  mesh_image_width:
+    type: integer
+    minimum: 64
+    maximum: 16384
+    default: 2048
+    description: "pixels across the mesh image (the height follows the face's aspect)"
+  sampler:
+    enum: [mesh_image, exact]
+    default: mesh_image
+    description: "`mesh_image` (the paper's lookup in the rendered mesh image) or `exact` (ray casting on the target mesh)"
+  output_topology:
+    enum: [target, source]
+    default: target
+    description: >-
+      `target`: frames on the target's own mesh, vertex order and UVs;
+      `source`: on the source mesh reduced by topology correction
   method:
-    description: "one method or a list: vtc (the paper's); baselines: 3D deformation_transfer, expression_cloning; 2D eri"
+    description: >-
+      one method or a list: `vtc` (the paper's) or a baseline:
+      `deformation_transfer` (Sumner & Popović 2004) or `expression_cloning`
+      (Noh & Neumann 2001) for meshes, `eri` (expression ratio images, Liu et
+      al. 2001) for photos. A pair runs the listed methods of its kind, `vtc` at
+      the top of the pair's folder and each baseline in `<method>/`; a kind
+      present that none fits is a configuration error
     default: vtc
     oneOf:
       - &method {enum: [vtc, eri, deformation_transfer, expression_cloning]}
       - {type: array, minItems: 1, maxItems: 4, uniqueItems: true, items: *method}
-  metrics: {type: boolean, default: true, description: "figures of every result (stages/metrics.py) and the evaluation table"}
-  pictures: {type: boolean, default: true, description: "views, heat maps and side-by-side sheets of the pictured frames"}
-  preview: {type: boolean, default: false, description: "an MP4 of every 3D result sequence (front view)"}
+  metrics:
+    type: boolean
+    default: true
+    description: "the quality figures of every result (`metrics.json`, `metrics.csv`) and `<results_dir>/evaluation.{csv,md,html}`"
+  pictures:
+    type: boolean
+    default: true
+    description: "shaded views (`pictures/`), error heat maps where a reference is given, and side-by-side sheets (`sheets/`) of the pictured frames"
+  preview:
+    type: boolean
+    default: false
+    description: "`true`: also `preview.mp4` per 3D pair and method, the whole sequence's front views at `fps`"
   picture_frames:
-    description: '"auto" (a quarter, half and three quarters into each capture) or a list of frame names'
+    description: '`auto` (a quarter, half and three quarters into each capture) or a list of frame names (those a capture lacks are skipped)'
     default: auto
     oneOf:
       - {const: auto}
       - {type: array, minItems: 1, maxItems: 100, items: {type: string, minLength: 1}}
-  london_evaluation:
-    description: build the 2D evaluation set (captures, targets, references) from the London Set photos first
-    type: object
-    additionalProperties: false
-    required: [dir, people]
-    properties:
-      dir: {type: string, minLength: 1, description: the Face Research Lab London Set folder}
-      people: {type: array, minItems: 1, maxItems: 102, uniqueItems: true, items: {type: string, pattern: "^[0-9]{3}$"}}
-  ict_evaluation:
-    description: build the evaluation set (captures, targets, references) from the ICT FaceKit model first
-    type: object
-    additionalProperties: false
-    required: [dir]
-    properties:
-      dir: {type: string, minLength: 1, description: the ICT FaceKit folder (holding FaceXModel/)}
-required: [captures_dir, targets_dir, results_dir]

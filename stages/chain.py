@@ -1,0 +1,81 @@
+"""The 3D correspondence chain in memory: what the workflow runs stage by stage with files.
+
+alignment -> cylindrical projection -> mesh image -> resampling -> topology
+correction; then :class:`stages.retarget.Retargeter` maps frames. Used by the
+tests and benchmarks, and by anyone scripting the method without the workflow.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stages.core.cylinder import CylinderFrame, cylindrical_mesh, face_frame, hidden_vertices
+from stages.core.landmarks import Landmarks, shared_extras
+from stages.core.mesh_image_file import ImageExtent
+from stages.core.mesh_io import Mesh
+from stages.core.similarity import apply_transform, similarity_transform
+from stages.mesh_image import mesh_image
+from stages.resample import resample, sample_exact, sample_mesh_image
+from stages.retarget import Retargeter
+from stages.topology import correct_topology
+
+
+@dataclass
+class Correspondence:
+    to_source: np.ndarray  # 4 x 4: target onto source
+    frame: CylinderFrame
+    matched: np.ndarray  # per source vertex
+    reduced_source: Mesh
+    kept: np.ndarray
+    resampled_target: Mesh
+
+    def retargeter(self, target: Mesh | None, method: str = "vtc", frames: int | None = None) -> Retargeter:
+        """Frames onto the target's own mesh (or, with None, the reduced source topology).
+
+        ``frames``: how many it will map, where known (it picks the sparse solver).
+        """
+        reduced, kept, resampled = self.reduced_source, self.kept, self.resampled_target
+        if target is None:
+            return Retargeter(reduced, kept, resampled, method=method, frames=frames)
+        aligned = target.with_vertices(apply_transform(self.to_source, target.vertices))
+        hidden = hidden_vertices(aligned, self.frame)
+        return Retargeter(reduced, kept, resampled, aligned.vertices, target, hidden, method, frames)
+
+    def to_target_frame(self, points: np.ndarray) -> np.ndarray:
+        return apply_transform(np.linalg.inv(self.to_source), points)
+
+
+def correspond(
+    source: Mesh,
+    source_landmarks: Landmarks,
+    target: Mesh,
+    target_landmarks: Landmarks,
+    width: int = 2048,
+    sampler: str = "mesh_image",
+) -> Correspondence:
+    names = shared_extras(source_landmarks, target_landmarks)
+    to_source = similarity_transform(
+        target_landmarks.feature_points(names), source_landmarks.feature_points(names)
+    )
+    aligned = target.with_vertices(apply_transform(to_source, target.vertices))
+    aligned_landmarks = target_landmarks.mapped(lambda p: apply_transform(to_source, p))
+    frame = face_frame(source_landmarks)
+    target_unrolled = cylindrical_mesh(aligned, frame)
+    if sampler == "mesh_image":
+        used = target_unrolled.vertices[np.unique(target_unrolled.face_vertex_indices)]
+        extent = ImageExtent.around(used, width)
+        xyz, covered = mesh_image(target_unrolled, frame, extent)
+
+        def sample(sv):
+            return sample_mesh_image(xyz, covered, extent, sv)
+    else:
+
+        def sample(sv):
+            return sample_exact(target_unrolled, aligned.vertices, sv)
+
+    points, matched = resample(source, source_landmarks, aligned, aligned_landmarks, frame, sample)
+    reduced, kept = correct_topology(source, matched)
+    resampled = reduced.with_vertices(points[kept])
+    return Correspondence(to_source, frame, matched, reduced, kept, resampled)

@@ -1,0 +1,100 @@
+"""Images in and out through OpenImageIO (PNG, JPEG, TIFF, EXR, ...), keeping their bit depth.
+
+Pictures are handled as float32 RGB in [0, 1] (grayscale is spread to three
+channels; an alpha channel is kept aside and written back; a CMYK JPEG is
+converted to RGB by OpenImageIO, without colour management); ``ImageInfo``
+remembers what the file was so a result is written the same way. Luminance
+and chroma are YUV with BT.601 weights (the paper's Y of YUV).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stages.core.files import atomic_path
+
+
+class ImageError(ValueError):
+    """An image that cannot be used, with the file named in the message."""
+
+
+@dataclass(frozen=True)
+class ImageInfo:
+    format: str  # OpenImageIO type name of the file's pixels: uint8, uint16, half, float
+    channels: int
+    alpha: np.ndarray | None = None
+
+
+def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
+    """(H, W, 3) float32 RGB in [0, 1], and what the file held."""
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    if not path.is_file():
+        raise ImageError(f"{path}: no such image file")
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise ImageError(f"{path}: cannot be read as an image ({' '.join(oiio.geterror().split())})")
+    spec = image.spec()
+    pixels = image.read_image(oiio.FLOAT)
+    # libjpeg fills a cut-off JPEG with grey and only warns: OpenImageIO keeps that as an error
+    problem = " ".join(image.geterror().split())
+    image.close()
+    if pixels is None or problem:
+        detail = f" ({problem})" if problem else ""
+        raise ImageError(
+            f"{path}: the image data cannot be read, the file is cut off (truncated) or damaged{detail}; "
+            "export or copy the file again"
+        )
+    pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    # A CMYK JPEG arrives as RGB (OpenImageIO converts it, without colour management)
+    if spec.nchannels > 4:
+        raise ImageError(
+            f"{path}: {spec.nchannels}-channel images are not supported; save it as RGB, RGBA or grayscale"
+        )
+    alpha = None
+    if spec.nchannels in (2, 4):
+        alpha = pixels[..., -1].copy()
+        pixels = pixels[..., :-1]
+    if pixels.shape[2] == 1:
+        pixels = np.repeat(pixels, 3, axis=2)
+    info = ImageInfo(str(spec.format), spec.nchannels, alpha)
+    return np.clip(pixels, 0.0, None), info
+
+
+def write_image(path: str | os.PathLike, rgb: np.ndarray, info: ImageInfo | None = None) -> None:
+    """Write float RGB in [0, 1] with the bit depth (and alpha, grayscale) of ``info``; atomically."""
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    info = info or ImageInfo("uint8", 3)
+    pixels = np.clip(rgb, 0.0, 1.0) if info.format in ("uint8", "uint16") else rgb
+    if info.channels in (1, 2):
+        pixels = rgb_to_yuv(pixels)[..., :1]
+    if info.alpha is not None and info.alpha.shape == pixels.shape[:2]:
+        pixels = np.concatenate([pixels, info.alpha[..., None]], axis=2)
+    fmt = info.format if path.suffix.lower() in (".png", ".tif", ".tiff", ".exr") else "uint8"
+    if path.suffix.lower() == ".exr" and fmt in ("uint8", "uint16"):
+        fmt = "half"
+    buffer = oiio.ImageBuf(oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], fmt))
+    buffer.set_pixels(oiio.ROI(), np.ascontiguousarray(pixels, dtype=np.float32))
+    with atomic_path(path) as tmp:
+        if not buffer.write(str(tmp)):
+            raise ImageError(f"{path}: cannot be written ({buffer.geterror()})")
+
+
+# BT.601 RGB <-> YUV (Y in [0, 1], U and V centred on 0).
+_TO_YUV = np.array([[0.299, 0.587, 0.114], [-0.14713, -0.28886, 0.436], [0.615, -0.51499, -0.10001]])
+_FROM_YUV = np.linalg.inv(_TO_YUV)
+
+
+def rgb_to_yuv(rgb: np.ndarray) -> np.ndarray:
+    return rgb @ _TO_YUV.T.astype(np.float32)
+
+
+def yuv_to_rgb(yuv: np.ndarray) -> np.ndarray:
+    return yuv @ _FROM_YUV.T.astype(np.float32)

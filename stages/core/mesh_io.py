@@ -1,0 +1,529 @@
+"""Polygon meshes in and out of files, kept as they are.
+
+Reading goes through pymeshlab, so every format it reads works (OBJ, PLY, OFF,
+STL, ...). MeshLab stores triangles only and marks the interior edges of each
+polygon "faux"; :meth:`pymeshlab.Mesh.polygonal_face_list` gives the polygons
+back, so a quad mesh stays a quad mesh. The vertex order of the file is kept.
+
+Writing OBJ, PLY and OFF is done here rather than through pymeshlab because its
+writers (measured with pymeshlab 2025.7) round OBJ coordinates to 7 digits, lose
+per-corner UVs once coordinates are replaced, and triangulate PLY output. Our
+writers keep float64 coordinates exactly (17 significant digits in text
+formats, doubles in binary PLY), polygons, and UVs (OBJ: per corner, seams
+kept; PLY: per vertex). Other formats are written by pymeshlab as triangles.
+
+The in-memory layout is USD's: ``face_vertex_counts`` (one entry per polygon)
+and ``face_vertex_indices`` (the polygons' corners, concatenated), plus
+optional per-corner UVs (USD's ``faceVarying`` ``primvars:st``).
+
+Every polygon is read starting at its smallest vertex index (same cyclic
+order, same orientation), so that reads are deterministic. Known pymeshlab
+behaviour on read: UVs are held in float32 (they come back to about 1e-7), and
+a face that repeats a vertex index (for example ``f 1 2 2``) is dropped.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from stages.core.files import atomic_path
+
+WRITABLE_EXACT = (".obj", ".ply", ".off")
+
+
+# An OBJ's statements, one per line (the captured text stops at a comment): the
+# readers, the input check and the job sizes all count and parse them alike.
+OBJ_VERTEX_LINES = re.compile(rb"(?m)^[ \t]*v[ \t]+([^\r\n#]*)")
+OBJ_TEXTURE_LINES = re.compile(rb"(?m)^[ \t]*vt[ \t]+([^\r\n#]*)")
+OBJ_FACE_LINES = re.compile(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)")
+
+
+class MeshError(ValueError):
+    """A mesh file that cannot be used, with the file named in the message."""
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A polygon mesh: vertices, polygons in USD layout, optional corner UVs."""
+
+    vertices: np.ndarray  # (V, 3) float64
+    face_vertex_counts: np.ndarray  # (F,) int64, each >= 3
+    face_vertex_indices: np.ndarray  # (sum(counts),) int64
+    corner_uvs: np.ndarray | None = None  # (sum(counts), 2) float64
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.face_vertex_counts)
+
+    @property
+    def face_starts(self) -> np.ndarray:
+        """Index into ``face_vertex_indices`` of each polygon's first corner."""
+        return np.concatenate([[0], np.cumsum(self.face_vertex_counts)[:-1]]).astype(np.int64)
+
+    def with_vertices(self, vertices: np.ndarray) -> Mesh:
+        """The same topology and UVs with new vertex positions."""
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if vertices.shape != self.vertices.shape:
+            raise ValueError(f"expected vertices of shape {self.vertices.shape}, got {vertices.shape}")
+        return replace(self, vertices=vertices)
+
+    def same_topology(self, other: Mesh) -> bool:
+        """True when both meshes have the same vertex count and the same polygons."""
+        return (
+            self.n_vertices == other.n_vertices
+            and np.array_equal(self.face_vertex_counts, other.face_vertex_counts)
+            and np.array_equal(self.face_vertex_indices, other.face_vertex_indices)
+        )
+
+    def triangles(self) -> np.ndarray:
+        """Fan triangulation of every polygon, (T, 3), for renderers and ray casting."""
+        counts = self.face_vertex_counts
+        starts = self.face_starts
+        n_tris = counts - 2
+        face_of_tri = np.repeat(np.arange(self.n_faces), n_tris)
+        k = np.arange(n_tris.sum()) - np.repeat(np.cumsum(n_tris) - n_tris, n_tris)
+        first = starts[face_of_tri]
+        idx = self.face_vertex_indices
+        return np.stack([idx[first], idx[first + k + 1], idx[first + k + 2]], axis=1)
+
+
+def read_mesh(path: str | os.PathLike) -> Mesh:
+    """Read any mesh format pymeshlab reads; raise MeshError naming the file on failure."""
+    import pymeshlab
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"{path}: no such mesh file")
+    if path.stat().st_size == 0:
+        raise MeshError(f"{path}: the file is empty")
+    obj_polygons = None
+    if path.suffix.lower() == ".obj":
+        # before pymeshlab, which aborts the whole process on a face that refers to a missing vertex
+        data = path.read_bytes()
+        vertex_lines = len(OBJ_VERTEX_LINES.findall(data))
+        obj_polygons = _obj_polygons(path, data, vertex_lines)
+    meshset = pymeshlab.MeshSet()
+    try:
+        meshset.load_new_mesh(str(path))
+    except pymeshlab.PyMeshLabException as error:
+        detail = " ".join(str(error).split())
+        raise MeshError(f"{path}: cannot be read as a mesh ({detail})") from None
+    mesh = meshset.current_mesh()
+    vertices = np.array(mesh.vertex_matrix(), dtype=np.float64)
+    if len(vertices) == 0:
+        raise MeshError(f"{path}: the mesh has no vertices")
+    if mesh.face_number() == 0:
+        raise MeshError(f"{path}: the mesh has no faces (a point cloud cannot be animated)")
+    if obj_polygons is not None:
+        if len(vertices) != vertex_lines:
+            raise MeshError(
+                f"{path}: the file has {vertex_lines} vertex lines but {len(vertices)} vertices "
+                "could be read (invalid coordinates?)"
+            )
+        counts, indices, corner_uvs = obj_polygons
+        order = _canonical_corner_order(counts, indices)
+        return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
+    polygons = _ply_polygons(path.read_bytes(), len(vertices)) if path.suffix.lower() == ".ply" else None
+    if polygons is None:
+        polygons = mesh.polygonal_face_list()
+        counts = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
+        indices = np.concatenate(polygons).astype(np.int64)
+    else:
+        counts, indices = polygons
+        if len(indices) and (indices.min() < 0 or indices.max() >= len(vertices)):
+            raise MeshError(f"{path}: a face refers to a vertex that does not exist")
+    corner_uvs = None
+    if mesh.has_wedge_tex_coord():
+        corner_uvs = _corner_uvs_from_wedges(
+            path, counts, indices, mesh.face_matrix(), mesh.wedge_tex_coord_matrix(), len(vertices)
+        )
+    elif mesh.has_vertex_tex_coord():
+        corner_uvs = np.asarray(mesh.vertex_tex_coord_matrix(), dtype=np.float64)[indices]
+    order = _canonical_corner_order(counts, indices)
+    return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
+
+
+def obj_face_lines(data: bytes) -> bytes:
+    """An OBJ's ``f`` statements as they are written: two files whose face lines agree share one topology."""
+    return b"\n".join(OBJ_FACE_LINES.findall(data))
+
+
+def obj_vertices(data: bytes) -> np.ndarray | None:
+    """An OBJ's vertex positions (N, 3) from its ``v`` lines in one vectorized parse; None where
+    the lines are not all alike (a reader then reads the file in full)."""
+    rows = OBJ_VERTEX_LINES.findall(data)
+    if not rows:
+        return None
+    fields = b" ".join(rows).split()
+    width = len(rows[0].split())
+    if width < 3 or len(fields) != width * len(rows):
+        return None
+    try:
+        return np.array(fields).astype(np.float64).reshape(len(rows), width)[:, :3]
+    except ValueError:
+        return None
+
+
+def _obj_polygons(
+    path: Path, data: bytes, n_vertices: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """An OBJ's polygons and per-corner UVs as the file has them.
+
+    pymeshlab triangulates polygons on reading and rebuilds them from "faux"
+    edges: measured on a quad-dominant remesh, that merged 61 pairs of quads
+    into octagons, and on re-reading those it did not return (an endless
+    loop); it also drops faces that repeat a vertex or another face, and keeps
+    UVs in float32. So the ``f`` and ``vt`` lines are read here (vertices still
+    come from pymeshlab, which parses and checks the file).
+    """
+    counts, vertex_refs, uv_refs = [], [], []
+    for line in OBJ_FACE_LINES.findall(data):
+        corners = line.split()
+        counts.append(len(corners))
+        for corner in corners:
+            refs = corner.split(b"/")
+            vertex_refs.append(int(refs[0]))
+            uv_refs.append(int(refs[1]) if len(refs) > 1 and refs[1] else 0)
+    if any(c < 3 for c in counts):
+        raise MeshError(f"{path}: a face has fewer than 3 corners")
+    indices = np.array(vertex_refs, dtype=np.int64)
+    indices = np.where(indices < 0, n_vertices + indices, indices - 1)  # negative: relative to the end
+    if len(indices) and (indices.min() < 0 or indices.max() >= n_vertices):
+        raise MeshError(f"{path}: a face refers to a vertex that does not exist")
+    uv_index = np.array(uv_refs, dtype=np.int64)
+    corner_uvs = None
+    if len(uv_index) and (uv_index != 0).all():
+        rows = OBJ_TEXTURE_LINES.findall(data)
+        uvs = np.array([[float(v) for v in row.split()[:2]] for row in rows], dtype=np.float64).reshape(-1, 2)
+        uv_index = np.where(uv_index < 0, len(uvs) + uv_index, uv_index - 1)
+        if uv_index.min() < 0 or uv_index.max() >= len(uvs):
+            raise MeshError(f"{path}: a face refers to a texture coordinate that does not exist")
+        corner_uvs = uvs[uv_index]
+    return np.array(counts, dtype=np.int64), indices, corner_uvs
+
+
+PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+             "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+             "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}  # fmt: skip
+
+
+def ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]], int] | None:
+    """A PLY's format, its elements (name, count, properties as the words after ``property``),
+    and the offset of its data; None if it is not PLY."""
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        return None
+    elements, fmt = [], ""
+    for line in data[:end].decode("latin-1").splitlines():
+        words = line.split()
+        if words[:1] == ["format"]:
+            fmt = words[1]
+        elif words[:1] == ["element"] and len(words) == 3:
+            elements.append((words[1], int(words[2]), []))
+        elif words[:1] == ["property"] and elements:
+            elements[-1][2].append(words[1:])
+    return fmt, elements, data.index(b"\n", end) + 1
+
+
+def off_words(data: bytes) -> list[bytes]:
+    """An OFF file's words, comments removed: keyword, counts, then the numbers."""
+    return re.sub(rb"#[^\n]*", b"", data).split()
+
+
+@dataclass(frozen=True)
+class MeshHeader:
+    """What a mesh file says of itself before its data: the one header reader for the input checks,
+    the job sizes and the readers. Counts are None where the format declares none (STL)."""
+
+    vertices: int | None
+    faces: int | None
+    ply_format: str | None = None  # ascii, binary_little_endian, binary_big_endian
+    ply_vertex_properties: tuple[tuple[str, str], ...] = ()  # (name, type) when vertices come first
+    ply_data_offset: int | None = None
+
+
+HEADER_BYTES = 1 << 16  # PLY and OFF headers end well within this
+
+
+def read_mesh_header(path: str | os.PathLike, data: bytes | None = None) -> MeshHeader:
+    """The header of a mesh file (``data``: its bytes where the caller has them; an OBJ's counts
+    need the whole file, PLY and OFF only the first ``HEADER_BYTES``)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if data is None:
+        with path.open("rb") as stream:
+            data = stream.read() if suffix == ".obj" else stream.read(HEADER_BYTES)
+    if suffix == ".obj":
+        return MeshHeader(len(OBJ_VERTEX_LINES.findall(data)), len(OBJ_FACE_LINES.findall(data)))
+    if suffix == ".off":
+        words = off_words(data[:HEADER_BYTES])
+        counts = [int(w) if w.isdigit() else None for w in words[1:3]] + [None, None]
+        return MeshHeader(counts[0], counts[1])
+    if suffix == ".ply":
+        header = ply_header(data)
+        if header is None:
+            return MeshHeader(None, None)
+        fmt, elements, body = header
+        counts = {name: count for name, count, _ in elements}
+        properties = ()
+        if elements and elements[0][0] == "vertex":  # vertices after another element: not decoded here
+            properties = tuple((words[-1], words[0]) for words in elements[0][2])
+        return MeshHeader(counts.get("vertex"), counts.get("face"), fmt, properties, body)
+    return MeshHeader(None, None)
+
+
+def _ply_polygons(data: bytes, n_vertices: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """A PLY's polygons as the file has them (pymeshlab merges some, as for OBJ).
+
+    Handles the common layout: fixed-size vertex properties, then a face
+    element holding one list of corner indices. None for anything else (the
+    caller falls back to pymeshlab's polygons).
+    """
+    header = ply_header(data)
+    if header is None:
+        return None
+    fmt, elements, body = header
+    if [e[0] for e in elements][:2] != ["vertex", "face"] or elements[0][1] != n_vertices:
+        return None
+    _, n_faces, face_properties = elements[1]
+    vertex_types = [p[0] for p in elements[0][2]]
+    if len(face_properties) != 1 or face_properties[0][0] != "list" or "list" in vertex_types:
+        return None
+    count_type, index_type = (PLY_TYPES.get(t) for t in face_properties[0][1:3])
+    if count_type is None or index_type is None or any(t not in PLY_TYPES for t in vertex_types):
+        return None
+    if fmt == "ascii":
+        lines = data[body:].decode("latin-1").split("\n")[n_vertices : n_vertices + n_faces]
+        rows = [[int(v) for v in line.split()] for line in lines]
+        if len(rows) != n_faces or any(len(r) != r[0] + 1 for r in rows if r):
+            return None
+        counts = np.array([r[0] for r in rows], dtype=np.int64)
+        return counts, np.array([v for r in rows for v in r[1:]], dtype=np.int64)
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    if order is None:
+        return None
+    start = body + n_vertices * sum(np.dtype(PLY_TYPES[t]).itemsize for t in vertex_types)
+    count_dtype, index_dtype = np.dtype(order + count_type), np.dtype(order + index_type)
+    first = int(np.frombuffer(data, count_dtype, 1, start)[0]) if n_faces else 0
+    uniform = np.dtype([("n", count_dtype), ("corners", index_dtype, (first,))]) if first else None
+    if uniform is not None and start + n_faces * uniform.itemsize == len(data):
+        records = np.frombuffer(data, uniform, n_faces, start)
+        if (records["n"] == first).all():  # every face has as many corners: one read
+            return np.full(n_faces, first, dtype=np.int64), records["corners"].astype(np.int64).ravel()
+    # Polygons of mixed sizes: walk the records for their counts (plain integers, which is
+    # quick), then read every corner index in one gather.
+    counts, corner_starts, position = np.empty(n_faces, dtype=np.int64), np.empty(n_faces, np.int64), start
+    read_count = (lambda at: data[at]) if count_dtype.itemsize == 1 else (
+        lambda at: int(np.frombuffer(data, count_dtype, 1, at)[0])
+    )  # fmt: skip
+    for k in range(n_faces):
+        counts[k] = read_count(position)
+        corner_starts[k] = position + count_dtype.itemsize
+        position = corner_starts[k] + counts[k] * index_dtype.itemsize
+    face = np.repeat(np.arange(n_faces), counts)
+    corner = np.arange(len(face)) - np.repeat(np.cumsum(counts) - counts, counts)
+    byte = corner_starts[face] + corner * index_dtype.itemsize
+    raw = np.frombuffer(data, np.uint8)[byte[:, None] + np.arange(index_dtype.itemsize)]
+    return counts, raw.copy().view(index_dtype).ravel().astype(np.int64)
+
+
+def _canonical_corner_order(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Corner permutation that starts every polygon at its smallest vertex index.
+
+    pymeshlab returns a polygon starting at a corner of its choosing, and not
+    the same one after a write and re-read; starting each at its smallest
+    vertex (same cyclic order, same orientation) makes reads deterministic, so
+    a mesh, its frames and our outputs compare equal.
+    """
+    face = np.repeat(np.arange(len(counts)), counts)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    first_min = np.lexsort((indices, face))[starts]  # corner holding each face's smallest vertex
+    shift = first_min - starts
+    position = np.arange(len(indices)) - starts[face]
+    return starts[face] + (position + shift[face]) % counts[face]
+
+
+def _corner_uvs_from_wedges(path, counts, indices, triangles, wedge_uvs, n_vertices):
+    """Per-polygon-corner UVs from MeshLab's per-triangle-corner ("wedge") UVs.
+
+    MeshLab fans each polygon into ``count - 2`` consecutive triangles, in
+    polygon order, so polygon p owns the triangles starting at
+    ``cumsum(counts - 2)[p - 1]``; a corner's UV is the wedge UV of that vertex
+    in any of its polygon's triangles.
+    """
+    n_tris = counts - 2
+    if n_tris.sum() != len(triangles):
+        raise MeshError(f"{path}: its polygons and triangles disagree (faces with invalid vertices?)")
+    face_of_tri = np.repeat(np.arange(len(counts)), n_tris)
+    wedge_keys = (np.repeat(face_of_tri, 3) * n_vertices + triangles.reshape(-1)).astype(np.int64)
+    order = np.argsort(wedge_keys, kind="stable")
+    sorted_keys = wedge_keys[order]
+    corner_keys = np.repeat(np.arange(len(counts)), counts) * n_vertices + indices
+    found = np.searchsorted(sorted_keys, corner_keys)
+    found = np.minimum(found, len(sorted_keys) - 1)
+    if not np.array_equal(sorted_keys[found], corner_keys):
+        raise MeshError(f"{path}: a polygon corner has no triangle corner; its UVs cannot be recovered")
+    return np.asarray(wedge_uvs, dtype=np.float64).reshape(-1, 2)[order[found]]
+
+
+def write_mesh(mesh: Mesh, path: str | os.PathLike) -> None:
+    """Write a mesh, choosing the format by extension, atomically (no half-written file).
+
+    OBJ, PLY and OFF keep polygons, float64 coordinates and (OBJ, PLY) UVs;
+    other formats go through pymeshlab as triangles.
+    """
+    try:
+        writer = MeshWriter(mesh, Path(path).suffix)
+    except MeshError as error:
+        raise MeshError(f"{path}: {error}") from None
+    writer.write(mesh.vertices, path)
+
+
+class MeshWriter:
+    """Writes many vertex sets on one topology (the frames of a result) quickly.
+
+    Everything but the vertex positions (faces, UVs, headers) is encoded once.
+    """
+
+    def __init__(self, template: Mesh, suffix: str):
+        self.template = template
+        self.suffix = suffix.lower()
+        if self.suffix == ".obj":
+            self._static = _obj_static(template)
+        elif self.suffix == ".ply":
+            self._static = _ply_static(template)
+        elif self.suffix == ".off":
+            self._static = _off_static(template)
+        else:
+            self._static = None
+
+    def write(self, vertices: np.ndarray, path: str | os.PathLike) -> None:
+        path = Path(path)
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if vertices.shape != self.template.vertices.shape:
+            raise ValueError(f"need vertices of shape {self.template.vertices.shape}, not {vertices.shape}")
+        with atomic_path(path) as tmp:
+            if self.suffix == ".obj":
+                header, tail = self._static
+                tmp.write_text(header + _float_lines("v ", vertices) + tail)
+            elif self.suffix == ".ply":
+                header, vertex_fields, uvs, faces = self._static
+                records = np.empty(len(vertices), dtype=vertex_fields)
+                records["x"], records["y"], records["z"] = vertices.T
+                if uvs is not None:
+                    records["u"], records["v"] = uvs.T
+                tmp.write_bytes(header + records.tobytes() + faces)
+            elif self.suffix == ".off":
+                header, faces = self._static
+                tmp.write_text(header + _float_lines("", vertices) + faces)
+            else:
+                _write_with_pymeshlab(self.template.with_vertices(vertices), tmp)
+
+
+def _float_lines(prefix: str, rows: np.ndarray) -> str:
+    # %r is the shortest text that reads back as exactly the same float64.
+    fmt = prefix + " ".join(["%r"] * rows.shape[1]) + "\n"
+    return "".join(fmt % tuple(r) for r in rows.tolist())
+
+
+def _polygon_lines(prefix: str, counts: np.ndarray, corner_tokens: list[str]) -> str:
+    lines = []
+    pos = 0
+    for count in counts.tolist():
+        lines.append(prefix + " ".join(corner_tokens[pos : pos + count]))
+        pos += count
+    return "\n".join(lines) + "\n"
+
+
+def _obj_static(mesh: Mesh) -> tuple[str, str]:
+    vertex_tokens = (mesh.face_vertex_indices + 1).astype(str)
+    uv_lines = ""
+    if mesh.corner_uvs is not None:
+        # One vt per distinct UV value keeps seams as they are and files small.
+        uvs, uv_index = np.unique(mesh.corner_uvs, axis=0, return_inverse=True)
+        uv_lines = _float_lines("vt ", uvs)
+        tokens = np.char.add(np.char.add(vertex_tokens, "/"), (uv_index.reshape(-1) + 1).astype(str))
+    else:
+        tokens = vertex_tokens
+    header = "# written by expression-analogy (stages.mesh_io)\n"
+    return header, uv_lines + _polygon_lines("f ", mesh.face_vertex_counts, tokens.tolist())
+
+
+def _off_static(mesh: Mesh) -> tuple[str, str]:
+    tokens = mesh.face_vertex_indices.astype(str).tolist()
+    lines = []
+    pos = 0
+    for count in mesh.face_vertex_counts.tolist():
+        lines.append(f"{count} " + " ".join(tokens[pos : pos + count]))
+        pos += count
+    return f"OFF\n{mesh.n_vertices} {mesh.n_faces} 0\n", "\n".join(lines) + "\n"
+
+
+def per_vertex_uvs(mesh: Mesh) -> np.ndarray | None:
+    """UVs as one value per vertex when the mesh has no UV seams, else None."""
+    if mesh.corner_uvs is None:
+        return None
+    uvs = np.full((mesh.n_vertices, 2), np.nan)
+    uvs[mesh.face_vertex_indices] = mesh.corner_uvs
+    if not np.array_equal(uvs[mesh.face_vertex_indices], mesh.corner_uvs):
+        return None
+    return np.nan_to_num(uvs)
+
+
+def _ply_static(mesh: Mesh):
+    """Binary little-endian PLY with double coordinates, polygons, per-vertex UVs.
+
+    MeshLab reads PLY UVs per vertex (``texture_u``, ``texture_v``) on polygon
+    meshes, and per-corner ``texcoord`` lists only on triangles; a polygon mesh
+    with UV seams therefore cannot be written as PLY without loss: use OBJ.
+    """
+    vertex_uvs = per_vertex_uvs(mesh)
+    if mesh.corner_uvs is not None and vertex_uvs is None:
+        raise MeshError(
+            "this polygon mesh has UV seams, which PLY cannot hold for MeshLab-based "
+            "readers; write it as .obj instead"
+        )
+    if mesh.face_vertex_counts.max() > 255:
+        raise MeshError("a polygon has more than 255 corners, which PLY lists cannot hold")
+    fields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment written by expression-analogy (stages.mesh_io)",
+        f"element vertex {mesh.n_vertices}",
+        "property double x",
+        "property double y",
+        "property double z",
+    ]
+    if vertex_uvs is not None:
+        fields += [("u", "<f4"), ("v", "<f4")]
+        header += ["property float texture_u", "property float texture_v"]
+    header += [f"element face {mesh.n_faces}", "property list uchar int vertex_indices", "end_header"]
+    # Each face record is its corner count (uchar) followed by the corners (int32).
+    counts = mesh.face_vertex_counts
+    face_bytes = np.empty(len(counts) + 4 * len(mesh.face_vertex_indices), dtype=np.uint8)
+    record_starts = np.concatenate([[0], np.cumsum(1 + 4 * counts)[:-1]])
+    face_bytes[record_starts] = counts
+    corner_byte = np.delete(np.arange(len(face_bytes)), record_starts)
+    face_bytes[corner_byte] = np.frombuffer(mesh.face_vertex_indices.astype("<i4").tobytes(), np.uint8)
+    return ("\n".join(header) + "\n").encode("ascii"), fields, vertex_uvs, face_bytes.tobytes()
+
+
+def _write_with_pymeshlab(mesh: Mesh, path: Path) -> None:
+    import pymeshlab
+
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.triangles().astype(np.int32)))
+    try:
+        meshset.save_current_mesh(str(path))
+    except pymeshlab.PyMeshLabException as error:
+        raise MeshError(f"{path}: cannot be written ({' '.join(str(error).split())})") from None

@@ -1,0 +1,236 @@
+"""Where a run's inputs come from: the one place that knows every source of captures and targets.
+
+The configuration key ``inputs`` picks one::
+
+    folders            the user's captures_dir and targets_dir: read, never written
+    demo               the synthetic demo (demo.py): built into demo/
+    ict_capture        a 300-frame ICT FaceKit performance (ict_capture.py): ict/
+    ict_evaluation     the ICT FaceKit evaluation set, references too (ict_evaluation.py): evaluation/
+    london_evaluation  the London Set photos, references too (london.py): london/
+
+A built set is written by one command (the workflow's ``build_inputs`` rule)
+into a folder of its own, relative to the working directory; ``captures_dir``
+and ``targets_dir`` belong to ``folders`` alone, so a built set never lands in a
+user's folder. Adding a dataset means one entry in ``DATASETS``.
+"""
+
+from __future__ import annotations
+
+import shlex
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from stages.datasets import demo, ict_capture, ict_evaluation, london
+
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
+DEMO_FRAMES = 30
+
+
+class ConfigError(Exception):
+    """A configuration that cannot run; the message says which key to change."""
+
+
+def is_photo(path: Path) -> bool:
+    """2D inputs are photos; 3D inputs are meshes."""
+    return Path(path).suffix.lower() in IMAGE_SUFFIXES
+
+
+@dataclass
+class Inputs:
+    """A run's captures and targets, their reference results, and what builds them (if anything)."""
+
+    captures: dict[str, tuple[Path, list[Path]]]  # capture: (neutral, frames in time order)
+    targets: dict[str, Path]  # target: neutral
+    built_references: dict[tuple[str, str], list[Path]] = field(default_factory=dict)
+    built: list[Path] = field(default_factory=list)  # every file the build command writes
+    command: str | None = None  # the shell command that writes them
+
+    def exists_or_built(self, paths: list[Path]) -> list[Path]:
+        """Those of ``paths`` (optional inputs, such as landmark files) that exist or will be built."""
+        built = set(self.built)
+        return [p for p in paths if p in built or p.is_file()]
+
+    def references(self, capture: str, target: str) -> list[Path]:
+        """The target's known answer for each of the capture's frames, or [] (README: references)."""
+        if self.command is not None:
+            return self.built_references.get((capture, target), [])
+        folder = self.targets[target].parent / "reference" / capture
+        if not folder.is_dir():
+            return []
+        suffixes = IMAGE_SUFFIXES if is_photo(self.targets[target]) else MESH_SUFFIXES
+        found, missing = [], []
+        for frame in self.captures[capture][1]:
+            match = [folder / f"{frame.stem}{s}" for s in suffixes if (folder / f"{frame.stem}{s}").is_file()]
+            (found if match else missing).append(match[0] if match else frame.stem)
+        if missing:
+            raise ConfigError(
+                f"{folder}: no reference for frames {', '.join(missing[:5])}; give one per frame or none"
+            )
+        return found
+
+
+# -- the user's folders ----------------------------------------------------------------------------
+
+
+def find_neutral(folder: Path) -> Path | None:
+    found = [
+        folder / f"neutral{s}" for s in MESH_SUFFIXES + IMAGE_SUFFIXES if (folder / f"neutral{s}").is_file()
+    ]
+    if len(found) > 1:
+        raise ConfigError(f"{folder}: several neutral meshes ({', '.join(p.name for p in found)}); keep one")
+    return found[0] if found else None
+
+
+def folder_inputs(captures_dir: Path, targets_dir: Path) -> Inputs:
+    """Every ``<captures_dir>/<capture>/`` with a neutral and frames; every ``<targets_dir>/<target>/``."""
+    if not captures_dir.is_dir():
+        raise ConfigError(f"captures_dir {str(captures_dir)!r} is not a folder")
+    captures = {}
+    for folder in sorted(p for p in captures_dir.iterdir() if p.is_dir()):
+        neutral = find_neutral(folder)
+        if neutral is None:
+            continue
+        kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
+        frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
+        if not frames:
+            what = "photos" if is_photo(neutral) else "meshes"
+            raise ConfigError(f"{folder}: no frames (expected {what} in {folder / 'frames'})")
+        captures[folder.name] = (neutral, frames)
+    if not captures:
+        raise ConfigError(
+            f"captures_dir {str(captures_dir)!r} holds no capture (a folder with neutral.<ext>)"
+        )
+    if not targets_dir.is_dir():
+        raise ConfigError(f"targets_dir {str(targets_dir)!r} is not a folder")
+    targets = {}
+    for folder in sorted(p for p in targets_dir.iterdir() if p.is_dir()):
+        neutral = find_neutral(folder)
+        if neutral is not None:
+            targets[folder.name] = neutral
+    if not targets:
+        raise ConfigError(f"targets_dir {str(targets_dir)!r} holds no target (a folder with neutral.<ext>)")
+    return Inputs(captures, targets)
+
+
+# -- built sets ------------------------------------------------------------------------------------
+
+
+def beside(path: Path, name: str = "landmarks.json") -> Path:
+    return path.with_name(name)
+
+
+def demo_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
+    meshes = captures / demo.DEMO_CAPTURE
+    photos = captures / demo.DEMO_PHOTO_CAPTURE
+    capture_set = {
+        demo.DEMO_CAPTURE: (
+            meshes / "neutral.obj",
+            [meshes / "frames" / f"{n}.obj" for n in demo.demo_frame_names(DEMO_FRAMES)],
+        ),
+        demo.DEMO_PHOTO_CAPTURE: (
+            photos / "neutral.png",
+            [photos / "frames" / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)],
+        ),
+    }
+    target_set = {t: targets / t / f"neutral{s}" for t, s in demo.DEMO_TARGETS.items()}
+    target_set[demo.DEMO_PHOTO_TARGET] = targets / demo.DEMO_PHOTO_TARGET / "neutral.png"
+    reference_folder = targets / demo.DEMO_PHOTO_TARGET / "reference" / demo.DEMO_PHOTO_CAPTURE
+    references = [reference_folder / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)]
+    built = [p for neutral, frames in capture_set.values() for p in (neutral, beside(neutral), *frames)]
+    built += [f.with_suffix(".landmarks.json") for f in capture_set[demo.DEMO_PHOTO_CAPTURE][1]]
+    built += [p for neutral in target_set.values() for p in (neutral, beside(neutral))]
+    built += [p for r in references for p in (r, r.with_suffix(".landmarks.json"))]
+    command = ["python", "-m", "stages.datasets.demo", "--captures-dir", str(captures)]
+    command += ["--targets-dir", str(targets), "--frames", str(DEMO_FRAMES)]
+    return Inputs(
+        capture_set,
+        target_set,
+        {(demo.DEMO_PHOTO_CAPTURE, demo.DEMO_PHOTO_TARGET): references},
+        built,
+        shlex.join(command),
+    )
+
+
+def model_folder(config: dict, key: str, inputs: str, what: str) -> str:
+    if not config.get(key):
+        raise ConfigError(f"inputs: {inputs} needs {key}: {what}")
+    return str(config[key])
+
+
+def ict_capture_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
+    ict = model_folder(
+        config, "ict_facekit_dir", "ict_capture", "the ICT FaceKit folder (holding FaceXModel/)"
+    )
+    folder = captures / ict_capture.CAPTURE
+    names = ict_capture.frame_names(config["ict_capture_frames"])
+    capture_set = {
+        ict_capture.CAPTURE: (folder / "neutral.obj", [folder / "frames" / f"{n}.ply" for n in names])
+    }
+    target_set = {t: targets / t / "neutral.obj" for t in ict_capture.TARGETS}
+    built = [p for neutral, frames in capture_set.values() for p in (neutral, beside(neutral), *frames)]
+    built += [p for neutral in target_set.values() for p in (neutral, beside(neutral))]
+    command = ["python", "-m", "stages.datasets.ict_capture", "--ict", ict, "--captures-dir", str(captures)]
+    command += ["--targets-dir", str(targets), "--frames", str(config["ict_capture_frames"])]
+    return Inputs(capture_set, target_set, {}, built, shlex.join(command))
+
+
+def ict_evaluation_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
+    what = "the ICT FaceKit folder (holding FaceXModel/)"
+    ict = model_folder(config, "ict_facekit_dir", "ict_evaluation", what)
+    capture_set = ict_evaluation.capture_paths(captures)
+    target_set = ict_evaluation.target_paths(targets)
+    references = ict_evaluation.reference_paths(captures, targets)
+    built = [p for neutral, frames in capture_set.values() for p in (neutral, beside(neutral), *frames)]
+    built += [p for neutral in target_set.values() for p in (neutral, beside(neutral))]
+    built += [p for paths in references.values() for p in paths]
+    command = ["python", "-m", "stages.datasets.ict_evaluation", "--ict", ict]
+    command += ["--captures-dir", str(captures), "--targets-dir", str(targets)]
+    return Inputs(capture_set, target_set, references, built, shlex.join(command))
+
+
+def london_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
+    what = "the Face Research Lab London Set folder (holding neutral_front/)"
+    folder = model_folder(config, "london_set_dir", "london_evaluation", what)
+    people = [str(p) for p in config["london_people"]]
+    capture_set = london.capture_paths(captures, people)
+    target_set = london.target_paths(targets, people)
+    references = london.reference_paths(targets, people)
+    built = [p for neutral, frames in capture_set.values() for p in (neutral, *frames)]  # landmarks: detected
+    built += list(target_set.values()) + [p for paths in references.values() for p in paths]
+    command = ["python", "-m", "stages.datasets.london", "--london", folder, "--people", *people]
+    command += ["--captures-dir", str(captures), "--targets-dir", str(targets)]
+    return Inputs(capture_set, target_set, references, built, shlex.join(command))
+
+
+@dataclass(frozen=True)
+class Dataset:
+    folder: str  # where it is built, relative to the working directory
+    inputs: Callable[[dict, Path, Path], Inputs]  # (config, captures folder, targets folder)
+
+
+DATASETS = {
+    "demo": Dataset("demo", demo_inputs),
+    "ict_capture": Dataset("ict", ict_capture_inputs),
+    "ict_evaluation": Dataset("evaluation", ict_evaluation_inputs),
+    "london_evaluation": Dataset("london", london_inputs),
+}
+
+
+def resolve_inputs(config: dict) -> Inputs:
+    """The inputs the configuration asks for (config validated, defaults filled in)."""
+    source = config["inputs"]
+    given = [key for key in ("captures_dir", "targets_dir") if config.get(key)]
+    if source == "folders":
+        missing = [key for key in ("captures_dir", "targets_dir") if key not in given]
+        if missing:
+            raise ConfigError(f"inputs: folders needs {' and '.join(missing)} (your captures and characters)")
+        return folder_inputs(Path(config["captures_dir"]), Path(config["targets_dir"]))
+    if given:
+        raise ConfigError(
+            f"{' and '.join(given)} are read only with inputs: folders (inputs: {source} builds its own "
+            f"into {DATASETS[source].folder}/); add inputs=folders to use your folders"
+        )
+    folder = Path(DATASETS[source].folder)
+    return DATASETS[source].inputs(config, folder / "captures", folder / "targets")

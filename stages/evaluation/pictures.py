@@ -1,0 +1,224 @@
+"""Pictures of results: shaded views, error heat maps and side-by-side sheets (Open3D offscreen).
+
+Meshes are rendered orthographically and shaded, front and three-quarter
+(45 degrees towards the subject's left), in the face frame of their landmarks
+(stages/cylindrical.py) so every picture of a person shares one camera.
+Heat maps colour each vertex by the paper's error bins (Fig. 11): green
+< 0.1 %, blue 0.1-0.5 %, orange 0.5-2 %, red >= 2 %, grey where the reference
+does not move. A sheet puts, for one frame, the source neutral, the source
+expression, the target neutral and each method's result side by side with
+their names; 2D sheets do the same with the photos. A preview is the whole
+sequence's front views as an MP4 (OpenCV).
+
+    python -m stages.evaluation.pictures views --template T.obj --landmarks T.json --points P.npz ...
+        --frames f0010 ... --out-dir D [--references R.obj ...]
+    python -m stages.evaluation.pictures sheet --labels A B ... --meshes M1 M2 ... --landmarks L1 L2 ... \
+        --out S.png
+    python -m stages.evaluation.pictures sheet --labels A B ... --photos P1 P2 ... --out S.png
+    python -m stages.evaluation.pictures preview --template T.obj --landmarks T.json --points P.npz ... \
+        --out V.mp4
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from stages.core.cli import run_stage
+from stages.core.files import atomic_path
+from stages.core.mesh_io import Mesh, MeshError, read_mesh
+
+SIZE = 512
+BIN_COLOURS = np.array([[0.1, 0.7, 0.2], [0.15, 0.35, 0.9], [1.0, 0.55, 0.0], [0.85, 0.1, 0.1]])
+STILL_COLOUR = np.array([0.75, 0.75, 0.75])
+
+
+def camera_axes(landmarks: np.ndarray, turn_degrees: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(front, up) of a view of the face, turned about its up axis towards the subject's left."""
+    from stages.core.cylinder import face_frame
+    from stages.core.landmarks import Landmarks
+
+    right, up, forward = face_frame(Landmarks(landmarks)).rotation
+    angle = np.radians(turn_degrees)
+    return np.cos(angle) * forward - np.sin(angle) * right, up
+
+
+def framing(mesh: Mesh, front: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, float]:
+    """One camera (centre, span) that holds the mesh, for all frames of a sequence."""
+    right = np.cross(up, front)
+    centre = mesh.vertices.mean(0)
+    return centre, 1.15 * max(np.ptp(mesh.vertices @ right), np.ptp(mesh.vertices @ up))
+
+
+def render(mesh: Mesh, front, up, frame, colours: np.ndarray | None = None, size: int = SIZE) -> np.ndarray:
+    """Shaded RGB uint8 picture; ``colours`` per vertex in [0, 1] (else a neutral grey)."""
+    from stages.core.render import render_front
+
+    return render_front(mesh, front, up, size, framing=frame, colours=colours)[0]
+
+
+def error_colours(n_vertices: int, error: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    from stages.evaluation.metrics import bin_index
+
+    colours = np.tile(STILL_COLOUR, (n_vertices, 1))
+    colours[moving] = BIN_COLOURS[bin_index(error)]
+    return colours
+
+
+def labelled(image: np.ndarray, label: str) -> np.ndarray:
+    """The picture with its label written in a strip above it."""
+    import cv2
+
+    strip = np.full((32, image.shape[1], 3), 255, dtype=np.uint8)
+    cv2.putText(strip, label, (6, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([strip, image], axis=0)
+
+
+def side_by_side(images: list[np.ndarray], labels: list[str], height: int = SIZE) -> np.ndarray:
+    """Pictures scaled to one height and put in a row, each under its label."""
+    import cv2
+
+    row = []
+    for image, label in zip(images, labels, strict=True):
+        width = round(image.shape[1] * height / image.shape[0])
+        row.append(labelled(cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA), label))
+    return np.concatenate(row, axis=1)
+
+
+def write_png(path: Path, rgb: np.ndarray) -> None:
+    from stages.core.image_io import write_image
+
+    write_image(path, rgb.astype(np.float32) / 255.0)
+
+
+def to_uint8(rgb: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
+
+
+def views(
+    template: Mesh,
+    landmarks: np.ndarray,
+    frames: dict[str, np.ndarray],
+    references: dict[str, np.ndarray] | None,
+    out_dir: Path,
+) -> list[Path]:
+    """Front and three-quarter shaded views of each frame, and heat maps where a reference is given."""
+    from stages.evaluation.metrics import per_vertex_error
+
+    written = []
+    cameras = {}
+    for view, turn in (("front", 0.0), ("three_quarter", 45.0)):
+        front, up = camera_axes(landmarks, turn)
+        cameras[view] = (front, up, framing(template, front, up))
+    for name, vertices in frames.items():
+        mesh = template.with_vertices(vertices)
+        for view, (front, up, frame) in cameras.items():
+            written.append(out_dir / f"{name}_{view}.png")
+            write_png(written[-1], render(mesh, front, up, frame))
+        if references is not None:
+            error, moving = per_vertex_error(
+                references[name] - template.vertices, vertices - template.vertices
+            )
+            front, up, frame = cameras["front"]
+            written.append(out_dir / f"{name}_error.png")
+            colours = error_colours(template.n_vertices, error, moving)
+            write_png(written[-1], render(mesh, front, up, frame, colours))
+    return written
+
+
+def preview(
+    template: Mesh, landmarks: np.ndarray, frames: np.ndarray, path: Path, fps: float, size: int = 384
+):
+    """The whole sequence's front views as an MP4 (OpenCV's writer, MPEG-4 Part 2), one camera."""
+
+    import cv2
+
+    front, up = camera_axes(landmarks)
+    frame = framing(template, front, up)
+    with atomic_path(path) as tmp:
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (size, size))
+        if not writer.isOpened():
+            raise ValueError(f"{path}: OpenCV cannot write MP4 video here")
+        try:
+            for vertices in frames:
+                writer.write(render(template.with_vertices(vertices), front, up, frame, size=size)[..., ::-1])
+        finally:
+            writer.release()
+
+
+def mesh_sheet(meshes: list[Mesh], landmarks: list[np.ndarray], labels: list[str]) -> np.ndarray:
+    """Front views side by side; each person keeps the camera of its first mesh (its neutral)."""
+    pictures, cameras = [], {}
+    for mesh, points in zip(meshes, landmarks, strict=True):
+        key = points.tobytes()
+        if key not in cameras:
+            front, up = camera_axes(points)
+            cameras[key] = (front, up, framing(mesh, front, up))
+        pictures.append(render(mesh, *cameras[key]))
+    return side_by_side(pictures, labels)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from stages.core.frames import read_frames
+    from stages.core.image_io import ImageError, read_image
+    from stages.core.landmarks import LandmarkError, read_landmarks
+    from stages.evaluation.metrics import read_points
+
+    parser = argparse.ArgumentParser(
+        prog="python -m stages.evaluation.pictures", description=__doc__.split("\n")[0]
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    view = commands.add_parser("views", help="shaded views and heat maps of result frames")
+    view.add_argument("--template", required=True, type=Path, help="the target neutral (faces)")
+    view.add_argument("--landmarks", required=True, type=Path, help="the target's landmarks (face frame)")
+    view.add_argument("--points", required=True, nargs="+", type=Path, help="the transfer jobs' .npz files")
+    view.add_argument("--frames", required=True, nargs="+", help="names of the frames to picture")
+    view.add_argument("--references", nargs="*", type=Path, default=[], help="one per pictured frame")
+    view.add_argument("--out-dir", required=True, type=Path)
+    video = commands.add_parser("preview", help="an MP4 of the whole sequence, front view")
+    video.add_argument("--template", required=True, type=Path)
+    video.add_argument("--landmarks", required=True, type=Path)
+    video.add_argument("--points", required=True, nargs="+", type=Path)
+    video.add_argument("--fps", type=float, default=30.0)
+    video.add_argument("--out", required=True, type=Path)
+    sheet = commands.add_parser("sheet", help="pictures side by side with labels")
+    sheet.add_argument("--labels", required=True, nargs="+")
+    sheet.add_argument("--meshes", nargs="*", type=Path, default=[])
+    sheet.add_argument("--landmarks", nargs="*", type=Path, default=[], help="one per mesh (its person's)")
+    sheet.add_argument("--photos", nargs="*", type=Path, default=[])
+    sheet.add_argument("--out", required=True, type=Path)
+
+    def work(args: argparse.Namespace) -> None:
+        if args.command == "views":
+            template = read_mesh(args.template)
+            names, points = read_points(args.points)
+            missing = sorted(set(args.frames) - set(names))
+            if missing:
+                raise ValueError(
+                    f"frames {', '.join(missing)} are not among the results of {args.points[0].parent}"
+                )
+            frames = {name: points[names.index(name)] for name in args.frames}
+            references = None
+            if args.references:
+                references = dict(zip(args.frames, read_frames(template, args.references), strict=True))
+            views(template, read_landmarks(args.landmarks).points, frames, references, args.out_dir)
+        elif args.command == "preview":
+            template = read_mesh(args.template)
+            _, points = read_points(args.points)
+            preview(template, read_landmarks(args.landmarks).points, points, args.out, args.fps)
+        elif args.meshes:
+            meshes = [read_mesh(p) for p in args.meshes]
+            points = [read_landmarks(p).points for p in args.landmarks]
+            write_png(args.out, mesh_sheet(meshes, points, args.labels))
+        else:
+            photos = [to_uint8(read_image(p)[0]) for p in args.photos]
+            write_png(args.out, side_by_side(photos, args.labels))
+
+    return run_stage(parser, argv, work, errors=(MeshError, ImageError, LandmarkError, ValueError))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
