@@ -129,7 +129,8 @@ def test_every_result_is_scored_and_pictured(finished_run):
         "summary"
     ]
     assert summary["flipped_faces"] == 0 and summary["collapsed_faces"] == 0
-    views = sorted(p.name for p in (finished_run / "results" / "actor" / "broad" / "pictures").iterdir())
+    pictures = finished_run / "results" / "actor" / "broad" / "pictures"  # Snakemake's marker aside
+    views = sorted(p.name for p in pictures.iterdir() if p.name != ".snakemake_timestamp")
     assert views == sorted(f"{f}_{v}.png" for f in PICTURED for v in ("front", "three_quarter"))
     table = (finished_run / "results" / "evaluation.md").read_text().splitlines()
     assert [line.split(" | ")[:3] for line in table[2:]] == [

@@ -1,7 +1,7 @@
 """Write config/README.md from workflow/schemas/config.schema.yaml, where every key's default lives.
 
-    python workflow/scripts/config_readme.py          # rewrite config/README.md
-    python workflow/scripts/config_readme.py --check  # exit 1 if it is out of date (CI, tests)
+python workflow/scripts/config_readme.py          # rewrite config/README.md
+python workflow/scripts/config_readme.py --check  # exit 1 if it is out of date (CI, tests)
 """
 
 from __future__ import annotations
