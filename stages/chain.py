@@ -11,14 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stages.core.cylinder import CylinderFrame, cylindrical_mesh, face_frame, hidden_vertices
+from stages.core.cylinder import CylinderFrame, cylindrical_mesh, face_frame
 from stages.core.landmarks import Landmarks, shared_extras
 from stages.core.mesh_image_file import ImageExtent
 from stages.core.mesh_io import Mesh
+from stages.core.part_motion import PartMotion
 from stages.core.similarity import apply_transform, similarity_transform
 from stages.mesh_image import mesh_image
 from stages.resample import resample, sample_exact, sample_mesh_image
-from stages.retarget import Retargeter
+from stages.retarget import Retargeter, character_motion, skin_retargeter
 from stages.topology import correct_topology
 
 
@@ -31,17 +32,35 @@ class Correspondence:
     kept: np.ndarray
     resampled_target: Mesh
 
-    def retargeter(self, target: Mesh | None, method: str = "vtc", frames: int | None = None) -> Retargeter:
-        """Frames onto the target's own mesh (or, with None, the reduced source topology).
+    def retargeter(
+        self,
+        target: Mesh | None,
+        method: str = "vtc",
+        frames: int | None = None,
+        face_names=None,
+        motion: PartMotion | None = None,
+    ) -> Retargeter:
+        """Frames onto the target's own mesh (or, with None, the reduced source topology); with a
+        character's ``motion`` (:meth:`character_motion`), onto its skin alone.
 
-        ``frames``: how many it will map, where known (it picks the sparse solver).
+        ``frames``: how many it will map, where known (it picks the sparse solver);
+        ``face_names``: the target's face names, which keep touching parts apart in the weld.
         """
         reduced, kept, resampled = self.reduced_source, self.kept, self.resampled_target
         if target is None:
             return Retargeter(reduced, kept, resampled, method=method, frames=frames)
-        aligned = target.with_vertices(apply_transform(self.to_source, target.vertices))
-        hidden = hidden_vertices(aligned, self.frame)
-        return Retargeter(reduced, kept, resampled, aligned.vertices, target, hidden, method, frames)
+        aligned = apply_transform(self.to_source, target.vertices)
+        correspondence = (reduced, kept, resampled)
+        return skin_retargeter(
+            correspondence, aligned, target, self.frame, motion, method, frames, face_names
+        )
+
+    def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks):
+        """How the target's parts other than its skin move (stages.retarget.character_motion)."""
+        aligned = apply_transform(self.to_source, target.vertices)
+        return character_motion(
+            target, aligned, parts, target_landmarks, source, source_parts, source_landmarks
+        )
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:
         return apply_transform(np.linalg.inv(self.to_source), points)

@@ -38,8 +38,19 @@ from stages.core.cli import run_stage
 from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.files import write_json_atomically, write_npz_atomically
 from stages.core.frames import output_paths, read_frames
-from stages.core.landmarks import closest_points
+from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks
 from stages.core.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
+from stages.core.part_motion import PartMotion
+from stages.core.parts import (
+    FaceAxes,
+    Part,
+    PartsError,
+    bite_of,
+    mesh_face_names,
+    read_parts,
+    sub_mesh,
+    welded,
+)
 from stages.core.similarity import apply_transform
 from stages.core.vtc import (
     DegenerateMeshError,
@@ -135,8 +146,13 @@ class Retargeter:
         hidden: np.ndarray | None = None,
         method: str = "vtc",
         frames: int | None = None,
+        face_names: list[str] | None = None,
     ):
-        """``frames``: how many frames this will map, where known (it picks the sparse solver)."""
+        """``frames``: how many frames this will map, where known (it picks the sparse solver).
+
+        The target's coincident vertices (of one name, ``face_names``) are solved as one:
+        a UV seam split into duplicate vertices stays closed, and gives the welded result.
+        """
         if not reduced_source.same_topology(resampled_target):
             raise MeshError("the reduced source and the resampled target do not share one topology")
         if method not in METHODS:
@@ -154,7 +170,13 @@ class Retargeter:
             self.baseline = ExpressionCloning(reduced_source.vertices, resampled_target, tents)
         self.binding = None
         self.hidden_motion = None
+        self.unweld = None
         if aligned_target is not None:
+            target_topology, keep, unweld = welded(target_topology, face_names)
+            if len(keep) < len(aligned_target):
+                self.unweld = unweld
+                aligned_target = aligned_target[keep]
+                hidden = None if hidden is None else hidden[keep]
             target_tents = Tents.of(target_topology)
             self.binding = bind_to_surface(target_tents, aligned_target, resampled_target, tents)
             self.aligned_target = aligned_target
@@ -182,11 +204,45 @@ class Retargeter:
             displacement = (moved - self.aligned_target).transpose(1, 0, 2).reshape(n, 3 * frames)
             extended = self.hidden_motion.extend(displacement).reshape(n, frames, 3).transpose(1, 0, 2)
             moved = self.aligned_target + extended
-        return moved
+        return moved if self.unweld is None else moved[:, self.unweld]
 
 
 def read_alignment(path: Path) -> np.ndarray:
     return np.asarray(json.loads(path.read_text())["matrix"], dtype=np.float64)
+
+
+def character_motion(
+    target: Mesh,
+    aligned: np.ndarray,
+    parts: list[Part],
+    target_landmarks: Landmarks,
+    source: Mesh,
+    source_parts: list[Part],
+    source_landmarks: Landmarks,
+) -> PartMotion | None:
+    """How a character's parts move by their roles (core.part_motion); None where the target is one skin.
+
+    ``aligned``: the target's vertices in the source's frame; ``source_parts``: [] or one skin part for a
+    skin-only source."""
+    if len(parts) == 1 and len(parts[0].vertices) == target.n_vertices:
+        return None
+    axes = FaceAxes.of(target_landmarks)
+    bite = bite_of(target, parts, axes, target_landmarks)
+    source_parts = source_parts if len(source_parts) > 1 else []
+    return PartMotion(target, aligned, parts, axes, bite, source.vertices, source_parts, source_landmarks)
+
+
+def skin_retargeter(
+    correspondence, aligned, target, frame, motion, method="vtc", frames=None, face_names=None
+):
+    """The Retargeter onto the target's skin: all of the target, or a character's skin alone (the
+    other parts follow it, ``motion.pose``). ``correspondence``: (reduced source, kept, resampled target)."""
+    skin_mesh, skin = target, aligned
+    if motion is not None:
+        skin_mesh, face_names = sub_mesh(target, motion.skin, face_names)
+        skin = aligned[motion.skin]
+    hidden = hidden_vertices(skin_mesh.with_vertices(skin), frame)
+    return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,6 +269,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--method", choices=METHODS, default="vtc", help="VTC or a baseline (paper Sect. VII)"
     )
+    parser.add_argument("--target-parts", type=Path, help="the target's parts and roles (stages/parts.py)")
+    parser.add_argument("--target-landmarks", type=Path, help="the target's landmarks (with --target-parts)")
+    parser.add_argument("--source-parts", type=Path, help="the source's parts (with --target-parts)")
+    parser.add_argument("--source-landmarks", type=Path, help="the source's landmarks (with --target-parts)")
 
     def work(args: argparse.Namespace) -> None:
         source_neutral = read_mesh(args.source_neutral)
@@ -225,11 +285,27 @@ def main(argv: list[str] | None = None) -> int:
         outputs = output_paths(args.source_frames, args.out_dir, suffix)
         frames = read_frames(source_neutral, args.source_frames)
         kept = np.load(args.index_map)
+        parts = None  # the target is one skin: VTC moves all of it
         if args.topology == "target":
-            aligned = target_neutral.with_vertices(apply_transform(to_source, target_neutral.vertices))
-            hidden = hidden_vertices(aligned, CylinderFrame.from_json(json.loads(args.frame.read_text())))
-            retarget = Retargeter(
-                reduced, kept, resampled, aligned.vertices, target_neutral, hidden, args.method, len(frames)
+            aligned = apply_transform(to_source, target_neutral.vertices)
+            if args.target_parts:  # eyes, teeth, lashes...: each part by its role
+                own = read_parts(args.source_parts, source_neutral.n_vertices) if args.source_parts else []
+                target_parts = read_parts(args.target_parts, target_neutral.n_vertices)
+                landmarks = (read_landmarks(args.target_landmarks), read_landmarks(args.source_landmarks))
+                parts = character_motion(
+                    target_neutral, aligned, target_parts, landmarks[0], source_neutral, own, landmarks[1]
+                )
+            frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
+            names = mesh_face_names(args.target_neutral, target_neutral)
+            retarget = skin_retargeter(
+                (reduced, kept, resampled),
+                aligned,
+                target_neutral,
+                frame,
+                parts,
+                args.method,
+                len(frames),
+                names,
             )
         else:
             retarget = Retargeter(reduced, kept, resampled, method=args.method, frames=len(frames))
@@ -241,7 +317,10 @@ def main(argv: list[str] | None = None) -> int:
         for first in range(0, len(frames), size):
             batch = frames[first : first + size]
             start = time.perf_counter()
-            moved = [apply_transform(to_target, m) for m in retarget.frames(batch)]
+            solved = retarget.frames(batch)
+            if parts is not None:
+                solved = parts.pose(np.asarray(solved), np.stack(batch))
+            moved = [apply_transform(to_target, m) for m in solved]
             # each frame's share of its batch's solve and carry-back, not the file I/O
             seconds += [(time.perf_counter() - start) / len(batch)] * len(batch)
             for vertices, path in zip(moved, outputs[first : first + len(batch)], strict=True):
@@ -255,7 +334,9 @@ def main(argv: list[str] | None = None) -> int:
             write_json_atomically(args.timing_out, timing)
         print(f"retargeted {len(outputs)} frames to {args.out_dir}", file=sys.stderr)
 
-    return run_stage(parser, argv, work, errors=(MeshError, DegenerateMeshError, ValueError))
+    return run_stage(
+        parser, argv, work, errors=(MeshError, DegenerateMeshError, PartsError, LandmarkError, ValueError)
+    )
 
 
 if __name__ == "__main__":

@@ -86,8 +86,11 @@ def test_results_and_every_intermediate_are_on_disk(finished_run):
         for name in ["animation.usdc", "alignment.json", "target_aligned.obj", "mesh_image.exr",
                      "mesh_image_coverage.png", "correspondence.npz", "landmarks/source.json",
                      "landmarks/target.json", "cylindrical/source.obj", "cylindrical/target.obj",
-                     "topology/source_reduced.obj", "topology/target_resampled.obj"]:  # fmt: skip
+                     "topology/source_reduced.obj", "topology/target_resampled.obj",
+                     "parts/source.json", "parts/target.json"]:  # fmt: skip
             assert (pair / name).is_file(), name
+        parts = json.loads((pair / "parts" / "target.json").read_text())["parts"]
+        assert [p["role"] for p in parts] == ["skin"]  # the demo's people are one skin each
         target_mesh = read_mesh(finished_run / "in" / "targets" / target / f"neutral{suffix}")
         frames = sorted((pair / "frames").iterdir())
         assert [f.name for f in frames] == [f"f{k:04d}{suffix}" for k in range(N_FRAMES)]
@@ -205,8 +208,8 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
     chunks = N_FRAMES // FRAMES_PER_JOB
     try:
         landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
-        expected = {"target_landmarks": 1, "align": 1, "cylindrical_target": 1, "mesh_image": 1,
-                    "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
+        expected = {"target_landmarks": 1, "target_parts": 1, "align": 1, "cylindrical_target": 1,
+                    "mesh_image": 1, "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
         expected |= {"transfer": chunks, "frame": N_FRAMES, "metrics_chunk": chunks, "metrics": 1}
         expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
         assert planned_jobs(finished_run) == expected

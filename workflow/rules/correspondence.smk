@@ -68,6 +68,38 @@ use rule source_landmarks as target_landmarks with:
         landmarks=lambda w: landmarks_beside(target_neutral(w)),
 
 
+rule target_parts:
+    """The target's parts and their roles (stages/parts.py): parts.json beside it, else detected."""
+    input:
+        mesh=target_neutral,
+        landmarks=rules.target_landmarks.output.landmarks,
+        given=lambda w: INPUTS.exists_or_built([target_neutral(w).with_name("parts.json")]),
+    output:
+        pair_file("parts/target.json"),
+    conda:
+        CONDA_ENV
+    log:
+        pair_file("logs/target_parts.log"),
+    params:
+        given=lambda w: target_neutral(w).with_name("parts.json"),
+    shell:
+        "python -m stages.parts --mesh {input.mesh:q} --landmarks {input.landmarks:q} --parts {params.given:q}"
+        " --out {output:q} 2> {log:q}"
+
+
+use rule target_parts as source_parts with:
+    input:
+        mesh=source_neutral,
+        landmarks=rules.source_landmarks.output.landmarks,
+        given=lambda w: INPUTS.exists_or_built([source_neutral(w).with_name("parts.json")]),
+    output:
+        pair_file("parts/source.json"),
+    log:
+        pair_file("logs/source_parts.log"),
+    params:
+        given=lambda w: source_neutral(w).with_name("parts.json"),
+
+
 rule align:
     input:
         source_landmarks=rules.source_landmarks.output.landmarks,

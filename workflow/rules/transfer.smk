@@ -15,6 +15,10 @@ rule transfer:
         alignment=rules.align.output.transform,
         frame=rules.cylindrical_source.output.frame,
         target=target_neutral,
+        target_parts=rules.target_parts.output[0],
+        target_landmarks=rules.target_landmarks.output.landmarks,
+        source_parts=rules.source_parts.output[0],
+        source_landmarks=rules.source_landmarks.output.landmarks,
     output:
         frames=directory(method_file("chunks/{chunk}{suffix}")),
         points=method_file("points/{chunk}{suffix}.npz"),
@@ -40,7 +44,8 @@ rule transfer:
         " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
         " --frame {input.frame:q} --out-dir {output.frames:q} --topology {params.topology}"
         " --points-out {output.points:q} --timing-out {output.timing:q} --method {params.method}"
-        " 2> {log:q}"
+        " --target-parts {input.target_parts:q} --target-landmarks {input.target_landmarks:q}"
+        " --source-parts {input.source_parts:q} --source-landmarks {input.source_landmarks:q} 2> {log:q}"
 
 
 rule analogy2d:

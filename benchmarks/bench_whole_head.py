@@ -1,0 +1,158 @@
+"""Whole characters: ICT FaceKit's whole head (17 pieces) as the target, each part against T + (S' - S).
+
+    python benchmarks/bench_whole_head.py [--ict ../shared/data/ict-facekit] [--frames 300] [--out FILE]
+
+The target is one identity's whole head on the model's own mesh: skin (face,
+head, mouth and eye sockets), eyeballs, teeth, gums and tongue, lacrimal
+fluid, eye blend and occlusion meshes and lashes. The source is another
+identity, once as its face region only (a skin-only capture) and once as its
+whole head (a source with parts). Per frame and part role: the mean distance
+from the reference T + (S' - S) and the reference's own motion there, the
+largest RMS distance of a rigid part from its best rigid motion, and the
+largest gap that opens between parts touching in the neutral. Then the cost
+per frame of a ``--frames`` performance (stages.datasets.ict_capture) onto the
+whole head and onto the same person's face region alone, in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.chain import correspond  # noqa: E402
+from stages.core.landmarks import Landmarks  # noqa: E402
+from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: E402
+from stages.core.similarity import apply_transform, rigid_transform  # noqa: E402
+from stages.core.vtc import frames_per_solve  # noqa: E402
+from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
+from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
+
+EXPRESSIONS = {
+    "jaw_open": {"jawOpen": 1.0},
+    "lips_closed_jaw_open": {"jawOpen": 0.5, "mouthClose": 0.5},
+    "blink": {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0},
+    "smile_brows": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0, "browInnerUp_L": 1.0, "browInnerUp_R": 1.0},
+}
+ROLES = ("skin", "eyeball", "upper_teeth", "lower_teeth", "gums", "attached")
+RIGID = ("eyeball", "upper_teeth", "lower_teeth")
+
+
+class Head:
+    """A source onto the target head: the correspondence, the factored system and the part motion."""
+
+    def __init__(self, kit, names, source, target, source_parts: bool, frames: int):
+        marks = kit.info["idx_to_landmark_verts"]
+        self.source, self.target = source, target
+        source_landmarks, target_landmarks = (
+            Landmarks(source.vertices[marks]),
+            Landmarks(target.vertices[marks]),
+        )
+        self.chain = correspond(source, source_landmarks, target, target_landmarks)
+        self.parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
+        own = detect_roles(source, find_parts(source, names), source_landmarks).parts if source_parts else []
+        self.motion = self.chain.character_motion(target, self.parts, target_landmarks, source, own,
+                                                  source_landmarks)  # fmt: skip
+        self.retarget = self.chain.retargeter(target, frames=frames, face_names=names, motion=self.motion)
+
+    def frames(self, source_frames: np.ndarray) -> np.ndarray:
+        """The target's vertices per frame, in its own frame."""
+        posed = np.asarray(self.retarget.frames(list(source_frames)))
+        if self.motion is not None:  # a whole head: the skin was solved, its parts follow
+            posed = self.motion.pose(posed, source_frames)
+        return np.stack([self.chain.to_target_frame(p) for p in posed])
+
+
+def per_frame_seconds(head: Head, source_frames: np.ndarray) -> float:
+    size = frames_per_solve(head.target.n_vertices)
+    start = time.perf_counter()
+    for first in range(0, len(source_frames), size):
+        head.frames(source_frames[first : first + size])
+    return (time.perf_counter() - start) / len(source_frames)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
+    parser.add_argument("--frames", type=int, default=300, help="frames of the timed performance")
+    add_out_argument(parser, "bench_whole_head")
+    args = parser.parse_args()
+    figures = Figures("bench_whole_head")
+    kit = ICTFaceKit(args.ict)
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    target = kit.neutral.with_vertices(kit.vertices(identity=TARGETS["ict_b"]))
+    actor = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
+    reference = np.stack(
+        [kit.vertices(identity=TARGETS["ict_b"], expression=w) for w in EXPRESSIONS.values()]
+    )
+    size = np.linalg.norm(np.ptp(target.vertices, axis=0))
+    touching = cKDTree(target.vertices).query_pairs(1e-7 * size, output_type="ndarray")
+    rows = figures.table(
+        "parts",
+        "Per frame and part role: mean distance from T + (S' - S), the reference's own motion, and the "
+        "largest RMS distance of a rigid part from its best rigid motion (cm)",
+        ["source", "frame", "role", "error", "reference motion", "error / motion", "off rigid"],
+    )
+    gaps = figures.table("touching", "Largest gap between parts touching in the neutral (cm)",
+                         ["source", "pairs", "largest gap"])  # fmt: skip
+    for label, source, with_parts in (("skin only", kit.face_region(actor.vertices), False),
+                                      ("whole head", actor, True)):  # fmt: skip
+        frames = np.stack([kit.vertices(identity=ACTOR, expression=w)[: source.n_vertices]
+                           for w in EXPRESSIONS.values()])  # fmt: skip
+        head = Head(kit, names, source, target, with_parts, len(frames))
+        result = head.frames(frames)
+        for k, frame in enumerate(EXPRESSIONS):
+            for role in ROLES:
+                chosen = [p for p in head.parts if p.role == role]
+                vertices = np.concatenate([p.vertices for p in chosen])
+                error = float(np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean())
+                moved = float(
+                    np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).mean()
+                )
+                rigid = None
+                if role in RIGID:
+                    rigid = max(
+                        float(np.sqrt(((apply_transform(rigid_transform(n, m), n) - m) ** 2).sum(1).mean()))
+                        for n, m in ((target.vertices[p.vertices], result[k][p.vertices]) for p in chosen)
+                    )
+                ratio = error / moved if moved > 1e-3 else None
+                ratio = None if ratio is None else round(ratio, 3)
+                rigid = None if rigid is None else f"{rigid:.1e}"
+                rows.append([label, frame, role, round(error, 4), round(moved, 4), ratio, rigid])
+                print(
+                    f"{label:10s} {frame:21s} {role:12s} error {error:.4f} motion {moved:.4f}",
+                    file=sys.stderr,
+                )
+        gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
+        gaps.append([label, len(touching), f"{gap:.1e}"])
+    # speed: a performance onto the whole head and onto the face region alone, same source
+    source = kit.face_region(actor.vertices)
+    performance = np.stack([kit.vertices(identity=ACTOR, expression=w)[: source.n_vertices]
+                            for w in performance_weights(args.frames)])  # fmt: skip
+    whole = Head(kit, names, source, target, False, args.frames)
+    face = kit.face_region(target.vertices)
+    face_only = Head(kit, None, source, face, False, args.frames)
+    seconds = {
+        "whole head": per_frame_seconds(whole, performance),
+        "face only": per_frame_seconds(face_only, performance),
+    }
+    speed = figures.table("speed", f"Cost per frame of a {args.frames}-frame performance, in one run",
+                          ["target", "vertices", "ms per frame"])  # fmt: skip
+    speed.append(["whole head", target.n_vertices, round(1000 * seconds["whole head"], 1)])
+    speed.append(["face region only", face.n_vertices, round(1000 * seconds["face only"], 1)])
+    figures.number("whole head / face only", round(seconds["whole head"] / seconds["face only"], 2))
+    whole_ms, face_ms = 1000 * seconds["whole head"], 1000 * seconds["face only"]
+    print(f"per frame: whole head {whole_ms:.1f} ms, face only {face_ms:.1f} ms")
+    figures.write(args.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,202 @@
+"""How a character's parts move once VTC has moved its skin (see core/parts.py for the roles).
+
+- The skull and the jaw move rigidly: their motion is the source's own rigid
+  motion, from its upper and lower teeth where it has them, else from the
+  skin over bone (the nose bridge and the top of the jaw line for the skull, the
+  chin for the jaw), fitted so that the part of that skin that stretches does
+  not drag the fit (``rigid_transform`` with trimming). A face capture with a
+  still head gives the skull no motion at all.
+- Eyeballs and upper teeth move with the skull; lower teeth and the tongue
+  with the jaw; gums by their side of the bite, blended across a narrow band.
+  Where the source has eyeballs, each target eyeball also turns as the
+  source's eyeball of that side turns within the skull (gaze).
+- Attached parts follow the skin like a wrap deformer: each vertex is bound in
+  the neutral to its closest point on the skin, with its offset in that
+  triangle's frame, so a vertex that touches the skin keeps touching it.
+
+Everything here is in the source's frame (the target aligned onto the source).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stages.core.landmarks import Landmarks, closest_points
+from stages.core.mesh_io import Mesh
+from stages.core.parts import FaceAxes, Part
+from stages.core.similarity import rigid_transform
+
+JAW_LANDMARKS = (7, 8, 9)  # the chin
+REGION_RADIUS = 0.15  # skin within this many eye distances of those points
+TOUCHING = 1e-6  # a part touches the skin where it comes this close, as a fraction of the mesh's size
+GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this height (eye distances)
+
+
+def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (V, 3) moved by each of N 4 x 4 matrices: (N, V, 3)."""
+    return np.einsum("nij,vj->nvi", matrices[:, :3, :3], points) + matrices[:, None, :3, 3]
+
+
+@dataclass
+class RigidRegion:
+    """A region of the source whose rigid motion per frame is wanted."""
+
+    vertices: np.ndarray  # source vertex indices
+    trim: float
+
+    def motions(self, neutral: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """(N, 4, 4): the region's rigid motion from the neutral to each frame."""
+        if len(self.vertices) < 3:  # nothing to follow: no motion
+            return np.repeat(np.eye(4)[None], len(frames), axis=0)
+        points = neutral[self.vertices]
+        return np.stack([rigid_transform(points, frame[self.vertices], self.trim) for frame in frames])
+
+
+def skin_region(neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, which, axes: FaceAxes):
+    """Source skin vertices within REGION_RADIUS of the given landmarks."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(neutral[skin])
+    found = tree.query_ball_point(landmarks.points[list(which)], REGION_RADIUS * axes.eye_distance)
+    return skin[np.unique(np.concatenate([np.asarray(f, dtype=np.int64) for f in found]))]
+
+
+def role_vertices(parts: list[Part], *roles: str) -> np.ndarray:
+    """The vertices of every part with one of ``roles``, sorted."""
+    chosen = [p.vertices for p in parts if p.role in roles]
+    return np.sort(np.concatenate(chosen)) if chosen else np.zeros(0, dtype=np.int64)
+
+
+def eyeball_of_side(parts: list[Part], axes: FaceAxes, vertices: np.ndarray, side: int) -> np.ndarray:
+    """The eyeball vertices on the subject's right (side -1) or left (+1); empty where there is none."""
+    chosen = [p.vertices for p in parts if p.role == "eyeball"]
+    chosen = [v for v in chosen if np.sign(axes.local(vertices[v]).mean(0)[0]) == side]
+    return np.sort(np.concatenate(chosen)) if chosen else np.zeros(0, dtype=np.int64)
+
+
+def attachment_anchors(
+    vertices: np.ndarray, skin: np.ndarray, attached_parts: list[np.ndarray]
+) -> np.ndarray:
+    """Per attached vertex (in sorted order), the point that binds it to the skin: the nearest of its
+    part's vertices that touch the skin (its roots), or itself where the part touches nowhere."""
+    from scipy.spatial import cKDTree
+
+    skin_tree = cKDTree(vertices[skin])
+    size = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    anchor = {}
+    for part in attached_parts:
+        touching = part[skin_tree.query(vertices[part])[0] <= TOUCHING * size]
+        if len(touching) == 0:
+            anchor.update(zip(part.tolist(), vertices[part], strict=True))
+            continue
+        nearest = cKDTree(vertices[touching]).query(vertices[part])[1]
+        anchor.update(zip(part.tolist(), vertices[touching[nearest]], strict=True))
+    return np.array([anchor[v] for v in sorted(anchor)])
+
+
+class SkinWrap:
+    """Points bound to the skin in the neutral, posed on the deformed skin (a wrap deformer).
+
+    Each point is bound where its *anchor* meets the skin (its closest skin point), with
+    its offset from there in that skin triangle's frame: anchored at a lash's root, a
+    lash's tip turns with its lid instead of sticking to whatever skin is nearest to it.
+    """
+
+    def __init__(self, mesh: Mesh, skin_faces: np.ndarray, points: np.ndarray, anchors: np.ndarray):
+        starts, counts = mesh.face_starts[skin_faces], mesh.face_vertex_counts[skin_faces]
+        pieces = [mesh.face_vertex_indices[s : s + c] for s, c in zip(starts, counts, strict=True)]
+        skin = Mesh(mesh.vertices, counts, np.concatenate(pieces))
+        snapped, self.corners, self.weights = closest_points(skin, anchors)
+        frames = self.frames(mesh.vertices[None])[0]
+        self.offsets = np.einsum("nij,nj->ni", frames, points - snapped)  # in each triangle's frame
+
+    def frames(self, vertices: np.ndarray) -> np.ndarray:
+        """(N, P, 3, 3): per frame and bound point, its triangle's orthonormal frame (rows)."""
+        a, b, c = (vertices[:, self.corners[:, k]] for k in range(3))
+        first = b - a
+        first /= np.linalg.norm(first, axis=-1, keepdims=True)
+        normal = np.cross(b - a, c - a)
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+        return np.stack([first, np.cross(normal, first), normal], axis=-2)
+
+    def pose(self, vertices: np.ndarray) -> np.ndarray:
+        """The bound points on the skin of each frame (N, V, 3) -> (N, P, 3)."""
+        on_skin = np.einsum("pk,npkd->npd", self.weights, vertices[:, self.corners])
+        return on_skin + np.einsum("npij,pi->npj", self.frames(vertices), self.offsets)
+
+
+class PartMotion:
+    """Moves every part of the target by its role, given the skin's VTC result and the source frames."""
+
+    def __init__(
+        self,
+        target: Mesh,
+        aligned: np.ndarray,
+        parts: list[Part],
+        target_axes: FaceAxes,
+        bite: float,
+        source_neutral: np.ndarray,
+        source_parts: list[Part],
+        source_landmarks: Landmarks,
+    ):
+        """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
+        ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source."""
+        self.source_neutral = source_neutral
+        self.aligned = aligned
+        self.skin = role_vertices(parts, "skin")
+        source_axes = FaceAxes.of(source_landmarks)
+        # The skull and the jaw: the source's own teeth where it has them. Without them, the skull
+        # stays (a face capture is stabilised: ICT's smile moves every vertex of its face, so no skin
+        # is still enough to fit a head motion to), and the jaw follows the source's chin.
+        self.skull = RigidRegion(role_vertices(source_parts, "upper_teeth"), 0.0)
+        self.jaw = RigidRegion(role_vertices(source_parts, "lower_teeth"), 0.0)
+        if len(self.jaw.vertices) < 3:
+            source_skin = (
+                role_vertices(source_parts, "skin") if source_parts else np.arange(len(source_neutral))
+            )
+            chin = skin_region(source_neutral, source_skin, source_landmarks, JAW_LANDMARKS, source_axes)
+            self.jaw = RigidRegion(chin, 0.0)
+        self.with_skull = role_vertices(parts, "eyeball", "upper_teeth")
+        self.with_jaw = role_vertices(parts, "lower_teeth", "tongue")
+        self.gums = role_vertices(parts, "gums")
+        heights = target_axes.local(target.vertices[self.gums])[:, 1]
+        self.gum_weight = np.clip((heights - bite) / GUM_BAND + 0.5, 0.0, 1.0)  # 1: with the skull
+        self.eyes = []  # (target eyeball, source eyeball) per side where both have one: gaze
+        for side in (-1, 1):
+            target_eye = eyeball_of_side(parts, target_axes, target.vertices, side)
+            source_eye = eyeball_of_side(source_parts, source_axes, source_neutral, side)
+            if len(target_eye) and len(source_eye) >= 3:
+                self.eyes.append((target_eye, RigidRegion(source_eye, 0.0)))
+        self.attached = role_vertices(parts, "attached")
+        self.wrap = None
+        if len(self.attached):
+            skin_faces = np.flatnonzero(np.isin(target.face_vertex_indices[target.face_starts], self.skin))
+            anchors = attachment_anchors(
+                aligned, self.skin, [p.vertices for p in parts if p.role == "attached"]
+            )
+            self.wrap = SkinWrap(target.with_vertices(aligned), skin_faces, aligned[self.attached], anchors)
+
+    def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
+        """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3)."""
+        out = np.repeat(self.aligned[None], len(skin_result), axis=0)
+        out[:, self.skin] = skin_result
+        skull = self.skull.motions(self.source_neutral, source_frames)
+        jaw = self.jaw.motions(self.source_neutral, source_frames)
+        out[:, self.with_skull] = transform_points(skull, self.aligned[self.with_skull])
+        out[:, self.with_jaw] = transform_points(jaw, self.aligned[self.with_jaw])
+        if len(self.gums):
+            w = self.gum_weight[None, :, None]
+            upper = transform_points(skull, self.aligned[self.gums])
+            lower = transform_points(jaw, self.aligned[self.gums])
+            out[:, self.gums] = w * upper + (1 - w) * lower
+        for target_eye, source_eye in self.eyes:
+            # the source eyeball's turn within the skull, about the target eyeball's own centre
+            turn = np.linalg.inv(skull) @ source_eye.motions(self.source_neutral, source_frames)
+            centre = self.aligned[target_eye].mean(0)
+            turned = np.einsum("nij,vj->nvi", turn[:, :3, :3], self.aligned[target_eye] - centre) + centre
+            out[:, target_eye] = np.einsum("nij,nvj->nvi", skull[:, :3, :3], turned) + skull[:, None, :3, 3]
+        if self.wrap is not None:
+            out[:, self.attached] = self.wrap.pose(out)
+        return out

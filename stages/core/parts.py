@@ -1,0 +1,344 @@
+"""A character's parts: skin, eyeballs, teeth, gums and tongue, and the small meshes attached to the skin.
+
+A whole head comes as one mesh of several pieces (or several USD prims). A
+*part* is a connected piece: faces that share vertices, with coincident
+vertices welded first where they carry the same name, so that the duplicated
+vertices along UV seams of game, glTF or FBX exports join their piece again.
+Names come from the file (OBJ ``g``/``o``, else ``usemtl``); without names
+every coincident vertex is welded. Parts that merely touch (lashes on a lid)
+keep apart when they are named apart.
+
+Each part has a *role*, found from its shape and from where it sits relative
+to the skin's feature points, or given in a ``parts.json`` beside the neutral
+(the schema :func:`parts_document` writes, which the stage also writes with what
+it detected)::
+
+    {"parts": [{"name": "M_Teeth.3", "role": "upper_teeth", "vertices": [[17039, 17229], ...]}, ...]}
+
+``vertices`` are ranges ``[first, last]`` (inclusive) of the neutral's vertex
+indices. Roles: ``skin`` (the part carrying the landmarks; VTC moves it),
+``eyeball`` and ``upper_teeth`` (rigid with the skull), ``lower_teeth`` and
+``tongue`` (rigid with the jaw), ``gums`` (upper side with the skull, lower
+side with the jaw, split at the bite), ``attached`` (follows the skin like a
+wrap deformer: lashes, lacrimal fluid, eye occlusion and blend meshes, a mouth
+bag of its own).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stages.core.files import write_json_atomically
+from stages.core.landmarks import Landmarks
+from stages.core.mesh_io import Mesh
+
+ROLES = ("skin", "eyeball", "upper_teeth", "lower_teeth", "gums", "tongue", "attached")
+WELD_FRACTION = 1e-7  # coincident: closer than this fraction of the mesh's diagonal
+SPHERE_RESIDUAL = 0.05  # an eyeball's vertices lie within this fraction of its radius of a sphere
+ATTACHED_FRACTION = 0.04  # an attached part's median distance to the skin, in eye distances
+
+
+class PartsError(ValueError):
+    """A parts.json that cannot be used; the message names the file and what to fix."""
+
+
+@dataclass
+class Part:
+    name: str
+    role: str
+    vertices: np.ndarray  # indices into the neutral, sorted
+
+
+def obj_face_names(path: Path) -> list[str] | None:
+    """Per face of an OBJ, its ``g``/``o`` name (else its ``usemtl`` material); None without names."""
+    groups, materials, names = [], [], []
+    group = material = ""
+    for line in Path(path).read_bytes().decode("latin-1").splitlines():
+        word = line.split(maxsplit=1)
+        if not word:
+            continue
+        if word[0] in ("g", "o"):
+            group = word[1].strip() if len(word) > 1 else ""
+            names.append(group)
+        elif word[0] == "usemtl":
+            material = word[1].strip() if len(word) > 1 else ""
+        elif word[0] == "f":
+            groups.append(group)
+            materials.append(material)
+    if any(names):
+        return groups
+    return materials if any(materials) else None
+
+
+def weld_map(mesh: Mesh, face_names: list[str] | None = None) -> np.ndarray:
+    """Per vertex, the lowest index of the vertices coincident with it (of the same name)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = mesh.n_vertices
+    tolerance = WELD_FRACTION * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    pairs = cKDTree(mesh.vertices).query_pairs(max(tolerance, 1e-300), output_type="ndarray")
+    if face_names is not None and len(pairs):
+        # welded where the two share a name: a vertex on a material's border has two
+        codes = np.unique(face_names, return_inverse=True)[1]
+        faces = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+        incidence = coo_matrix((np.ones(len(faces)), (mesh.face_vertex_indices, codes[faces])))
+        names = (incidence.tocsr() > 0).astype(np.int8)
+        shared = np.asarray(names[pairs[:, 0]].multiply(names[pairs[:, 1]]).sum(1)).ravel() > 0
+        pairs = pairs[shared]
+    if not len(pairs):
+        return np.arange(n)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    lowest = np.full(labels.max() + 1, n)
+    np.minimum.at(lowest, labels, np.arange(n))
+    return lowest[labels]
+
+
+def welded(mesh: Mesh, face_names: list[str] | None = None) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """The mesh with its coincident vertices of one name merged, for the solve, so that a UV seam
+    split into duplicate vertices cannot open; the kept vertices; per vertex its welded index."""
+    keep, unweld = np.unique(weld_map(mesh, face_names), return_inverse=True)
+    if len(keep) == mesh.n_vertices:
+        return mesh, keep, unweld
+    return Mesh(mesh.vertices[keep], mesh.face_vertex_counts, unweld[mesh.face_vertex_indices]), keep, unweld
+
+
+def sub_mesh(mesh: Mesh, vertices: np.ndarray, face_names: list[str] | None = None):
+    """The faces of ``mesh`` on these (sorted) vertices alone, renumbered, and their names."""
+    faces = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    inside = np.zeros(mesh.n_vertices, dtype=bool)
+    inside[vertices] = True
+    keep = np.ones(mesh.n_faces, dtype=bool)
+    np.logical_and.at(keep, faces, inside[mesh.face_vertex_indices])
+    corners = keep[faces]
+    index = np.full(mesh.n_vertices, -1)
+    index[vertices] = np.arange(len(vertices))
+    uvs = None if mesh.corner_uvs is None else mesh.corner_uvs[corners]
+    part = Mesh(
+        mesh.vertices[vertices], mesh.face_vertex_counts[keep], index[mesh.face_vertex_indices[corners]], uvs
+    )
+    names = None if face_names is None else [n for n, k in zip(face_names, keep, strict=True) if k]
+    return part, names
+
+
+def mesh_face_names(path: Path, mesh: Mesh) -> list[str] | None:
+    """The names of a mesh file's faces where the format has them (OBJ), else None."""
+    if Path(path).suffix.lower() != ".obj":
+        return None
+    names = obj_face_names(path)
+    return names if names is not None and len(names) == mesh.n_faces else None
+
+
+def find_parts(mesh: Mesh, face_names: list[str] | None = None) -> list[Part]:
+    """The mesh's connected pieces after welding, named ``<name>.<k>`` (roles not yet known)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = mesh.n_vertices
+    welded = weld_map(mesh, face_names)
+    faces = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    corners = welded[mesh.face_vertex_indices]
+    # vertices of a face are connected; welded vertices are connected to their representative
+    first = corners[mesh.face_starts][faces]
+    rows = np.concatenate([corners, np.arange(n)])
+    cols = np.concatenate([first, welded])
+    _, labels = connected_components(
+        coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)), directed=False
+    )
+    used = np.zeros(n, dtype=bool)
+    used[mesh.face_vertex_indices] = True
+    names = face_names or ["part"] * mesh.n_faces
+    vertex_face = np.zeros(n, dtype=np.int64)
+    vertex_face[mesh.face_vertex_indices[::-1]] = faces[::-1]  # each vertex's first face
+    parts, count = [], {}
+    for label in np.unique(labels[used]):
+        vertices = np.flatnonzero((labels == label) & used)
+        name = names[vertex_face[vertices[0]]] or "part"
+        count[name] = count.get(name, 0) + 1
+        parts.append(Part(name, "", vertices))
+    seen = {}
+    for part in parts:  # a name that covers several pieces numbers them
+        if count[part.name] > 1:
+            seen[part.name] = seen.get(part.name, 0) + 1
+            part.name = f"{part.name}.{seen[part.name]}"
+    return parts
+
+
+@dataclass(frozen=True)
+class FaceAxes:
+    """The face's own axes from its feature points: right (towards the subject's left), up, front."""
+
+    origin: np.ndarray  # the nose tip
+    axes: np.ndarray  # rows: right, up, front
+    eye_distance: float
+
+    @classmethod
+    def of(cls, landmarks: Landmarks) -> FaceAxes:
+        p = landmarks.points
+        right = p[45] - p[36]
+        eye_distance = float(np.linalg.norm(right))
+        right = right / eye_distance
+        up = p[17:27].mean(0) - p[8]
+        up = up - (up @ right) * right
+        up /= np.linalg.norm(up)
+        return cls(p[30], np.stack([right, up, np.cross(right, up)]), eye_distance)
+
+    def local(self, points: np.ndarray) -> np.ndarray:
+        """Points in face units: (right, up, front) from the nose tip, in eye distances."""
+        return (np.asarray(points) - self.origin) @ self.axes.T / self.eye_distance
+
+
+def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Least-squares sphere: centre, radius, and the RMS distance of the points from it."""
+    a = np.column_stack([2 * points, np.ones(len(points))])
+    solution, *_ = np.linalg.lstsq(a, (points**2).sum(1), rcond=None)
+    centre = solution[:3]
+    radius = float(np.sqrt(max(solution[3] + centre @ centre, 0.0)))
+    rms = float(np.sqrt(((np.linalg.norm(points - centre, axis=1) - radius) ** 2).mean()))
+    return centre, radius, rms
+
+
+def bite(heights: np.ndarray, fallback: float) -> float:
+    """The bite: the middle of the widest vertical gap between the teeth's centres (face units)."""
+    heights = np.sort(heights)
+    if len(heights) < 2:
+        return fallback
+    gap = int(np.argmax(np.diff(heights)))
+    return float((heights[gap] + heights[gap + 1]) / 2)
+
+
+@dataclass(frozen=True)
+class Roles:
+    """The detected parts, and the bite height the mouth's parts were split at (face units)."""
+
+    parts: list[Part]
+    axes: FaceAxes
+    bite: float
+
+
+def detect_roles(mesh: Mesh, parts: list[Part], landmarks: Landmarks) -> Roles:
+    """Give every part a role from its shape and place (module docstring)."""
+    from scipy.spatial import cKDTree
+
+    axes = FaceAxes.of(landmarks)
+    marks = axes.local(landmarks.points)
+    lips = float(marks[60:68, 1].mean())  # where the inner lips meet
+    owner = np.full(mesh.n_vertices, -1)
+    for k, part in enumerate(parts):
+        owner[part.vertices] = k
+    nearest = cKDTree(mesh.vertices).query(landmarks.points)[1]
+    skin = int(np.bincount(owner[nearest], minlength=len(parts)).argmax())
+    eyes = [marks[36:42].mean(0), marks[42:48].mean(0)]
+    mouth = marks[48:68]
+    skin_tree = cKDTree(mesh.vertices[parts[skin].vertices])
+    touching = 1e-4 * axes.eye_distance
+    mouth_parts = []
+    for k, part in enumerate(parts):
+        if k == skin:
+            part.role = "skin"
+            continue
+        points = mesh.vertices[part.vertices]
+        local = axes.local(points)
+        centre = local.mean(0)
+        if skin_tree.query(points)[0].min() < touching:  # shares a seam with the skin
+            part.role = "attached"
+            continue
+        if len(points) >= 10:
+            _, radius, rms = sphere_fit(points)
+            radius_local = radius / axes.eye_distance
+            round_part = (
+                rms < SPHERE_RESIDUAL * radius and (np.ptp(local, axis=0) >= 1.5 * radius_local).all()
+            )
+            near_eye = min(np.linalg.norm((centre - eye)[:2]) for eye in eyes) < 0.35
+            if round_part and near_eye and centre[2] < max(e[2] for e in eyes):
+                part.role = "eyeball"
+                continue
+        inside_mouth = (
+            mouth[:, 0].min() - 0.3 < centre[0] < mouth[:, 0].max() + 0.3
+            and marks[8, 1] < centre[1] < marks[33, 1]
+            and centre[2] < mouth[:, 2].max()
+        )
+        if inside_mouth:
+            mouth_parts.append((part, local))
+            continue
+        part.role = "attached"
+    width = float(np.ptp(mouth[:, 0]))
+    wide = [np.ptp(local[:, 0]) > 0.6 * width for _, local in mouth_parts]
+    teeth = [local[:, 1].mean() for (_, local), w in zip(mouth_parts, wide, strict=True) if not w]
+    split = bite(np.array(teeth), lips)
+    for (part, local), is_wide in zip(mouth_parts, wide, strict=True):
+        if is_wide and local[:, 1].min() < split < local[:, 1].max():
+            part.role = "gums"  # gums and tongue in one piece: split per vertex at the bite
+        elif is_wide:
+            part.role = "tongue" if local[:, 1].mean() < split else "gums"
+        else:
+            part.role = "upper_teeth" if local[:, 1].mean() > split else "lower_teeth"
+    return Roles(parts, axes, split)
+
+
+def bite_of(mesh: Mesh, parts: list[Part], axes: FaceAxes, landmarks: Landmarks) -> float:
+    """The bite of parts with roles (given or detected): between the upper and the lower teeth."""
+    centres = {role: [axes.local(mesh.vertices[p.vertices]).mean(0)[1] for p in parts if p.role == role]
+               for role in ("upper_teeth", "lower_teeth")}  # fmt: skip
+    if centres["upper_teeth"] and centres["lower_teeth"]:
+        return float((min(centres["upper_teeth"]) + max(centres["lower_teeth"])) / 2)
+    return float(axes.local(landmarks.points[60:68])[:, 1].mean())  # where the inner lips meet
+
+
+def ranges(indices: np.ndarray) -> list[list[int]]:
+    """Sorted indices as inclusive [first, last] runs."""
+    if len(indices) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(indices) != 1)
+    starts = np.concatenate([[indices[0]], indices[breaks + 1]])
+    ends = np.concatenate([indices[breaks], [indices[-1]]])
+    return [[int(a), int(b)] for a, b in zip(starts, ends, strict=True)]
+
+
+def parts_document(parts: list[Part]) -> dict:
+    return {"parts": [{"name": p.name, "role": p.role, "vertices": ranges(p.vertices)} for p in parts]}
+
+
+def write_parts(parts: list[Part], path: str | Path) -> None:
+    write_json_atomically(path, parts_document(parts))
+
+
+def read_parts(path: str | Path, n_vertices: int) -> list[Part]:
+    """A parts.json, checked against the mesh it describes: every vertex in at most one part."""
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text())
+        parts = []
+        for entry in document["parts"]:
+            vertices = np.concatenate(
+                [np.arange(a, b + 1) for a, b in entry["vertices"]] or [np.zeros(0, dtype=np.int64)]
+            ).astype(np.int64)
+            parts.append(Part(str(entry["name"]), str(entry["role"]), np.unique(vertices)))
+    except FileNotFoundError:
+        raise PartsError(f"{path}: no such parts file") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+        raise PartsError(
+            f"{path}: not a parts file ({error}); expected "
+            '{"parts": [{"name": ..., "role": ..., "vertices": [[first, last], ...]}, ...]}'
+        ) from None
+    for part in parts:
+        if part.role not in ROLES:
+            raise PartsError(
+                f"{path}: part {part.name!r} has role {part.role!r}; roles are {', '.join(ROLES)}"
+            )
+        if len(part.vertices) and (part.vertices[0] < 0 or part.vertices[-1] >= n_vertices):
+            raise PartsError(f"{path}: part {part.name!r} names vertices beyond the mesh's {n_vertices}")
+    counts = np.bincount(
+        np.concatenate([p.vertices for p in parts] or [[]]).astype(np.int64), minlength=n_vertices
+    )
+    if (counts > 1).any():
+        raise PartsError(f"{path}: vertex {int(np.argmax(counts > 1))} is in more than one part")
+    if sum(p.role == "skin" for p in parts) != 1:
+        raise PartsError(f"{path}: exactly one part must have the role 'skin'")
+    return parts

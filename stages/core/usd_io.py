@@ -1,0 +1,174 @@
+"""Characters in USD files: every Mesh prim read in world space as one mesh, and animated in place.
+
+A USD asset holds a character as several ``Mesh`` prims (skin, eyes, teeth...),
+each under its own transforms. ``read_usd`` joins them into one mesh in world
+space (points, polygons, ``primvars:st``), faces named by their prim's path so
+that every prim is a part of its own (core/parts.py). Results go back into the
+prims' own local space: ``write_over`` writes a layer of ``over`` prims holding
+only the time-sampled points and extents, to be put over the user's asset
+(sublayer it above the asset, or reference the asset and sublayer this);
+``write_animated_copy`` writes the whole asset with them, to open on its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stages.core.files import atomic_path
+from stages.core.mesh_io import Mesh, MeshError
+
+USD_SUFFIXES = (".usd", ".usda", ".usdc")
+
+
+@dataclass(frozen=True)
+class PrimMesh:
+    """One Mesh prim's share of the joined mesh."""
+
+    path: str
+    first: int  # its vertices are first .. first + count - 1 of the joined mesh
+    count: int
+    to_world: np.ndarray  # 4 x 4, column-vector convention: world = to_world @ [local, 1]
+
+
+def mesh_prims(stage):
+    from pxr import Usd, UsdGeom
+
+    return [p for p in stage.Traverse(Usd.TraverseInstanceProxies()) if p.IsA(UsdGeom.Mesh) and p.IsActive()]
+
+
+def read_usd(path: str | Path) -> tuple[Mesh, list[str], list[PrimMesh]]:
+    """The joined mesh in world space, each face's prim path, and each prim's vertex range."""
+    from pxr import Usd, UsdGeom
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"{path}: no such USD file")
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise MeshError(f"{path}: cannot be opened as a USD stage")
+    time = Usd.TimeCode.Default()
+    vertices, counts, indices, uvs, names, prims = [], [], [], [], [], []
+    has_uvs = True
+    first = 0
+    for prim in mesh_prims(stage):
+        mesh = UsdGeom.Mesh(prim)
+        points = np.asarray(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+        face_counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
+        face_indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
+        if len(points) == 0 or len(face_counts) == 0:
+            continue
+        if (face_counts < 3).any() or face_counts.sum() != len(face_indices) or face_indices.max() >= len(points):
+            raise MeshError(f"{path}: prim {prim.GetPath()} has malformed faces; export it again")
+        # Gf matrices act on row vectors: world = [local, 1] @ M
+        to_world = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(time), dtype=np.float64).T
+        order = corner_order(face_counts, mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded)
+        corner_uvs = prim_uvs(mesh, face_indices, len(points))
+        has_uvs &= corner_uvs is not None
+        vertices.append(points @ to_world[:3, :3].T + to_world[:3, 3])
+        counts.append(face_counts)
+        indices.append(face_indices[order] + first)
+        uvs.append(None if corner_uvs is None else corner_uvs[order])
+        names += [str(prim.GetPath())] * len(face_counts)
+        prims.append(PrimMesh(str(prim.GetPath()), first, len(points), to_world))
+        first += len(points)
+    if not prims:
+        raise MeshError(f"{path}: the stage holds no Mesh prim with faces")
+    joined = Mesh(
+        np.concatenate(vertices),
+        np.concatenate(counts),
+        np.concatenate(indices),
+        np.concatenate(uvs) if has_uvs else None,
+    )
+    return joined, names, prims
+
+
+def corner_order(counts: np.ndarray, left_handed: bool) -> np.ndarray:
+    """Corner order that makes every face right-handed (each left-handed face's corners reversed)."""
+    order = np.arange(int(counts.sum()))
+    if not left_handed:
+        return order
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    return np.concatenate([order[s : s + c][::-1] for s, c in zip(starts, counts, strict=True)])
+
+
+def prim_uvs(mesh, face_indices: np.ndarray, n_points: int) -> np.ndarray | None:
+    """``primvars:st`` per face corner, where it is faceVarying or per vertex; else None."""
+    from pxr import UsdGeom
+
+    primvar = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    if not primvar or not primvar.HasValue():
+        return None
+    values = np.asarray(primvar.ComputeFlattened(), dtype=np.float64).reshape(-1, 2)
+    interpolation = primvar.GetInterpolation()
+    if interpolation == UsdGeom.Tokens.faceVarying and len(values) == len(face_indices):
+        return values
+    if interpolation in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying) and len(values) == n_points:
+        return values[face_indices]
+    return None
+
+
+def local_points(prim: PrimMesh, world: np.ndarray) -> np.ndarray:
+    """A prim's share of the joined world-space points, in the prim's own space."""
+    own = world[prim.first : prim.first + prim.count]
+    return (own - prim.to_world[:3, 3]) @ np.linalg.inv(prim.to_world[:3, :3]).T
+
+
+def author_frames(stage, prims: list[PrimMesh], frames: np.ndarray, start: int, over: bool) -> None:
+    """Time-sampled points and extents on each prim (``over`` prims in an empty layer)."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    for prim in prims:
+        usd_prim = stage.OverridePrim(Sdf.Path(prim.path)) if over else stage.GetPrimAtPath(prim.path)
+        mesh = UsdGeom.Mesh(usd_prim)
+        points_attr = mesh.CreatePointsAttr() if over else mesh.GetPointsAttr()
+        extent_attr = mesh.CreateExtentAttr()
+        for k, frame in enumerate(frames):
+            time = Usd.TimeCode(start + k)
+            local = local_points(prim, frame).astype(np.float32)
+            points_attr.Set(Vt.Vec3fArray.FromNumpy(local), time)
+            low, high = local.min(0), local.max(0)
+            extent_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]), time)
+        if not over and mesh.GetNormalsAttr().HasAuthoredValue():
+            mesh.GetNormalsAttr().Block()  # the neutral's normals would be wrong on every frame
+
+
+def set_timing(stage, frames: int, fps: float, start: int) -> None:
+    stage.SetTimeCodesPerSecond(float(fps))
+    stage.SetFramesPerSecond(float(fps))
+    stage.SetStartTimeCode(start)
+    stage.SetEndTimeCode(start + frames - 1)
+
+
+def write_over(path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, start: int = 0) -> None:
+    """A layer of ``over`` prims animating the asset's meshes: put it over the asset."""
+    from pxr import Usd, UsdGeom
+
+    _, _, prims = read_usd(asset)
+    source = Usd.Stage.Open(str(asset))
+    with atomic_path(path) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(source))
+        UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(source))
+        set_timing(stage, len(frames), fps, start)
+        if source.GetDefaultPrim():
+            stage.GetRootLayer().defaultPrim = source.GetDefaultPrim().GetName()
+        author_frames(stage, prims, frames, start, over=True)
+        stage.GetRootLayer().Save()
+        del stage
+
+
+def write_animated_copy(path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, start: int = 0) -> None:
+    """The asset, flattened, with its meshes animated: opens on its own."""
+    from pxr import Usd
+
+    _, _, prims = read_usd(asset)
+    with atomic_path(path) as tmp:
+        Usd.Stage.Open(str(asset)).Flatten().Export(str(tmp))
+        stage = Usd.Stage.Open(str(tmp))
+        set_timing(stage, len(frames), fps, start)
+        author_frames(stage, prims, frames, start, over=False)
+        stage.GetRootLayer().Save()
+        del stage

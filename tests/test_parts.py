@@ -1,0 +1,236 @@
+"""Whole characters: parts found and given roles, and each part moved by its role (core/parts.py,
+core/part_motion.py). On ICT FaceKit's whole head: the reference is T + (S' - S) per part."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from stages.core.landmarks import Landmarks
+from stages.core.mesh_io import Mesh
+from stages.core.parts import (
+    Part,
+    PartsError,
+    detect_roles,
+    find_parts,
+    obj_face_names,
+    read_parts,
+    write_parts,
+)
+from stages.core.similarity import apply_transform, rigid_transform
+from tests.conftest import ICT_DIR as ICT
+from tests.meshes import quad_grid
+
+# -- parts of a mesh -------------------------------------------------------------------------------
+
+
+def split_along_seam(mesh: Mesh, column: float) -> Mesh:
+    """The mesh with every vertex at x == column duplicated for the faces right of it (a UV seam)."""
+    vertices = list(mesh.vertices)
+    on_seam = np.flatnonzero(np.isclose(mesh.vertices[:, 0], column))
+    copy = {v: len(vertices) + k for k, v in enumerate(on_seam)}
+    vertices += [mesh.vertices[v] for v in on_seam]
+    indices = mesh.face_vertex_indices.copy()
+    faces = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    centres = np.array([mesh.vertices[indices[faces == f]].mean(0)[0] for f in range(mesh.n_faces)])
+    for corner, (vertex, face) in enumerate(zip(indices, faces, strict=True)):
+        if vertex in copy and centres[face] > column:
+            indices[corner] = copy[vertex]
+    return Mesh(np.array(vertices), mesh.face_vertex_counts, indices)
+
+
+def test_a_uv_seam_is_welded_into_one_part_and_a_named_part_that_touches_stays_apart():
+    skin = split_along_seam(quad_grid(6, 6), column=float(np.median(quad_grid(6, 6).vertices[:, 0])))
+    lash = quad_grid(2, 2)
+    lash = lash.with_vertices(lash.vertices * 0.2 + skin.vertices[0] - lash.vertices[0] * 0.2)  # touches
+    mesh = Mesh(
+        np.concatenate([skin.vertices, lash.vertices]),
+        np.concatenate([skin.face_vertex_counts, lash.face_vertex_counts]),
+        np.concatenate([skin.face_vertex_indices, lash.face_vertex_indices + skin.n_vertices]),
+    )
+    names = ["skin"] * skin.n_faces + ["lash"] * lash.n_faces
+    parts = find_parts(mesh, names)
+    assert [(p.name, len(p.vertices)) for p in parts] == [
+        ("skin", skin.n_vertices),
+        ("lash", lash.n_vertices),
+    ]
+    # without names every coincident vertex joins: one part
+    assert len(find_parts(mesh, None)) == 1
+
+
+def test_a_parts_file_round_trips_and_a_bad_one_names_the_problem(tmp_path):
+    parts = [Part("face", "skin", np.arange(0, 10)), Part("teeth", "upper_teeth", np.arange(10, 14))]
+    write_parts(parts, tmp_path / "parts.json")
+    back = read_parts(tmp_path / "parts.json", 14)
+    assert [(p.name, p.role, p.vertices.tolist()) for p in back] == [
+        ("face", "skin", list(range(10))), ("teeth", "upper_teeth", [10, 11, 12, 13])
+    ]  # fmt: skip
+    assert json.loads((tmp_path / "parts.json").read_text())["parts"][1]["vertices"] == [[10, 13]]
+
+    def part(role, first, last):
+        return {"name": role, "role": role, "vertices": [[first, last]]}
+
+    cases = {
+        "role 'hat'; roles are skin": [part("hat", 0, 13)],
+        "vertex 5 is in more than one part": [part("skin", 0, 9), part("attached", 5, 6)],
+        "beyond the mesh's 14": [part("skin", 0, 20)],
+        "exactly one part must have the role 'skin'": [part("attached", 0, 13)],
+        "not a parts file": [{"name": "a"}],
+    }
+    for message, document in cases.items():
+        (tmp_path / "bad.json").write_text(json.dumps({"parts": document}))
+        with pytest.raises(PartsError, match=message):
+            read_parts(tmp_path / "bad.json", 14)
+
+
+# -- ICT FaceKit's whole head ----------------------------------------------------------------------
+
+EXPRESSIONS = {
+    "jaw_open": {"jawOpen": 1.0},
+    "blink": {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0},
+    "smile_brows": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0, "browInnerUp_L": 1.0, "browInnerUp_R": 1.0},
+}
+STILL = {  # parts the reference keeps still in a frame
+    "jaw_open": ("upper_teeth", "eyeball"),
+    "blink": ("upper_teeth", "lower_teeth", "eyeball"),
+    "smile_brows": ("upper_teeth", "lower_teeth", "eyeball"),
+}
+
+
+@pytest.fixture(scope="module", params=["skin-only source", "whole-head source"])
+def whole_head(request):
+    """An ICT identity's whole head (17 pieces) driven by another's face region or whole head."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.chain import correspond
+    from stages.datasets.ict_capture import ACTOR, TARGETS
+    from stages.datasets.ict_facekit import ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    marks = kit.info["idx_to_landmark_verts"]
+    target = kit.neutral.with_vertices(kit.vertices(identity=TARGETS["ict_b"]))
+    whole_source = request.param == "whole-head source"
+    source = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
+    if not whole_source:
+        source = kit.face_region(source.vertices)
+    source_landmarks, target_landmarks = Landmarks(source.vertices[marks]), Landmarks(target.vertices[marks])
+    chain = correspond(source, source_landmarks, target, target_landmarks)
+    frames = np.stack(
+        [kit.vertices(identity=ACTOR, expression=w)[: source.n_vertices] for w in EXPRESSIONS.values()]
+    )
+    roles = detect_roles(target, find_parts(target, names), target_landmarks)
+    source_parts = []  # a skin-only source has no parts to follow
+    if whole_source:
+        source_parts = detect_roles(source, find_parts(source, names), source_landmarks).parts
+    motion = chain.character_motion(
+        target, roles.parts, target_landmarks, source, source_parts, source_landmarks
+    )
+    skin = chain.retargeter(target, frames=len(frames), face_names=names, motion=motion).frames(list(frames))
+    posed = motion.pose(np.asarray(skin), frames)
+    result = np.stack([chain.to_target_frame(p) for p in posed])
+    reference = np.stack(
+        [kit.vertices(identity=TARGETS["ict_b"], expression=w) for w in EXPRESSIONS.values()]
+    )
+    return request.param, target, roles.parts, result, reference
+
+
+def by_role(parts, role):
+    return [p for p in parts if p.role == role]
+
+
+def test_the_whole_heads_parts_get_their_roles(whole_head):
+    _, _, parts, _, _ = whole_head
+    counts = {role: len(by_role(parts, role)) for role in ("skin", "eyeball", "upper_teeth", "lower_teeth",
+                                                            "gums", "attached")}  # fmt: skip
+    # the face with head, mouth and eye sockets; sclera and iris per eye; 32 teeth; gums with tongue;
+    # lacrimal fluid, eye blend, eye occlusion and lashes per eye
+    assert counts == {"skin": 1, "eyeball": 4, "upper_teeth": 16, "lower_teeth": 16, "gums": 1, "attached": 8}
+
+
+def test_rigid_parts_stay_rigid_and_still_parts_stay(whole_head):
+    source, target, parts, result, reference = whole_head
+    for k, frame in enumerate(EXPRESSIONS):
+        for part in by_role(parts, "eyeball") + by_role(parts, "upper_teeth") + by_role(parts, "lower_teeth"):
+            neutral, moved = target.vertices[part.vertices], result[k][part.vertices]
+            fitted = apply_transform(rigid_transform(neutral, moved), neutral)
+            assert np.sqrt(((fitted - moved) ** 2).sum(1).mean()) <= 0.005, (frame, part.name)
+        for role in STILL[frame]:
+            vertices = np.concatenate([p.vertices for p in by_role(parts, role)])
+            still = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).max()
+            assert still < 1e-3  # the model files round to 1e-5 cm
+            error = np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean()
+            # a skin-only source's jaw follows its chin, which a smile moves too (measured 0.33 cm)
+            bound = (
+                0.35 if (source, frame, role) == ("skin-only source", "smile_brows", "lower_teeth") else 0.02
+            )
+            assert error <= bound, (frame, role, error)
+
+
+def test_parts_touching_in_the_neutral_touch_in_every_frame(whole_head):
+    _, target, _, result, _ = whole_head
+    size = np.linalg.norm(np.ptp(target.vertices, axis=0))
+    pairs = cKDTree(target.vertices).query_pairs(1e-7 * size, output_type="ndarray")
+    assert len(pairs) > 700  # lashes, lacrimal fluid and eye occlusion on the lids
+    gaps = np.linalg.norm(result[:, pairs[:, 0]] - result[:, pairs[:, 1]], axis=2)
+    assert gaps.max() <= 1e-3
+
+
+def test_lower_teeth_follow_the_jaw(whole_head):
+    source, _, parts, result, reference = whole_head
+    lower = np.concatenate([p.vertices for p in by_role(parts, "lower_teeth")])
+    k = list(EXPRESSIONS).index("jaw_open")
+    motion = np.linalg.norm(reference[k][lower] - whole_head[1].vertices[lower], axis=1).mean()
+    error = np.linalg.norm(result[k][lower] - reference[k][lower], axis=1).mean()
+    # measured: 0.09 cm with the source's own teeth, 0.39 cm from a skin-only source's chin, on 3.08 cm
+    assert motion > 3.0 and error <= (0.1 if source == "whole-head source" else 0.45)
+
+
+def split_uv_seams(mesh: Mesh, face_names: list[str]) -> Mesh:
+    """The mesh as game, glTF and FBX exports write it: a vertex per distinct (position, UV), the
+    duplicates after the originals; seams inside one named piece (along a border between two names
+    an exporter leaves the vertices apart, and so does the weld)."""
+    faces = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    names_of = {}
+    for vertex, face in zip(mesh.face_vertex_indices, faces, strict=True):
+        names_of.setdefault(int(vertex), set()).add(face_names[face])
+    vertices, indices, first_uv, copies = list(mesh.vertices), mesh.face_vertex_indices.copy(), {}, {}
+    for corner, (vertex, uv) in enumerate(zip(mesh.face_vertex_indices, mesh.corner_uvs, strict=True)):
+        key = (int(vertex), tuple(np.round(uv, 9)))
+        first_uv.setdefault(int(vertex), key)
+        if first_uv[int(vertex)] != key and len(names_of[int(vertex)]) == 1:
+            if key not in copies:
+                copies[key] = len(vertices)
+                vertices.append(mesh.vertices[vertex])
+            indices[corner] = copies[key]
+    return Mesh(np.array(vertices), mesh.face_vertex_counts, indices, mesh.corner_uvs)
+
+
+def test_a_head_split_at_its_uv_seams_gives_the_welded_heads_result():
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.chain import correspond
+    from stages.datasets.ict_capture import ACTOR, TARGETS
+    from stages.datasets.ict_facekit import ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    marks = kit.info["idx_to_landmark_verts"]
+    welded_head = kit.neutral.with_vertices(kit.vertices(identity=TARGETS["ict_b"]))
+    split = split_uv_seams(welded_head, names)
+    assert split.n_vertices > welded_head.n_vertices + 100  # the head's seams
+    source = kit.face_region(kit.vertices(identity=ACTOR))
+    expression = {"jawOpen": 0.6, "mouthSmile_L": 0.5}
+    frame = kit.vertices(identity=ACTOR, expression=expression)[: source.n_vertices]
+    source_landmarks = Landmarks(source.vertices[marks])
+    results = []
+    for target in (welded_head, split):
+        chain = correspond(source, source_landmarks, target, Landmarks(target.vertices[marks]))
+        results.append(chain.to_target_frame(chain.retargeter(target, face_names=names).frame(frame)))
+    duplicates = np.arange(welded_head.n_vertices, split.n_vertices)
+    assert np.abs(results[1][: welded_head.n_vertices] - results[0]).max() <= 1e-6
+    originals = cKDTree(welded_head.vertices).query(split.vertices[duplicates])[1]
+    assert np.abs(results[1][duplicates] - results[0][originals]).max() <= 1e-6  # the seams stay closed
