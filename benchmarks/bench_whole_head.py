@@ -34,7 +34,7 @@ from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: 
 from stages.core.similarity import apply_transform, rigid_transform  # noqa: E402
 from stages.core.vtc import frames_per_solve  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
-from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
+from stages.datasets.ict_facekit import FACE_REGION_VERTICES, ICTFaceKit  # noqa: E402
 
 EXPRESSIONS = {
     "jaw_open": {"jawOpen": 1.0},
@@ -110,8 +110,9 @@ def main() -> None:
         head = Head(kit, names, source, target, with_parts, len(frames))
         result = head.frames(frames)
         for k, frame in enumerate(EXPRESSIONS):
-            for role in ROLES:
-                chosen = [p for p in head.parts if p.role == role]
+            groups = {role: [p for p in head.parts if p.role == role] for role in ROLES}
+            groups["eyelashes"] = [p for p in head.parts if p.name.startswith("M_EyeLashes")]
+            for role, chosen in groups.items():
                 vertices = np.concatenate([p.vertices for p in chosen])
                 error = float(np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean())
                 moved = float(
@@ -131,6 +132,12 @@ def main() -> None:
                     f"{label:10s} {frame:21s} {role:12s} error {error:.4f} motion {moved:.4f}",
                     file=sys.stderr,
                 )
+            face = np.arange(FACE_REGION_VERTICES)  # the face region alone, of the skin
+            error = float(np.linalg.norm(result[k][face] - reference[k][face], axis=1).mean())
+            moved = float(np.linalg.norm(reference[k][face] - target.vertices[face], axis=1).mean())
+            rows.append(
+                [label, frame, "face region", round(error, 4), round(moved, 4), round(error / moved, 3), None]
+            )
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])
     # speed: a performance onto the whole head and onto the face region alone, same source

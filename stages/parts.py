@@ -18,7 +18,7 @@ from pathlib import Path
 from stages.core.cli import run_stage
 from stages.core.landmarks import LandmarkError, read_landmarks
 from stages.core.mesh_io import MeshError, read_mesh
-from stages.core.parts import PartsError, detect_roles, find_parts, obj_face_names, read_parts, write_parts
+from stages.core.parts import PartsError, detect_roles, find_parts, mesh_face_names, read_parts, write_parts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         if given.is_file():
             parts = read_parts(given, mesh.n_vertices)
         else:
-            names = obj_face_names(args.mesh) if args.mesh.suffix.lower() == ".obj" else None
+            names = mesh_face_names(args.mesh, mesh)
             parts = detect_roles(mesh, find_parts(mesh, names), read_landmarks(args.landmarks)).parts
         write_parts(parts, args.out)
         roles = Counter(p.role for p in parts)

@@ -39,7 +39,7 @@ from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.files import write_json_atomically, write_npz_atomically
 from stages.core.frames import output_paths, read_frames
 from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks
-from stages.core.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
+from stages.core.mesh_io import Mesh, MeshError, MeshWriter, frame_suffix, read_mesh
 from stages.core.part_motion import PartMotion
 from stages.core.parts import (
     FaceAxes,
@@ -281,7 +281,9 @@ def main(argv: list[str] | None = None) -> int:
         resampled = read_mesh(args.resampled_target)
         to_source = read_alignment(args.alignment)
         template = target_neutral if args.topology == "target" else resampled
-        suffix = args.target_neutral.suffix if args.topology == "target" else args.resampled_target.suffix
+        suffix = (
+            frame_suffix(args.target_neutral) if args.topology == "target" else args.resampled_target.suffix
+        )
         outputs = output_paths(args.source_frames, args.out_dir, suffix)
         frames = read_frames(source_neutral, args.source_frames)
         kept = np.load(args.index_map)

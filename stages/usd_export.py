@@ -26,7 +26,8 @@ import numpy as np
 
 from stages.core.cli import run_stage
 from stages.core.files import atomic_path
-from stages.core.mesh_io import Mesh, MeshError, read_mesh
+from stages.core.mesh_io import USD_SUFFIXES, Mesh, MeshError, read_mesh
+from stages.core.usd_io import write_animated_copy, write_over
 from stages.core.vtc import Tents
 
 
@@ -110,12 +111,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--meters-per-unit", type=float, default=0.01)
     parser.add_argument("--up-axis", choices=["Y", "Z"], default="Y")
     parser.add_argument("--name", default="result")
+    parser.add_argument(
+        "--over", action="store_true", help="a USD template: write only overs of its prims' points"
+    )
 
     def work(args: argparse.Namespace) -> None:
-        template = read_mesh(args.template)
         _, frames = read_chunks(args.points)
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        write_animation(args.out, template, frames, args.fps, args.meters_per_unit, args.up_axis, args.name)
+        if args.template.suffix.lower() in USD_SUFFIXES:  # the asset's own prims, animated
+            if args.over:
+                write_over(args.out, args.template, frames, args.fps)
+            else:
+                units = (args.meters_per_unit, args.up_axis)
+                write_animated_copy(args.out, args.template, frames, args.fps, *units)
+        else:
+            template = read_mesh(args.template)
+            write_animation(
+                args.out, template, frames, args.fps, args.meters_per_unit, args.up_axis, args.name
+            )
         print(f"wrote {len(frames)} frames to {args.out}", file=sys.stderr)
 
     return run_stage(parser, argv, work, errors=(MeshError, ValueError))

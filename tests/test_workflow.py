@@ -16,8 +16,8 @@ import pytest
 from stages.core.image_io import read_image
 from stages.core.mesh_io import read_mesh, write_mesh
 from stages.datasets.demo import write_demo, write_demo_photos
+from tests.workflow_runs import snakemake as run_workflow
 
-ROOT = Path(__file__).resolve().parents[1]
 N_FRAMES, FRAMES_PER_JOB = 6, 2
 PICTURED = ["f0001", "f0003", "f0004"]  # picture_frames auto: a quarter, half, three quarters in
 CONFIG = [
@@ -29,19 +29,7 @@ CONFIG = [
 
 
 def snakemake(workdir: Path, *args: str, config: list[str] = CONFIG) -> subprocess.CompletedProcess:
-    command = [
-        sys.executable,
-        "-m",
-        "snakemake",
-        "-s",
-        str(ROOT / "Snakefile"),
-        "-d",
-        str(workdir),
-        "--cores",
-        "2",
-    ]
-    options = ["--config", *config] if config else []
-    return subprocess.run(command + list(args) + options, capture_output=True, text=True)
+    return run_workflow(workdir, *args, config=config)
 
 
 def dry_run(workdir: Path, config: list[str] = CONFIG) -> str:

@@ -34,6 +34,14 @@ import numpy as np
 from stages.core.files import atomic_path
 
 WRITABLE_EXACT = (".obj", ".ply", ".off")
+USD_SUFFIXES = (".usd", ".usda", ".usdc")
+
+
+def frame_suffix(neutral: str | os.PathLike) -> str:
+    """The suffix result frames of a neutral are written with: its own, or OBJ for a USD asset (whose
+    animation is its USD result)."""
+    suffix = Path(neutral).suffix.lower()
+    return ".obj" if suffix in USD_SUFFIXES else Path(neutral).suffix
 
 
 # An OBJ's statements, one per line (the captured text stops at a comment): the
@@ -105,6 +113,10 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         raise MeshError(f"{path}: no such mesh file")
     if path.stat().st_size == 0:
         raise MeshError(f"{path}: the file is empty")
+    if path.suffix.lower() in USD_SUFFIXES:  # every Mesh prim, joined in world space
+        from stages.core.usd_io import read_usd
+
+        return read_usd(path)[0]
     obj_polygons = None
     if path.suffix.lower() == ".obj":
         # before pymeshlab, which aborts the whole process on a face that refers to a missing vertex

@@ -128,8 +128,15 @@ def sub_mesh(mesh: Mesh, vertices: np.ndarray, face_names: list[str] | None = No
 
 
 def mesh_face_names(path: Path, mesh: Mesh) -> list[str] | None:
-    """The names of a mesh file's faces where the format has them (OBJ), else None."""
-    if Path(path).suffix.lower() != ".obj":
+    """The names of a mesh file's faces where the format has them (OBJ groups, USD prim paths), else None."""
+    from stages.core.mesh_io import USD_SUFFIXES
+
+    suffix = Path(path).suffix.lower()
+    if suffix in USD_SUFFIXES:
+        from stages.core.usd_io import read_usd
+
+        return read_usd(path)[1]
+    if suffix != ".obj":
         return None
     names = obj_face_names(path)
     return names if names is not None and len(names) == mesh.n_faces else None

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from stages.core.files import atomic_path
-from stages.core.mesh_io import Mesh, MeshError
+from stages.core.mesh_io import USD_SUFFIXES, Mesh, MeshError
 
-USD_SUFFIXES = (".usd", ".usda", ".usdc")
+__all__ = ["USD_SUFFIXES", "read_usd", "write_animated_copy", "write_over"]
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,11 @@ def read_usd(path: str | Path) -> tuple[Mesh, list[str], list[PrimMesh]]:
         face_indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
         if len(points) == 0 or len(face_counts) == 0:
             continue
-        if (face_counts < 3).any() or face_counts.sum() != len(face_indices) or face_indices.max() >= len(points):
+        if (
+            (face_counts < 3).any()
+            or face_counts.sum() != len(face_indices)
+            or face_indices.max() >= len(points)
+        ):
             raise MeshError(f"{path}: prim {prim.GetPath()} has malformed faces; export it again")
         # Gf matrices act on row vectors: world = [local, 1] @ M
         to_world = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(time), dtype=np.float64).T
@@ -160,14 +164,21 @@ def write_over(path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, s
         del stage
 
 
-def write_animated_copy(path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, start: int = 0) -> None:
-    """The asset, flattened, with its meshes animated: opens on its own."""
-    from pxr import Usd
+def write_animated_copy(
+    path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, meters_per_unit=0.01, up_axis="Y", start=0
+) -> None:
+    """The asset, flattened, with its meshes animated: opens on its own. Units and up axis are the
+    asset's, or where it says none, the ones given."""
+    from pxr import Usd, UsdGeom
 
     _, _, prims = read_usd(asset)
     with atomic_path(path) as tmp:
         Usd.Stage.Open(str(asset)).Flatten().Export(str(tmp))
         stage = Usd.Stage.Open(str(tmp))
+        if not UsdGeom.StageHasAuthoredMetersPerUnit(stage):
+            UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+        if not stage.HasAuthoredMetadata(UsdGeom.Tokens.upAxis):
+            UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
         set_timing(stage, len(frames), fps, start)
         author_frames(stage, prims, frames, start, over=False)
         stage.GetRootLayer().Save()

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from stages.datasets import demo, ict_capture, ict_evaluation, london
 
-MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".usd", ".usda", ".usdc")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
 DEMO_FRAMES = 30
 

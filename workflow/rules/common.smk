@@ -30,6 +30,7 @@ CONDA_ENV = "../envs/stages.yaml"
 REPORT = "../report"
 
 from stages.core.job_resources import mesh_job, photo_job  # noqa: E402
+from stages.core.mesh_io import USD_SUFFIXES, frame_suffix  # noqa: E402
 from stages.datasets.registry import ConfigError, is_photo, resolve_inputs  # noqa: E402
 
 RESULTS = Path(config["results_dir"])
@@ -169,7 +170,7 @@ def result_suffix(target):
     """Frames are written like the target neutral (photos as PNG), or as OBJ on the reduced source topology."""
     if is_photo(TARGETS[target]):
         return ".png"
-    return TARGETS[target].suffix if config["output_topology"] == "target" else ".obj"
+    return frame_suffix(TARGETS[target]) if config["output_topology"] == "target" else ".obj"
 
 
 def references(capture, target):
@@ -217,6 +218,11 @@ def job_folder(w):
 
 
 # -- USD export's inputs (export.smk) -------------------------------------------------------
+
+
+def is_usd_asset(capture, target):
+    """Results on a USD asset's own prims: the target is USD and frames are on its mesh."""
+    return TARGETS[target].suffix.lower() in USD_SUFFIXES and config["output_topology"] == "target"
 
 
 def usd_template(w):
@@ -323,6 +329,8 @@ def all_results():
             files += [at(rules.frame.output[0], **pair, frame=n, suffix=suffix) for n in names]
             if three_d:
                 files.append(at(rules.usd_export.output[0], **pair))
+            if three_d and is_usd_asset(capture, target):
+                files.append(at(rules.usd_over.output[0], **pair))
             if config["metrics"] and evaluated(target):
                 files.append(at(rules.metrics.output.json, **pair))
             if config["pictures"] and evaluated(target) and three_d:
