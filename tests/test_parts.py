@@ -234,3 +234,35 @@ def test_a_head_split_at_its_uv_seams_gives_the_welded_heads_result():
     assert np.abs(results[1][: welded_head.n_vertices] - results[0]).max() <= 1e-6
     originals = cKDTree(welded_head.vertices).query(split.vertices[duplicates])[1]
     assert np.abs(results[1][duplicates] - results[0][originals]).max() <= 1e-6  # the seams stay closed
+
+
+def test_the_targets_eyeballs_turn_as_the_sources_turn():
+    """Gaze: a source eyeball turned within a still skull turns the target's eyeball the same way,
+    about its own centre (ICT FaceKit's expressions never turn its eyeballs, so synthetic faces)."""
+    from scipy.spatial.transform import Rotation
+
+    from stages.core.part_motion import PartMotion
+    from stages.core.parts import FaceAxes
+    from stages.datasets.demo import actor
+    from tests.meshes import uv_sphere
+
+    face = actor()
+    landmarks = face.landmarks()
+    eye = uv_sphere(16, 9, radius=0.7)
+    centre = landmarks.points[42:48].mean(0) - [0.0, 0.0, 1.2]
+    mesh = Mesh(
+        np.concatenate([face.mesh.vertices, eye.vertices + centre]),
+        np.concatenate([face.mesh.face_vertex_counts, eye.face_vertex_counts]),
+        np.concatenate([face.mesh.face_vertex_indices, eye.face_vertex_indices + face.mesh.n_vertices]),
+    )
+    skin, ball = np.arange(face.mesh.n_vertices), np.arange(face.mesh.n_vertices, mesh.n_vertices)
+    parts = [Part("face", "skin", skin), Part("eye_left", "eyeball", ball)]
+    turn = Rotation.from_euler("xy", [12.0, -20.0], degrees=True).as_matrix()
+    frame = mesh.vertices.copy()
+    frame[ball] = (mesh.vertices[ball] - centre) @ turn.T + centre
+    axes = FaceAxes.of(landmarks)
+    # the target is the source's own character here: its eyeball must turn exactly as the source's
+    motion = PartMotion(mesh, mesh.vertices, parts, axes, 0.0, mesh.vertices, parts, landmarks)
+    posed = motion.pose(mesh.vertices[skin][None], frame[None])[0]
+    np.testing.assert_allclose(posed[ball], frame[ball], atol=1e-9)
+    np.testing.assert_allclose(posed[skin], mesh.vertices[skin], atol=0)
