@@ -9,7 +9,8 @@ identity, once as its face region only (a skin-only capture) and once as its
 whole head (a source with parts). Per frame and part role: the mean distance
 from the reference T + (S' - S) and the reference's own motion there, the
 largest RMS distance of a rigid part from its best rigid motion, and the
-largest gap that opens between parts touching in the neutral. Then the cost
+largest gap that opens between parts touching in the neutral, and the
+triangles that intersect others (result against reference). Then the cost
 per frame of a ``--frames`` performance (stages.datasets.ict_capture) onto the
 whole head and onto the same person's face region alone, in the same run.
 """
@@ -35,6 +36,7 @@ from stages.core.similarity import apply_transform, rigid_transform  # noqa: E40
 from stages.core.vtc import frames_per_solve  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
 from stages.datasets.ict_facekit import FACE_REGION_VERTICES, ICTFaceKit  # noqa: E402
+from stages.evaluation.metrics import self_intersecting  # noqa: E402
 
 EXPRESSIONS = {
     "jaw_open": {"jawOpen": 1.0},
@@ -103,6 +105,12 @@ def main() -> None:
     )
     gaps = figures.table("touching", "Largest gap between parts touching in the neutral (cm)",
                          ["source", "pairs", "largest gap"])  # fmt: skip
+    crossings = figures.table(
+        "self_intersections",
+        "Triangles of the whole head that intersect another: the neutral, the reference, the result",
+        ["source", "frame", "neutral", "reference", "result"],
+    )
+    neutral_crossings = len(self_intersecting(target.vertices, target.triangles()))
     for label, source, with_parts in (("skin only", kit.face_region(actor.vertices), False),
                                       ("whole head", actor, True)):  # fmt: skip
         frames = np.stack([kit.vertices(identity=ACTOR, expression=w)[: source.n_vertices]
@@ -138,6 +146,10 @@ def main() -> None:
             rows.append(
                 [label, frame, "face region", round(error, 4), round(moved, 4), round(error / moved, 3), None]
             )
+        triangles = target.triangles()
+        for k, frame in enumerate(EXPRESSIONS):
+            counts = [len(self_intersecting(v, triangles)) for v in (reference[k], result[k])]
+            crossings.append([label, frame, neutral_crossings, *counts])
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])
     # speed: a performance onto the whole head and onto the face region alone, same source
