@@ -32,7 +32,7 @@ from benchmarks.recording import Figures, add_out_argument  # noqa: E402
 from stages.chain import correspond  # noqa: E402
 from stages.core.landmarks import Landmarks  # noqa: E402
 from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: E402
-from stages.core.similarity import apply_transform, rigid_transform  # noqa: E402
+from stages.core.similarity import off_rigid  # noqa: E402
 from stages.core.vtc import frames_per_solve  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
 from stages.datasets.ict_facekit import FACE_REGION_VERTICES, ICTFaceKit  # noqa: E402
@@ -128,10 +128,7 @@ def main() -> None:
                 )
                 rigid = None
                 if role in RIGID:
-                    rigid = max(
-                        float(np.sqrt(((apply_transform(rigid_transform(n, m), n) - m) ** 2).sum(1).mean()))
-                        for n, m in ((target.vertices[p.vertices], result[k][p.vertices]) for p in chosen)
-                    )
+                    rigid = max(off_rigid(target.vertices[p.vertices], result[k][p.vertices]) for p in chosen)
                 ratio = error / moved if moved > 1e-3 else None
                 ratio = None if ratio is None else round(ratio, 3)
                 rigid = None if rigid is None else f"{rigid:.1e}"

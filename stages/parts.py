@@ -17,8 +17,8 @@ from pathlib import Path
 
 from stages.core.cli import run_stage
 from stages.core.landmarks import LandmarkError, read_landmarks
-from stages.core.mesh_io import MeshError, read_mesh
-from stages.core.parts import PartsError, detect_roles, find_parts, mesh_face_names, read_parts, write_parts
+from stages.core.mesh_io import MeshError
+from stages.core.parts import PartsError, detect_roles, find_parts, read_named_mesh, read_parts, write_parts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,12 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, type=Path)
 
     def work(args: argparse.Namespace) -> None:
-        mesh = read_mesh(args.mesh)
+        mesh, names = read_named_mesh(args.mesh)
         given = args.parts or args.mesh.with_name("parts.json")
         if given.is_file():
             parts = read_parts(given, mesh.n_vertices)
         else:
-            names = mesh_face_names(args.mesh, mesh)
             parts = detect_roles(mesh, find_parts(mesh, names), read_landmarks(args.landmarks)).parts
         write_parts(parts, args.out)
         roles = Counter(p.role for p in parts)

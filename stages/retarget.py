@@ -46,7 +46,7 @@ from stages.core.parts import (
     Part,
     PartsError,
     bite_of,
-    mesh_face_names,
+    read_named_mesh,
     read_parts,
     sub_mesh,
     welded,
@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def work(args: argparse.Namespace) -> None:
         source_neutral = read_mesh(args.source_neutral)
-        target_neutral = read_mesh(args.target_neutral)
+        target_neutral, face_names = read_named_mesh(args.target_neutral)
         reduced = read_mesh(args.reduced_source)
         resampled = read_mesh(args.resampled_target)
         to_source = read_alignment(args.alignment)
@@ -298,7 +298,6 @@ def main(argv: list[str] | None = None) -> int:
                     target_neutral, aligned, target_parts, landmarks[0], source_neutral, own, landmarks[1]
                 )
             frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
-            names = mesh_face_names(args.target_neutral, target_neutral)
             retarget = skin_retargeter(
                 (reduced, kept, resampled),
                 aligned,
@@ -307,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
                 parts,
                 args.method,
                 len(frames),
-                names,
+                face_names,
             )
         else:
             retarget = Retargeter(reduced, kept, resampled, method=args.method, frames=len(frames))

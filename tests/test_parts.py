@@ -20,7 +20,7 @@ from stages.core.parts import (
     read_parts,
     write_parts,
 )
-from stages.core.similarity import apply_transform, rigid_transform
+from stages.core.similarity import off_rigid
 from tests.conftest import ICT_DIR as ICT
 from tests.meshes import quad_grid
 
@@ -155,9 +155,8 @@ def test_rigid_parts_stay_rigid_and_still_parts_stay(whole_head):
     source, target, parts, result, reference = whole_head
     for k, frame in enumerate(EXPRESSIONS):
         for part in by_role(parts, "eyeball") + by_role(parts, "upper_teeth") + by_role(parts, "lower_teeth"):
-            neutral, moved = target.vertices[part.vertices], result[k][part.vertices]
-            fitted = apply_transform(rigid_transform(neutral, moved), neutral)
-            assert np.sqrt(((fitted - moved) ** 2).sum(1).mean()) <= 0.005, (frame, part.name)
+            moved = result[k][part.vertices]
+            assert off_rigid(target.vertices[part.vertices], moved) <= 0.005, (frame, part.name)
         for role in STILL[frame]:
             vertices = np.concatenate([p.vertices for p in by_role(parts, role)])
             still = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).max()

@@ -1,18 +1,17 @@
 """How a character's parts move once VTC has moved its skin (see core/parts.py for the roles).
 
 - The skull and the jaw move rigidly: their motion is the source's own rigid
-  motion, from its upper and lower teeth where it has them, else from the
-  skin over bone (the nose bridge and the top of the jaw line for the skull, the
-  chin for the jaw), fitted so that the part of that skin that stretches does
-  not drag the fit (``rigid_transform`` with trimming). A face capture with a
-  still head gives the skull no motion at all.
+  motion, from its upper and lower teeth where it has them. Without teeth the
+  skull stays (a face capture is stabilised), and the jaw follows the rigid
+  motion of the source's chin.
 - Eyeballs and upper teeth move with the skull; lower teeth and the tongue
   with the jaw; gums by their side of the bite, blended across a narrow band.
   Where the source has eyeballs, each target eyeball also turns as the
   source's eyeball of that side turns within the skull (gaze).
 - Attached parts follow the skin like a wrap deformer: each vertex is bound in
-  the neutral to its closest point on the skin, with its offset in that
-  triangle's frame, so a vertex that touches the skin keeps touching it.
+  the neutral where its part's nearest root (a vertex touching the skin) meets
+  the skin, with its offset in that triangle's frame, so a vertex that touches
+  the skin keeps touching it.
 
 Everything here is in the source's frame (the target aligned onto the source).
 """
@@ -26,7 +25,7 @@ import numpy as np
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
 from stages.core.parts import FaceAxes, Part
-from stages.core.similarity import rigid_transform
+from stages.core.similarity import similarity_transform
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
 REGION_RADIUS = 0.15  # skin within this many eye distances of those points
@@ -44,14 +43,13 @@ class RigidRegion:
     """A region of the source whose rigid motion per frame is wanted."""
 
     vertices: np.ndarray  # source vertex indices
-    trim: float
 
     def motions(self, neutral: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """(N, 4, 4): the region's rigid motion from the neutral to each frame."""
         if len(self.vertices) < 3:  # nothing to follow: no motion
             return np.repeat(np.eye(4)[None], len(frames), axis=0)
         points = neutral[self.vertices]
-        return np.stack([rigid_transform(points, frame[self.vertices], self.trim) for frame in frames])
+        return np.stack([similarity_transform(points, frame[self.vertices], scale=False) for frame in frames])
 
 
 def skin_region(neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, which, axes: FaceAxes):
@@ -150,14 +148,14 @@ class PartMotion:
         # The skull and the jaw: the source's own teeth where it has them. Without them, the skull
         # stays (a face capture is stabilised: ICT's smile moves every vertex of its face, so no skin
         # is still enough to fit a head motion to), and the jaw follows the source's chin.
-        self.skull = RigidRegion(role_vertices(source_parts, "upper_teeth"), 0.0)
-        self.jaw = RigidRegion(role_vertices(source_parts, "lower_teeth"), 0.0)
+        self.skull = RigidRegion(role_vertices(source_parts, "upper_teeth"))
+        self.jaw = RigidRegion(role_vertices(source_parts, "lower_teeth"))
         if len(self.jaw.vertices) < 3:
             source_skin = (
                 role_vertices(source_parts, "skin") if source_parts else np.arange(len(source_neutral))
             )
             chin = skin_region(source_neutral, source_skin, source_landmarks, JAW_LANDMARKS, source_axes)
-            self.jaw = RigidRegion(chin, 0.0)
+            self.jaw = RigidRegion(chin)
         self.with_skull = role_vertices(parts, "eyeball", "upper_teeth")
         self.with_jaw = role_vertices(parts, "lower_teeth", "tongue")
         self.gums = role_vertices(parts, "gums")
@@ -168,7 +166,7 @@ class PartMotion:
             target_eye = eyeball_of_side(parts, target_axes, target.vertices, side)
             source_eye = eyeball_of_side(source_parts, source_axes, source_neutral, side)
             if len(target_eye) and len(source_eye) >= 3:
-                self.eyes.append((target_eye, RigidRegion(source_eye, 0.0)))
+                self.eyes.append((target_eye, RigidRegion(source_eye)))
         self.attached = role_vertices(parts, "attached")
         self.wrap = None
         if len(self.attached):

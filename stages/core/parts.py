@@ -127,19 +127,20 @@ def sub_mesh(mesh: Mesh, vertices: np.ndarray, face_names: list[str] | None = No
     return part, names
 
 
-def mesh_face_names(path: Path, mesh: Mesh) -> list[str] | None:
-    """The names of a mesh file's faces where the format has them (OBJ groups, USD prim paths), else None."""
-    from stages.core.mesh_io import USD_SUFFIXES
+def read_named_mesh(path: str | Path) -> tuple[Mesh, list[str] | None]:
+    """A mesh file and its faces' names where the format has them (OBJ groups, USD prim paths), else
+    None; a USD asset is read once for both."""
+    from stages.core.mesh_io import USD_SUFFIXES, read_mesh
 
-    suffix = Path(path).suffix.lower()
-    if suffix in USD_SUFFIXES:
+    path = Path(path)
+    if path.suffix.lower() in USD_SUFFIXES:
         from stages.core.usd_io import read_usd
 
-        return read_usd(path)[1]
-    if suffix != ".obj":
-        return None
-    names = obj_face_names(path)
-    return names if names is not None and len(names) == mesh.n_faces else None
+        mesh, names, _ = read_usd(path)
+        return mesh, names
+    mesh = read_mesh(path)
+    names = obj_face_names(path) if path.suffix.lower() == ".obj" else None
+    return mesh, names if names is not None and len(names) == mesh.n_faces else None
 
 
 def find_parts(mesh: Mesh, face_names: list[str] | None = None) -> list[Part]:
@@ -222,11 +223,10 @@ def bite(heights: np.ndarray, fallback: float) -> float:
 
 @dataclass(frozen=True)
 class Roles:
-    """The detected parts, and the bite height the mouth's parts were split at (face units)."""
+    """The detected parts, and the face's axes they were found in."""
 
     parts: list[Part]
     axes: FaceAxes
-    bite: float
 
 
 def detect_roles(mesh: Mesh, parts: list[Part], landmarks: Landmarks) -> Roles:
@@ -286,7 +286,7 @@ def detect_roles(mesh: Mesh, parts: list[Part], landmarks: Landmarks) -> Roles:
             part.role = "tongue" if local[:, 1].mean() < split else "gums"
         else:
             part.role = "upper_teeth" if local[:, 1].mean() > split else "lower_teeth"
-    return Roles(parts, axes, split)
+    return Roles(parts, axes)
 
 
 def bite_of(mesh: Mesh, parts: list[Part], axes: FaceAxes, landmarks: Landmarks) -> float:
