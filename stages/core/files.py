@@ -37,11 +37,6 @@ def write_text_atomically(path: str | os.PathLike, text: str) -> None:
         tmp.write_text(text)
 
 
-def write_bytes_atomically(path: str | os.PathLike, data: bytes) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-
-
 def write_json_atomically(path: str | os.PathLike, document) -> None:
     """The project's JSON: one-space indents, a final newline (small diffs, readable by hand)."""
     write_text_atomically(path, json.dumps(document, indent=1) + "\n")

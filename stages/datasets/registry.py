@@ -121,6 +121,14 @@ def beside(path: Path, name: str = "landmarks.json") -> Path:
     return path.with_name(name)
 
 
+def written(captures: dict, targets: dict, references: dict, landmarks: bool = True) -> list[Path]:
+    """Every neutral, frame and reference a builder writes, and each neutral's landmarks.json."""
+    neutrals = [n for n, _ in captures.values()] + list(targets.values())
+    files = [p for n in neutrals for p in ((n, beside(n)) if landmarks else (n,))]
+    files += [f for _, frames in captures.values() for f in frames]
+    return files + [p for paths in references.values() for p in paths]
+
+
 def demo_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
     meshes = captures / demo.DEMO_CAPTURE
     photos = captures / demo.DEMO_PHOTO_CAPTURE
@@ -138,10 +146,10 @@ def demo_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
     target_set[demo.DEMO_PHOTO_TARGET] = targets / demo.DEMO_PHOTO_TARGET / "neutral.png"
     reference_folder = targets / demo.DEMO_PHOTO_TARGET / "reference" / demo.DEMO_PHOTO_CAPTURE
     references = [reference_folder / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)]
-    built = [p for neutral, frames in capture_set.values() for p in (neutral, beside(neutral), *frames)]
-    built += [f.with_suffix(".landmarks.json") for f in capture_set[demo.DEMO_PHOTO_CAPTURE][1]]
-    built += [p for neutral in target_set.values() for p in (neutral, beside(neutral))]
-    built += [p for r in references for p in (r, r.with_suffix(".landmarks.json"))]
+    built = written(capture_set, target_set, {(demo.DEMO_PHOTO_CAPTURE, demo.DEMO_PHOTO_TARGET): references})
+    # the 2D demo's photos come with their landmarks too
+    photos = capture_set[demo.DEMO_PHOTO_CAPTURE][1] + references
+    built += [f.with_suffix(".landmarks.json") for f in photos]
     command = ["python", "-m", "stages.datasets.demo", "--captures-dir", str(captures)]
     command += ["--targets-dir", str(targets), "--frames", str(DEMO_FRAMES)]
     return Inputs(
@@ -169,8 +177,7 @@ def ict_capture_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
         ict_capture.CAPTURE: (folder / "neutral.obj", [folder / "frames" / f"{n}.ply" for n in names])
     }
     target_set = {t: targets / t / "neutral.obj" for t in ict_capture.TARGETS}
-    built = [p for neutral, frames in capture_set.values() for p in (neutral, beside(neutral), *frames)]
-    built += [p for neutral in target_set.values() for p in (neutral, beside(neutral))]
+    built = written(capture_set, target_set, {})
     command = ["python", "-m", "stages.datasets.ict_capture", "--ict", ict, "--captures-dir", str(captures)]
     command += ["--targets-dir", str(targets), "--frames", str(config["ict_capture_frames"])]
     return Inputs(capture_set, target_set, {}, built, shlex.join(command))
@@ -182,9 +189,7 @@ def ict_evaluation_inputs(config: dict, captures: Path, targets: Path) -> Inputs
     capture_set = ict_evaluation.capture_paths(captures)
     target_set = ict_evaluation.target_paths(targets)
     references = ict_evaluation.reference_paths(captures, targets)
-    built = [p for neutral, frames in capture_set.values() for p in (neutral, beside(neutral), *frames)]
-    built += [p for neutral in target_set.values() for p in (neutral, beside(neutral))]
-    built += [p for paths in references.values() for p in paths]
+    built = written(capture_set, target_set, references)
     command = ["python", "-m", "stages.datasets.ict_evaluation", "--ict", ict]
     command += ["--captures-dir", str(captures), "--targets-dir", str(targets)]
     return Inputs(capture_set, target_set, references, built, shlex.join(command))
@@ -197,8 +202,7 @@ def london_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
     capture_set = london.capture_paths(captures, people)
     target_set = london.target_paths(targets, people)
     references = london.reference_paths(targets, people)
-    built = [p for neutral, frames in capture_set.values() for p in (neutral, *frames)]  # landmarks: detected
-    built += list(target_set.values()) + [p for paths in references.values() for p in paths]
+    built = written(capture_set, target_set, references, landmarks=False)  # landmarks: detected
     command = ["python", "-m", "stages.datasets.london", "--london", folder, "--people", *people]
     command += ["--captures-dir", str(captures), "--targets-dir", str(targets)]
     return Inputs(capture_set, target_set, references, built, shlex.join(command))
