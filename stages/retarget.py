@@ -229,7 +229,7 @@ def character_motion(
     axes = FaceAxes.of(target_landmarks)
     bite = bite_of(target, parts, axes, target_landmarks)
     source_parts = source_parts if len(source_parts) > 1 else []
-    return PartMotion(target, aligned, parts, axes, bite, source.vertices, source_parts, source_landmarks)
+    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks)
 
 
 def skin_retargeter(

@@ -261,7 +261,46 @@ def test_the_targets_eyeballs_turn_as_the_sources_turn():
     frame[ball] = (mesh.vertices[ball] - centre) @ turn.T + centre
     axes = FaceAxes.of(landmarks)
     # the target is the source's own character here: its eyeball must turn exactly as the source's
-    motion = PartMotion(mesh, mesh.vertices, parts, axes, 0.0, mesh.vertices, parts, landmarks)
+    motion = PartMotion(mesh, mesh.vertices, parts, axes, 0.0, mesh, parts, landmarks)
     posed = motion.pose(mesh.vertices[skin][None], frame[None])[0]
     np.testing.assert_allclose(posed[ball], frame[ball], atol=1e-9)
     np.testing.assert_allclose(posed[skin], mesh.vertices[skin], atol=0)
+
+
+def test_a_part_follows_the_sources_own_part_and_its_root_keeps_to_the_skin():
+    """A lash-like strip on a lid: where the source has the part too, the target's follows it, bending
+    as the source's bends; where the skin's result differs from the source's skin there, the strip's root
+    lands on the result's skin and its far end keeps the source's motion."""
+    from stages.core.part_motion import FALLOFF, PartMotion
+    from stages.core.parts import FaceAxes
+    from stages.datasets.demo import actor
+
+    face = actor()
+    landmarks = face.landmarks()
+    axes = FaceAxes.of(landmarks)
+    lid = int(cKDTree(face.mesh.vertices).query(landmarks.points[37])[1])
+    strip = quad_grid(3, 6, size=1.0)  # a strip along y, its vertex 0 on the lid
+    strip = strip.with_vertices(strip.vertices * 0.3 * axes.eye_distance / 1.0)
+    strip = strip.with_vertices(strip.vertices - strip.vertices[0] + face.mesh.vertices[lid])
+    n = face.mesh.n_vertices
+    mesh = Mesh(
+        np.concatenate([face.mesh.vertices, strip.vertices]),
+        np.concatenate([face.mesh.face_vertex_counts, strip.face_vertex_counts]),
+        np.concatenate([face.mesh.face_vertex_indices, strip.face_vertex_indices + n]),
+    )
+    skin, lash = np.arange(n), np.arange(n, mesh.n_vertices)
+    parts = [Part("face", "skin", skin), Part("lash", "attached", lash)]
+    frame = mesh.vertices.copy()
+    along = np.linalg.norm(strip.vertices - strip.vertices[0], axis=1)
+    frame[lash, 2] += 0.3 * along**2  # the source's lash curls: no rigid motion or skin wrap gives this
+    motion = PartMotion(mesh, mesh.vertices, parts, axes, 0.0, mesh, parts, landmarks)
+    posed = motion.pose(frame[skin][None], frame[None])[0]
+    np.testing.assert_allclose(posed[lash], frame[lash], atol=1e-9)  # the source's own motion
+    # the skin's result moved the lid by 0.02 where the source's did not: the root follows the lid
+    result = frame[skin].copy()
+    result[lid] += [0.0, 0.0, 0.02]
+    posed = motion.pose(result[None], frame[None])[0]
+    assert np.linalg.norm(posed[n] - result[lid]) <= 1e-6  # still touching
+    far = along > FALLOFF * axes.eye_distance
+    assert far.sum() >= 6
+    np.testing.assert_allclose(posed[lash[far]], frame[lash[far]], atol=1e-9)

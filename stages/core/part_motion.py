@@ -8,10 +8,16 @@
   with the jaw; gums by their side of the bite, blended across a narrow band.
   Where the source has eyeballs, each target eyeball also turns as the
   source's eyeball of that side turns within the skull (gaze).
-- Attached parts follow the skin like a wrap deformer: each vertex is bound in
-  the neutral where its part's nearest root (a vertex touching the skin) meets
-  the skin, with its offset in that triangle's frame, so a vertex that touches
-  the skin keeps touching it.
+- Gums, a tongue and attached parts follow the source's own part of the same
+  role there (the nearest one, within MATCH_RADIUS) where the source has one:
+  each vertex takes the displacement of its closest point on that part, so a
+  tongue bends and lashes sweep as the source's do. Where such a part touches
+  the skin, it is shifted by what its roots miss of the skin, so that it keeps
+  touching it.
+- Attached parts without a partner follow the skin like a wrap deformer: each
+  vertex is bound in the neutral where its part's nearest root (a vertex
+  touching the skin) meets the skin, with its offset in that triangle's frame,
+  so a vertex that touches the skin keeps touching it.
 
 Everything here is in the source's frame (the target aligned onto the source).
 """
@@ -31,6 +37,9 @@ JAW_LANDMARKS = (7, 8, 9)  # the chin
 REGION_RADIUS = 0.15  # skin within this many eye distances of those points
 TOUCHING = 1e-6  # a part touches the skin where it comes this close, as a fraction of the mesh's size
 GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this height (eye distances)
+MATCH_RADIUS = 0.25  # a source part partners a target part whose centre is this close (eye distances)
+FALLOFF = 0.05  # a root's correction fades out this far along its part, a third of a lash (eye distances)
+FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a source partner where found
 
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -74,6 +83,14 @@ def eyeball_of_side(parts: list[Part], axes: FaceAxes, vertices: np.ndarray, sid
     return np.sort(np.concatenate(chosen)) if chosen else np.zeros(0, dtype=np.int64)
 
 
+def touches(vertices: np.ndarray, skin: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Which points lie on the skin (within TOUCHING of the mesh's size)."""
+    from scipy.spatial import cKDTree
+
+    size = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    return cKDTree(vertices[skin]).query(points)[0] <= TOUCHING * size
+
+
 def attachment_anchors(
     vertices: np.ndarray, skin: np.ndarray, attached_parts: list[np.ndarray]
 ) -> np.ndarray:
@@ -81,11 +98,9 @@ def attachment_anchors(
     part's vertices that touch the skin (its roots), or itself where the part touches nowhere."""
     from scipy.spatial import cKDTree
 
-    skin_tree = cKDTree(vertices[skin])
-    size = float(np.linalg.norm(np.ptp(vertices, axis=0)))
     anchor = {}
     for part in attached_parts:
-        touching = part[skin_tree.query(vertices[part])[0] <= TOUCHING * size]
+        touching = part[touches(vertices, skin, vertices[part])]
         if len(touching) == 0:
             anchor.update(zip(part.tolist(), vertices[part], strict=True))
             continue
@@ -125,6 +140,94 @@ class SkinWrap:
         return on_skin + np.einsum("npij,pi->npj", self.frames(vertices), self.offsets)
 
 
+def part_mesh(mesh: Mesh, vertices: np.ndarray) -> Mesh:
+    """The faces of ``mesh`` whose vertices all belong to ``vertices`` (indices stay the mesh's)."""
+    inside = np.zeros(mesh.n_vertices, dtype=bool)
+    inside[vertices] = True
+    faces = np.flatnonzero(np.logical_and.reduceat(inside[mesh.face_vertex_indices], mesh.face_starts))
+    starts, counts = mesh.face_starts[faces], mesh.face_vertex_counts[faces]
+    pieces = [mesh.face_vertex_indices[s : s + c] for s, c in zip(starts, counts, strict=True)]
+    return Mesh(mesh.vertices, counts, np.concatenate(pieces))
+
+
+def partners(
+    parts: list[Part], aligned: np.ndarray, source: Mesh, source_parts: list[Part], eye_distance: float
+) -> list[tuple[Part, Part]]:
+    """(target part, source part) for each following target part with a source part of its role nearby:
+    the same name first, else the nearest centre (both in the source's frame)."""
+    pairs = []
+    for part in (p for p in parts if p.role in FOLLOWING_ROLES):
+        centre = aligned[part.vertices].mean(0)
+        candidates = [q for q in source_parts if q.role == part.role]
+        if not candidates:
+            continue
+        distance = [float(np.linalg.norm(source.vertices[q.vertices].mean(0) - centre)) for q in candidates]
+        order = sorted(range(len(candidates)), key=lambda k: (candidates[k].name != part.name, distance[k]))
+        best = order[0]
+        if distance[best] <= MATCH_RADIUS * eye_distance:
+            pairs.append((part, candidates[best]))
+    return pairs
+
+
+class FollowedParts:
+    """Target parts that take the displacement of their source partner's surface (see the module doc)."""
+
+    def __init__(self, aligned: np.ndarray, source: Mesh, pairs: list[tuple[Part, Part]]):
+        self.vertices = np.concatenate([part.vertices for part, _ in pairs])
+        corners, weights = [], []
+        for part, partner in pairs:
+            _, c, w = closest_points(part_mesh(source, partner.vertices), aligned[part.vertices])
+            corners.append(c)
+            weights.append(w)
+        self.corners, self.weights = np.concatenate(corners), np.concatenate(weights)
+        self.source_neutral = source.vertices
+
+    def pose(self, aligned: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
+        """(N, P, 3): the followed vertices, moved as their source points move."""
+        moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
+        return aligned[self.vertices] + np.einsum("pk,npkd->npd", self.weights, moved)
+
+
+class RootCorrection:
+    """Followed parts that touch the skin in the neutral keep touching it.
+
+    A part's *roots* are its vertices on the skin. Each frame, what a root misses
+    of the skin (its wrapped place) is added to the part's vertices nearest to it,
+    fading to nothing over FALLOFF: the root stays on the lid, the tip keeps the
+    source's motion. Roots are looked up within each part, so that coincident
+    roots of two parts (a lash and the lacrimal fluid on one lid vertex) both land
+    on the skin.
+    """
+
+    def __init__(self, surface: Mesh, skin_faces, skin, followed_parts: list[np.ndarray], eye_distance):
+        from scipy.spatial import cKDTree
+
+        points = surface.vertices
+        rows, nearest_roots, falloff, first = [], [], [], 0  # rows: positions in the followed vertices
+        for vertices in followed_parts:
+            on_skin = np.flatnonzero(touches(points, skin, points[vertices]))
+            if len(on_skin):
+                reach, nearest = cKDTree(points[vertices[on_skin]]).query(points[vertices])
+                rows.append(first + np.arange(len(vertices)))
+                nearest_roots.append(first + on_skin[nearest])
+                falloff.append(np.clip(1 - reach / (FALLOFF * eye_distance), 0.0, 1.0))
+            first += len(vertices)
+        followed = np.concatenate(followed_parts)
+        self.rows = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+        nearest_roots = np.concatenate(nearest_roots) if rows else np.zeros(0, dtype=np.int64)
+        self.root_rows, self.root_of_row = np.unique(nearest_roots, return_inverse=True)
+        self.falloff = np.concatenate(falloff)[None, :, None] if rows else np.zeros((1, 0, 1))
+        at_roots = points[followed[self.root_rows]]
+        self.wrap = SkinWrap(surface, skin_faces, at_roots, at_roots) if len(self.root_rows) else None
+
+    def correct(self, followed: np.ndarray, posed: np.ndarray) -> None:
+        """Shift the followed vertices (N, P, 3) in place onto the skin of ``posed`` (N, V, 3)."""
+        if self.wrap is None:
+            return
+        miss = self.wrap.pose(posed) - followed[:, self.root_rows]
+        followed[:, self.rows] += self.falloff * miss[:, self.root_of_row]
+
+
 class PartMotion:
     """Moves every part of the target by its role, given the skin's VTC result and the source frames."""
 
@@ -135,13 +238,13 @@ class PartMotion:
         parts: list[Part],
         target_axes: FaceAxes,
         bite: float,
-        source_neutral: np.ndarray,
+        source: Mesh,
         source_parts: list[Part],
         source_landmarks: Landmarks,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source."""
-        self.source_neutral = source_neutral
+        self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
         source_axes = FaceAxes.of(source_landmarks)
@@ -167,14 +270,22 @@ class PartMotion:
             source_eye = eyeball_of_side(source_parts, source_axes, source_neutral, side)
             if len(target_eye) and len(source_eye) >= 3:
                 self.eyes.append((target_eye, RigidRegion(source_eye)))
-        self.attached = role_vertices(parts, "attached")
+        pairs = partners(parts, aligned, source, source_parts, source_axes.eye_distance)
+        self.followed = FollowedParts(aligned, source, pairs) if pairs else None
+        followed = set() if self.followed is None else set(self.followed.vertices.tolist())
+        wrapped = [p.vertices for p in parts if p.role == "attached" and p.vertices[0] not in followed]
+        self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
+        skin_faces = np.flatnonzero(np.isin(target.face_vertex_indices[target.face_starts], self.skin))
+        surface = target.with_vertices(aligned)
         self.wrap = None
         if len(self.attached):
-            skin_faces = np.flatnonzero(np.isin(target.face_vertex_indices[target.face_starts], self.skin))
-            anchors = attachment_anchors(
-                aligned, self.skin, [p.vertices for p in parts if p.role == "attached"]
-            )
-            self.wrap = SkinWrap(target.with_vertices(aligned), skin_faces, aligned[self.attached], anchors)
+            anchors = attachment_anchors(aligned, self.skin, wrapped)
+            self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors)
+        self.roots = None  # followed parts touching the skin keep touching it
+        if self.followed is not None:
+            followed_parts = [part.vertices for part, _ in pairs]
+            eye_distance = source_axes.eye_distance
+            self.roots = RootCorrection(surface, skin_faces, self.skin, followed_parts, eye_distance)
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3)."""
@@ -195,6 +306,11 @@ class PartMotion:
             centre = self.aligned[target_eye].mean(0)
             turned = np.einsum("nij,vj->nvi", turn[:, :3, :3], self.aligned[target_eye] - centre) + centre
             out[:, target_eye] = np.einsum("nij,nvj->nvi", skull[:, :3, :3], turned) + skull[:, None, :3, 3]
+        if self.followed is not None:
+            followed = self.followed.pose(self.aligned, source_frames)
+            if self.roots is not None:
+                self.roots.correct(followed, out)
+            out[:, self.followed.vertices] = followed
         if self.wrap is not None:
             out[:, self.attached] = self.wrap.pose(out)
         return out

@@ -21,7 +21,8 @@ indices. Roles: ``skin`` (the part carrying the landmarks; VTC moves it),
 ``tongue`` (rigid with the jaw), ``gums`` (upper side with the skull, lower
 side with the jaw, split at the bite), ``attached`` (follows the skin like a
 wrap deformer: lashes, lacrimal fluid, eye occlusion and blend meshes, a mouth
-bag of its own).
+bag of its own). Gums, tongue and attached parts follow the source's own part of
+their role instead where the source has one (core/part_motion.py).
 """
 
 from __future__ import annotations
