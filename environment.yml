@@ -6,7 +6,7 @@ name: expression-analogy
 channels:
   - conda-forge
 dependencies:
-  - python>=3.11
+  - python=3.11  # Blender 4.2 as a module (the tests) exists for 3.11 only
   - numpy>=2.4
   - scipy>=1.17
   - snakemake-minimal>=9.27
@@ -19,6 +19,5 @@ dependencies:
       - usd-core>=26.11
       - cholespy>=2.2
       - "feral-solver>=0.22,<0.23"
-      - pytest>=9.0
-      - ruff>=0.17
-      - -e .
+      - ai-edge-litert>=2.4
+      - -e .[dev]

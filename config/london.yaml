@@ -1,7 +1,7 @@
 # The 2D evaluation on the Face Research Lab London Set (stages/datasets/london.py): each
 # person's neutral-to-smile onto their own neutral (the paper's Fig. 15; their smiling photo
 # is the reference) and onto other people's, by VTC and by expression ratio images.
-# Run from the repository root (needs MediaPipe for the landmarks, see the README):
+# Run from the repository root (the landmarks are detected):
 #   snakemake --cores 2 --configfile config/london.yaml
 # Photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0.
 # Built into london/.

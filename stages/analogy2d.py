@@ -4,7 +4,7 @@ Given a source neutral photo S, source expressive photos S', and a target
 neutral photo T:
 
 1. landmarks on S, S', T (68 iBUG points, pixels, x right, y down): a
-   ``landmarks.json`` beside the photo, else MediaPipe FaceMesh;
+   ``landmarks.json`` beside the photo, else FaceMesh (core/facemesh.py);
 2. alignment: S' onto S by the similarity of their landmarks (removes head
    motion); S onto T, to carry the feature motion into T's face frame;
 3. geometric warp: T's landmarks plus points on the image border, moved by the

@@ -390,7 +390,6 @@ def test_nan_coordinates_that_pymeshlab_would_drop_are_found_in_every_text_and_b
 
 
 def test_a_photo_without_a_face_stops_with_a_message_that_says_to_give_landmarks(tmp_path, demo_photos):
-    pytest.importorskip("mediapipe", reason="automatic 2D landmarks need MediaPipe (see the README)")
     capture, target = write_photos(tmp_path / "in", demo_photos)
     grey, info = read_image(target)
     write_image(target, np.full_like(grey, 0.5), info)  # a wall, not a face

@@ -161,7 +161,7 @@ print("RESULT" + json.dumps(out))
 
 def test_blender_plays_every_prim(usd_run):
     if importlib.util.find_spec("bpy") is None:
-        pytest.skip("bpy (Blender as a Python module, pip install bpy==4.2.0) is not installed")
+        pytest.skip("bpy (Blender 4.2 as a module) is not installed: pip install -e .[dev] on Python 3.11")
     work, broad, _ = usd_run
     path = work / "results" / "actor" / "broad_usd" / "animation.usdc"
     frames = [0, FRAMES - 1]

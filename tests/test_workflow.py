@@ -296,7 +296,7 @@ print("RESULT" + json.dumps(out))
 def test_blender_reads_the_animation(finished_run):
     # bpy bundles its own USD libraries, which clash with usd-core in one process: ask a fresh interpreter
     if importlib.util.find_spec("bpy") is None:
-        pytest.skip("bpy (Blender as a Python module, pip install bpy==4.2.0) is not installed")
+        pytest.skip("bpy (Blender 4.2 as a module) is not installed: pip install -e .[dev] on Python 3.11")
     pair = finished_run / "results" / "actor" / "broad"
     frames = [0, N_FRAMES - 1]
     run = subprocess.run(
