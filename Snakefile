@@ -25,3 +25,7 @@ rule all:
     input:
         all_results(),
     default_target: True
+
+
+onsuccess:
+    print(run_summary())

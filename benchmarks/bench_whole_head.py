@@ -73,6 +73,28 @@ class Head:
         return np.stack([self.chain.to_target_frame(p) for p in posed])
 
 
+def front_hits(vertices: np.ndarray, triangles: np.ndarray, rays: np.ndarray) -> np.ndarray:
+    """Per ray, the triangle it meets first (-1 for none), by Open3D's ray casting."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
+    )
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["primitive_ids"].numpy()
+    return np.where(hit == scene.INVALID_ID, -1, hit).astype(np.int64)
+
+
+def mouth_rays(target, landmarks: np.ndarray, step: float) -> np.ndarray:
+    """Rays looking along -z (the face looks along +z) through a grid over the mouth (iBUG 48-67)."""
+    mouth = landmarks[48:68]
+    low, high = mouth.min(0) - step * 4, mouth.max(0) + step * 4
+    x, y = np.meshgrid(np.arange(low[0], high[0], step), np.arange(low[1], high[1], step))
+    z = np.full(x.size, target.vertices[:, 2].max() + 1.0)
+    origins = np.stack([x.ravel(), y.ravel(), z], 1)
+    return np.column_stack([origins, np.tile([0.0, 0.0, -1.0], (len(origins), 1))])
+
+
 def per_frame_seconds(head: Head, source_frames: np.ndarray) -> float:
     size = frames_per_solve(head.target.n_vertices)
     start = time.perf_counter()
@@ -111,6 +133,16 @@ def main() -> None:
         ["source", "frame", "neutral", "reference", "result"],
     )
     neutral_crossings = len(self_intersecting(target.vertices, target.triangles()))
+    front = figures.table(
+        "front_view",
+        "Front view of the mouth (rays along -z every 0.02 cm): rays that meet the reference's skin first "
+        "but an interior part (teeth, gums, tongue) of the result first",
+        ["source", "frame", "rays on the reference's skin", "interior in front of the lips"],
+    )
+    rays = mouth_rays(target, target.vertices[kit.info["idx_to_landmark_verts"]], 0.02)
+    triangles_all = target.triangles()
+    face_of_triangle = np.repeat(np.arange(target.n_faces), target.face_vertex_counts - 2)
+    corner = target.face_vertex_indices[target.face_starts[face_of_triangle]]  # a vertex of each triangle
     for label, source, with_parts in (("skin only", kit.face_region(actor.vertices), False),
                                       ("whole head", actor, True)):  # fmt: skip
         frames = np.stack([kit.vertices(identity=ACTOR, expression=w)[: source.n_vertices]
@@ -147,6 +179,17 @@ def main() -> None:
         for k, frame in enumerate(EXPRESSIONS):
             counts = [len(self_intersecting(v, triangles)) for v in (reference[k], result[k])]
             crossings.append([label, frame, neutral_crossings, *counts])
+        skin = np.zeros(target.n_vertices, dtype=bool)
+        skin[np.concatenate([p.vertices for p in head.parts if p.role == "skin"])] = True
+        interior = np.zeros(target.n_vertices, dtype=bool)
+        inside_roles = ("upper_teeth", "lower_teeth", "gums", "tongue")
+        interior[np.concatenate([p.vertices for p in head.parts if p.role in inside_roles])] = True
+        for k, frame in enumerate(EXPRESSIONS):
+            on_reference = front_hits(reference[k], triangles_all, rays)
+            on_result = front_hits(result[k], triangles_all, rays)
+            lips = (on_reference >= 0) & skin[corner[np.maximum(on_reference, 0)]]
+            inside = (on_result >= 0) & interior[corner[np.maximum(on_result, 0)]]
+            front.append([label, frame, int(lips.sum()), int((lips & inside).sum())])
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])
     # speed: a performance onto the whole head and onto the face region alone, same source

@@ -65,7 +65,21 @@ def finished_run(tmp_path_factory):
     write_demo_photos(workdir / "in" / "captures", workdir / "in" / "targets", n_frames=3)
     run = snakemake(workdir)
     assert run.returncode == 0, run.stderr[-3000:]
+    (workdir / "run.log").write_text(run.stdout)  # what the run said at its end (onsuccess)
     return workdir
+
+
+def test_a_finished_run_says_what_it_made_and_how_to_open_it(finished_run):
+    said = (finished_run / "run.log").read_text()
+    made = said[said.index("Made:") :].splitlines()
+    assert "  results/actor/broad/animation.usdc" in made
+    assert f"  results/actor/broad/frames/ ({N_FRAMES} frames)" in made
+    assert "  results/evaluation.md" in made
+    assert any(line.startswith("Open a .usdc in Blender") for line in made)
+    named = [line for line in made[1:] if line.startswith("  ")]
+    assert len(named) >= 10
+    for line in named:  # every path it names is there
+        assert (finished_run / line.strip().split(" (")[0]).exists(), line
 
 
 def test_results_and_every_intermediate_are_on_disk(finished_run):
@@ -346,3 +360,17 @@ def test_bad_configuration_fails_before_any_work_with_a_clear_message(finished_r
     run = snakemake(finished_run, "--dry-run", config=config)
     assert run.returncode != 0
     assert message in run.stdout + run.stderr
+
+
+def test_a_photo_capture_with_only_mesh_targets_says_which_targets_there_are(finished_run, tmp_path):
+    import shutil
+
+    shutil.copytree(finished_run / "in" / "captures" / "actor_photos", tmp_path / "captures" / "actor_photos")
+    shutil.copytree(finished_run / "in" / "targets" / "broad", tmp_path / "targets" / "broad")
+    folders = [f"captures_dir={tmp_path / 'captures'}", f"targets_dir={tmp_path / 'targets'}"]
+    run = snakemake(tmp_path, "--dry-run", config=["inputs=folders", *folders])
+    assert run.returncode != 0
+    assert (
+        "capture 'actor_photos' holds photos but no target does: the targets are broad (meshes)"
+        in run.stdout + run.stderr
+    )

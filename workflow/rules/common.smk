@@ -41,6 +41,14 @@ METHODS_2D = ("vtc", "eri")
 def select_pairs(captures, targets):
     """The (capture, target) pairs; photos pair with photos, meshes with meshes."""
     if config["pairs"] == "all":
+        kind = {True: "photos", False: "meshes"}
+        for capture, (neutral, _) in captures.items():
+            if not any(is_photo(neutral) == is_photo(t) for t in targets.values()):
+                listed = ", ".join(f"{t} ({kind[is_photo(n)]})" for t, n in targets.items())
+                raise ConfigError(
+                    f"capture {capture!r} holds {kind[is_photo(neutral)]} but no target does: the targets "
+                    f"are {listed}; photos pair with photos, meshes with meshes"
+                )
         return [(c, t) for c in captures for t in targets if is_photo(captures[c][0]) == is_photo(targets[t])]
     pairs = []
     for pair in config["pairs"]:
@@ -343,6 +351,33 @@ def all_results():
     if config["metrics"] and any(evaluated(t) for _, t in PAIRS):
         files.append(at(rules.evaluation.output.markdown))
     return files
+
+
+def run_summary():
+    """What a finished run made, where, and how to open it: a few lines for the terminal."""
+    made = [Path(f) for f in all_results() if Path(f).exists()]
+    if not made:
+        return ""
+    lines = ["", "Made:"]
+    by_folder = {}
+    for path in made:
+        parent = path.parent if path.parent.name in ("frames", "sheets") else path
+        by_folder.setdefault(parent, []).append(path)
+    usd = [p for p in by_folder if p.suffix == ".usdc"]
+    for folder, paths in by_folder.items():
+        what = f"{len(paths)} frames" if folder.name == "frames" else None
+        what = f"{len(paths)} sheets" if folder.name == "sheets" else what
+        if what is None and folder.is_dir():
+            lines.append(f"  {folder}/")
+        else:
+            lines.append(f"  {folder}/ ({what})" if what else f"  {folder}")
+    if usd:
+        lines.append("Open a .usdc in Blender (File > Import > Universal Scene Description), usdview, Houdini,")
+        lines.append("Maya or Omniverse.")
+    if any(p.name == "animation_over.usdc" for p in usd):
+        lines.append("animation_over.usdc is a layer of overs: sublayer it over your own asset.")
+    lines.append("Everything in one page: snakemake --report report.html")
+    return "\n".join(lines)
 
 
 localrules:
