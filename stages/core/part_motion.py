@@ -30,7 +30,7 @@ import numpy as np
 
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
-from stages.core.parts import FaceAxes, Part
+from stages.core.parts import FaceAxes, Part, sub_mesh
 from stages.core.similarity import similarity_transform
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
@@ -83,16 +83,16 @@ def eyeball_of_side(parts: list[Part], axes: FaceAxes, vertices: np.ndarray, sid
     return np.sort(np.concatenate(chosen)) if chosen else np.zeros(0, dtype=np.int64)
 
 
-def touches(vertices: np.ndarray, skin: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Which points lie on the skin (within TOUCHING of the mesh's size)."""
+def on_skin(vertices: np.ndarray, skin: np.ndarray) -> np.ndarray:
+    """(V,): which vertices lie on the skin (within TOUCHING of the mesh's size)."""
     from scipy.spatial import cKDTree
 
     size = float(np.linalg.norm(np.ptp(vertices, axis=0)))
-    return cKDTree(vertices[skin]).query(points)[0] <= TOUCHING * size
+    return cKDTree(vertices[skin]).query(vertices)[0] <= TOUCHING * size
 
 
 def attachment_anchors(
-    vertices: np.ndarray, skin: np.ndarray, attached_parts: list[np.ndarray]
+    vertices: np.ndarray, touching_skin: np.ndarray, attached_parts: list[np.ndarray]
 ) -> np.ndarray:
     """Per attached vertex (in sorted order), the point that binds it to the skin: the nearest of its
     part's vertices that touch the skin (its roots), or itself where the part touches nowhere."""
@@ -100,7 +100,7 @@ def attachment_anchors(
 
     anchor = {}
     for part in attached_parts:
-        touching = part[touches(vertices, skin, vertices[part])]
+        touching = part[touching_skin[part]]
         if len(touching) == 0:
             anchor.update(zip(part.tolist(), vertices[part], strict=True))
             continue
@@ -140,16 +140,6 @@ class SkinWrap:
         return on_skin + np.einsum("npij,pi->npj", self.frames(vertices), self.offsets)
 
 
-def part_mesh(mesh: Mesh, vertices: np.ndarray) -> Mesh:
-    """The faces of ``mesh`` whose vertices all belong to ``vertices`` (indices stay the mesh's)."""
-    inside = np.zeros(mesh.n_vertices, dtype=bool)
-    inside[vertices] = True
-    faces = np.flatnonzero(np.logical_and.reduceat(inside[mesh.face_vertex_indices], mesh.face_starts))
-    starts, counts = mesh.face_starts[faces], mesh.face_vertex_counts[faces]
-    pieces = [mesh.face_vertex_indices[s : s + c] for s, c in zip(starts, counts, strict=True)]
-    return Mesh(mesh.vertices, counts, np.concatenate(pieces))
-
-
 def partners(
     parts: list[Part], aligned: np.ndarray, source: Mesh, source_parts: list[Part], eye_distance: float
 ) -> list[tuple[Part, Part]]:
@@ -176,16 +166,17 @@ class FollowedParts:
         self.vertices = np.concatenate([part.vertices for part, _ in pairs])
         corners, weights = [], []
         for part, partner in pairs:
-            _, c, w = closest_points(part_mesh(source, partner.vertices), aligned[part.vertices])
-            corners.append(c)
+            _, c, w = closest_points(sub_mesh(source, partner.vertices)[0], aligned[part.vertices])
+            corners.append(partner.vertices[c])  # back to the source's own vertex numbers
             weights.append(w)
         self.corners, self.weights = np.concatenate(corners), np.concatenate(weights)
         self.source_neutral = source.vertices
+        self.rest = aligned[self.vertices]
 
-    def pose(self, aligned: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
+    def pose(self, source_frames: np.ndarray) -> np.ndarray:
         """(N, P, 3): the followed vertices, moved as their source points move."""
         moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
-        return aligned[self.vertices] + np.einsum("pk,npkd->npd", self.weights, moved)
+        return self.rest + np.einsum("pk,npkd->npd", self.weights, moved)
 
 
 class RootCorrection:
@@ -199,17 +190,19 @@ class RootCorrection:
     on the skin.
     """
 
-    def __init__(self, surface: Mesh, skin_faces, skin, followed_parts: list[np.ndarray], eye_distance):
+    def __init__(
+        self, surface: Mesh, skin_faces, touching_skin, followed_parts: list[np.ndarray], eye_distance
+    ):
         from scipy.spatial import cKDTree
 
         points = surface.vertices
         rows, nearest_roots, falloff, first = [], [], [], 0  # rows: positions in the followed vertices
         for vertices in followed_parts:
-            on_skin = np.flatnonzero(touches(points, skin, points[vertices]))
-            if len(on_skin):
-                reach, nearest = cKDTree(points[vertices[on_skin]]).query(points[vertices])
+            roots = np.flatnonzero(touching_skin[vertices])
+            if len(roots):
+                reach, nearest = cKDTree(points[vertices[roots]]).query(points[vertices])
                 rows.append(first + np.arange(len(vertices)))
-                nearest_roots.append(first + on_skin[nearest])
+                nearest_roots.append(first + roots[nearest])
                 falloff.append(np.clip(1 - reach / (FALLOFF * eye_distance), 0.0, 1.0))
             first += len(vertices)
         followed = np.concatenate(followed_parts)
@@ -272,20 +265,21 @@ class PartMotion:
                 self.eyes.append((target_eye, RigidRegion(source_eye)))
         pairs = partners(parts, aligned, source, source_parts, source_axes.eye_distance)
         self.followed = FollowedParts(aligned, source, pairs) if pairs else None
-        followed = set() if self.followed is None else set(self.followed.vertices.tolist())
-        wrapped = [p.vertices for p in parts if p.role == "attached" and p.vertices[0] not in followed]
+        partnered = {id(part) for part, _ in pairs}
+        wrapped = [p.vertices for p in parts if p.role == "attached" and id(p) not in partnered]
         self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
         skin_faces = np.flatnonzero(np.isin(target.face_vertex_indices[target.face_starts], self.skin))
         surface = target.with_vertices(aligned)
+        touching_skin = on_skin(aligned, self.skin)
         self.wrap = None
         if len(self.attached):
-            anchors = attachment_anchors(aligned, self.skin, wrapped)
+            anchors = attachment_anchors(aligned, touching_skin, wrapped)
             self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors)
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
             eye_distance = source_axes.eye_distance
-            self.roots = RootCorrection(surface, skin_faces, self.skin, followed_parts, eye_distance)
+            self.roots = RootCorrection(surface, skin_faces, touching_skin, followed_parts, eye_distance)
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3)."""
@@ -307,7 +301,7 @@ class PartMotion:
             turned = np.einsum("nij,vj->nvi", turn[:, :3, :3], self.aligned[target_eye] - centre) + centre
             out[:, target_eye] = np.einsum("nij,nvj->nvi", skull[:, :3, :3], turned) + skull[:, None, :3, 3]
         if self.followed is not None:
-            followed = self.followed.pose(self.aligned, source_frames)
+            followed = self.followed.pose(source_frames)
             if self.roots is not None:
                 self.roots.correct(followed, out)
             out[:, self.followed.vertices] = followed
