@@ -18,6 +18,7 @@ include: "workflow/rules/inputs.smk"
 include: "workflow/rules/correspondence.smk"
 include: "workflow/rules/transfer.smk"
 include: "workflow/rules/export.smk"
+include: "workflow/rules/rig.smk"
 include: "workflow/rules/evaluate.smk"
 
 

@@ -18,7 +18,6 @@ as the transfer chunks write them.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
@@ -26,15 +25,10 @@ import numpy as np
 
 from stages.core.cli import run_stage
 from stages.core.files import atomic_path
+from stages.core.frames import read_named_points
 from stages.core.mesh_io import USD_SUFFIXES, Mesh, MeshError, read_mesh
-from stages.core.usd_io import write_animated_copy, write_over
+from stages.core.usd_io import define_mesh, prim_name, write_animated_copy, write_over
 from stages.core.vtc import Tents
-
-
-def prim_name(text: str) -> str:
-    """A valid USD prim name from any text (letters, digits, underscores; no leading digit)."""
-    name = re.sub(r"[^A-Za-z0-9_]", "_", text) or "mesh"
-    return f"_{name}" if name[0].isdigit() else name
 
 
 def write_animation(
@@ -62,18 +56,7 @@ def write_animation(
         stage.SetEndTimeCode(start + len(frames) - 1)
         root = UsdGeom.Xform.Define(stage, Sdf.Path(f"/{prim_name(name)}"))
         stage.SetDefaultPrim(root.GetPrim())
-        mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild("face"))
-        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts.astype(np.int32)))
-        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices.astype(np.int32)))
-        if template.corner_uvs is not None:
-            uvs, index = np.unique(template.corner_uvs.astype(np.float32), axis=0, return_inverse=True)
-            st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-                "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying
-            )
-            st.Set(Vt.Vec2fArray.FromNumpy(uvs))
-            st.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
+        mesh = define_mesh(stage, root.GetPath().AppendChild("face"), template)
         points_attr = mesh.CreatePointsAttr()
         extent_attr = mesh.CreateExtentAttr()
         normals_attr = mesh.CreateNormalsAttr()
@@ -90,18 +73,6 @@ def write_animation(
         del stage
 
 
-def read_chunks(paths: list[Path]) -> tuple[list[str], np.ndarray]:
-    """Frame names and points from chunk files, in frame-name order."""
-    names, points = [], []
-    for path in paths:
-        with np.load(path) as data:
-            names += [str(n) for n in data["names"]]
-            points.append(data["points"])
-    stacked = np.concatenate(points)
-    order = np.argsort(names, kind="stable")
-    return [names[i] for i in order], stacked[order]
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.usd_export", description=__doc__.split("\n")[0])
     parser.add_argument("--template", required=True, type=Path, help="mesh giving the topology and UVs")
@@ -116,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     def work(args: argparse.Namespace) -> None:
-        _, frames = read_chunks(args.points)
+        _, frames = read_named_points(args.points)
         if args.template.suffix.lower() in USD_SUFFIXES:  # the asset's own prims, animated
             if args.over:
                 write_over(args.out, args.template, frames, args.fps)

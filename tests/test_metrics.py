@@ -179,6 +179,26 @@ def test_the_evaluation_table_gathers_every_pair_and_method(tmp_path):
     assert "<td>99.5%</td>" in (out / "e.html").read_text()
 
 
+def test_a_shape_set_is_a_row_of_its_own_that_names_its_worst_shape(tmp_path):
+    frames = {"capture": "a", "target": "b", "method": "vtc", "summary": {"reference_mean": 0.01}}
+    shapes = frames | {"rows": "shapes", "summary": {"reference_mean": 0.02}}
+    shapes["frames"] = [
+        {"frame": "jawOpen", "reference_mean": 0.05},
+        {"frame": "eyeBlink_L", "reference_mean": 0.01},
+    ]
+    paths = [tmp_path / "metrics.json", tmp_path / "shape_metrics.json"]
+    for path, document in zip(paths, (frames, shapes), strict=True):
+        path.write_text(json.dumps(document))
+    out = tmp_path / "out"
+    argv = ["--metrics", *map(str, paths), "--out-csv", str(out / "e.csv"),
+            "--out-markdown", str(out / "e.md"), "--out-html", str(out / "e.html")]  # fmt: skip
+    assert evaluation.main(argv) == 0
+    table = (out / "e.md").read_text().splitlines()
+    assert table[0] == "| capture | target | method | rows | to reference (face h.) | worst shape |"
+    assert table[2] == "| a | b | vtc | frames | 1.00% | — |"
+    assert table[3] == "| a | b | vtc | shapes | 2.00% | jawOpen (5.00%) |"
+
+
 def test_a_mesh_without_triangles_area_is_not_counted_as_flipped():
     mesh = Mesh(
         np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0], [0, 1, 0]]),

@@ -14,7 +14,7 @@ import pytest
 
 from stages.core.landmarks import read_landmarks, write_landmarks
 from stages.core.mesh_io import Mesh, read_mesh
-from stages.datasets.demo import write_demo
+from stages.datasets.demo import DEMO_SHAPES, write_demo
 from tests.meshes import uv_sphere
 from tests.workflow_runs import snakemake
 
@@ -138,6 +138,34 @@ def test_the_over_layer_animates_the_users_own_asset(usd_run):
     for k, expected in enumerate(frame_points(work)):
         world = np.asarray(face.GetPointsAttr().Get(k)) + OFFSET
         np.testing.assert_allclose(world, expected[: broad.n_vertices], atol=1e-5)
+
+
+def test_the_rig_of_a_usd_asset_keeps_its_prims_and_binds_the_shapes_that_move_them(usd_run):
+    from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
+
+    work, broad, _ = usd_run
+    pair = work / "results" / "actor" / "broad_usd"
+    stage = Usd.Stage.Open(str(pair / "rig.usdc"))
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    assert [e.GetMessage() for e in context.Validate(stage)] == []
+    root = stage.GetPrimAtPath("/character")
+    assert root.IsA(UsdSkel.Root) and stage.GetDefaultPrim() == root  # the asset's own root, now a SkelRoot
+    face, eyeball = stage.GetPrimAtPath("/character/face"), stage.GetPrimAtPath("/character/eye_left")
+    assert UsdGeom.PrimvarsAPI(UsdGeom.Mesh(face)).GetPrimvar("st")  # the asset's UVs kept
+    names = list(UsdSkel.BindingAPI(face).GetBlendShapesAttr().Get())
+    assert names == sorted(DEMO_SHAPES)
+    # the eyeball moves with the skull, still in a face capture: no shape moves it, none is bound to it
+    assert not eyeball.HasAPI(UsdSkel.BindingAPI)
+    local = np.asarray(UsdGeom.Mesh(face).GetPointsAttr().Get())
+    for target in UsdSkel.BindingAPI(face).GetBlendShapeTargetsRel().GetTargets():
+        shape = UsdSkel.BlendShape(stage.GetPrimAtPath(target))
+        offsets = np.zeros_like(local)
+        indices = shape.GetPointIndicesAttr().Get()
+        offsets[np.arange(len(local)) if indices is None else np.asarray(indices)] = (
+            shape.GetOffsetsAttr().Get()
+        )
+        expected = read_mesh(pair / "shapes" / f"{target.name}.obj").vertices[: broad.n_vertices]
+        np.testing.assert_allclose(local + offsets + OFFSET, expected, atol=1e-5)  # local to the Xform
 
 
 BLENDER_CHECK = """

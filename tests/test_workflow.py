@@ -15,7 +15,7 @@ import pytest
 
 from stages.core.image_io import read_image
 from stages.core.mesh_io import read_mesh, write_mesh
-from stages.datasets.demo import write_demo, write_demo_photos
+from stages.datasets.demo import DEMO_SHAPES, write_demo, write_demo_photos
 from tests.workflow_runs import snakemake as run_workflow
 
 N_FRAMES, FRAMES_PER_JOB = 6, 2
@@ -138,8 +138,10 @@ def test_every_result_is_scored_and_pictured(finished_run):
     views = sorted(p.name for p in pictures.iterdir() if p.name != ".snakemake_timestamp")
     assert views == sorted(f"{f}_{v}.png" for f in PICTURED for v in ("front", "three_quarter"))
     table = (finished_run / "results" / "evaluation.md").read_text().splitlines()
-    assert [line.split(" | ")[:3] for line in table[2:]] == [
-        ["| actor", "broad", "vtc"], ["| actor", "narrow", "vtc"], ["| actor_photos", "broad_photo", "vtc"]
+    assert [line.split(" | ")[:4] for line in table[2:]] == [
+        ["| actor", "broad", "vtc", "frames"], ["| actor", "broad", "vtc", "shapes"],
+        ["| actor", "narrow", "vtc", "frames"], ["| actor", "narrow", "vtc", "shapes"],
+        ["| actor_photos", "broad_photo", "vtc", "frames"],
     ]  # fmt: skip
 
 
@@ -167,7 +169,10 @@ def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_p
               (pair, pair / "deformation_transfer", pair / "expression_cloning")]  # fmt: skip
     assert not np.allclose(frames[0], frames[1]) and not np.allclose(frames[0], frames[2])  # three methods
     rows = (tmp_path / "results" / "evaluation.md").read_text().splitlines()[2:]
-    assert [r.split(" | ")[2] for r in rows] == ["deformation_transfer", "expression_cloning", "vtc"]
+    methods = ["deformation_transfer", "expression_cloning", "vtc"]
+    assert [r.split(" | ")[2] for r in rows] == [m for m in methods for _ in ("frames", "shapes")]
+    for folder in (pair, pair / "deformation_transfer", pair / "expression_cloning"):
+        assert (folder / "rig.usdc").is_file()  # each method's rig of the demo's shapes
     report = snakemake(tmp_path, "--report", "report.html", config=config)
     assert report.returncode == 0, report.stderr[-3000:]
     html = (tmp_path / "report.html").read_text()
@@ -192,6 +197,9 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
         # ... and the figures (only that chunk is scored again, then joined), the pictures of the
         # sequence (f0003 is pictured), the sheet of that frame, the table
         expected |= {"metrics_chunk": 2, "metrics": 2, "pictures": 2, "sheet": 2, "evaluation": 1}
+        # ... and the capture's weights over its shapes (once), each target's rig and its correction;
+        # the shapes themselves are not transferred again
+        expected |= {"shape_weights": 1, "rig": 2, "rig_residual": 2}
         assert planned_jobs(finished_run) == expected
         assert {(j["target"], j["chunk"]) for j in planned(finished_run, "transfer")} == {
             ("broad", "chunk_001"),
@@ -204,6 +212,69 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
     assert planned_jobs(finished_run) == {}
 
 
+def test_editing_one_shape_reruns_the_shape_set_and_the_rigs_not_the_frames(finished_run):
+    shape = finished_run / "in" / "captures" / "actor" / "shapes" / "smile.obj"
+    original = shape.read_bytes()
+    mesh = read_mesh(shape)
+    try:
+        write_mesh(mesh.with_vertices(mesh.vertices * 1.001), shape)
+        # the shape set is checked again and transferred per target (one job each, all four shapes
+        # as right-hand sides of the pair's factored system), relinked, the weights solved again,
+        # each target's rig, correction and shape scores remade, and the table
+        expected = {"check_frames": 1, "transfer": 2, "shape": 2 * len(DEMO_SHAPES), "shape_weights": 1}
+        expected |= {"rig": 2, "rig_residual": 2, "metrics_chunk": 2, "shape_set_metrics": 2}
+        expected |= {"evaluation": 1, "all": 1}
+        assert planned_jobs(finished_run) == expected
+        assert {j["chunk"] for j in planned(finished_run, "transfer")} == {"shapes"}
+    finally:
+        shape.write_bytes(original)
+    assert planned_jobs(finished_run) == {}
+
+
+def test_a_capture_with_shapes_gets_a_rig_played_by_its_weights(finished_run):
+    from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
+
+    pair = finished_run / "results" / "actor" / "broad"
+    names = sorted(DEMO_SHAPES)
+    assert sorted(p.name for p in (pair / "shapes").iterdir()) == [f"{n}.obj" for n in names]
+    target = read_mesh(finished_run / "in" / "targets" / "broad" / "neutral.obj")
+    shapes = np.stack([read_mesh(pair / "shapes" / f"{n}.obj").vertices for n in names])
+    assert all(read_mesh(pair / "shapes" / f"{n}.obj").same_topology(target) for n in names)
+    weights = json.loads((finished_run / "results" / "actor" / "weights.json").read_text())
+    assert weights["shapes"] == names and weights["frames"] == [f"f{k:04d}" for k in range(N_FRAMES)]
+    assert all(0 <= w <= 1 for row in weights["weights"] for w in row)
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    for name in ("rig.usdc", "rig_residual.usdc"):
+        stage = Usd.Stage.Open(str(pair / name))
+        assert [e.GetMessage() for e in context.Validate(stage)] == [], name
+        assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0, N_FRAMES - 1)
+    animation = UsdSkel.Animation(stage.GetPrimAtPath("/broad/Skeleton/Animation"))
+    assert list(animation.GetBlendShapesAttr().Get()) == names
+    face = UsdGeom.Mesh(stage.GetPrimAtPath("/broad/face"))
+    for k in range(N_FRAMES):  # with its correction, the rig plays every transferred frame
+        w = np.asarray(animation.GetBlendShapeWeightsAttr().Get(k))
+        np.testing.assert_allclose(w, weights["weights"][k], atol=1e-6)
+        played = np.asarray(face.GetPointsAttr().Get(k)) + np.einsum("k,kvd->vd", w, shapes - target.vertices)
+        frame = read_mesh(pair / "frames" / f"f{k:04d}.obj").vertices
+        np.testing.assert_allclose(played, frame, atol=1e-4)
+
+
+def test_a_shape_set_alone_gets_a_rig_with_the_configured_names(tmp_path):
+    write_demo(tmp_path / "in", n_frames=1)
+    shutil.rmtree(tmp_path / "in" / "captures" / "actor" / "frames")
+    config = CONFIG + ["pairs=[{capture: actor, target: narrow}]", "shape_names={jaw_open: jawOpen}"]
+    run = snakemake(tmp_path, config=config + ["rig_usda=true"])
+    assert run.returncode == 0, run.stderr[-3000:]
+    pair = tmp_path / "results" / "actor" / "narrow"
+    assert not (pair / "frames").exists() and not (pair / "animation.usdc").exists()
+    assert not (pair / "rig_residual.usdc").exists()  # no frames, nothing to correct
+    text = (pair / "rig.usda").read_text()
+    assert 'blendShapes = ["blink", "brow_raise", "jawOpen", "smile"]' in text
+    assert sorted(p.name for p in (pair / "shapes").iterdir()) == [f"{n}.ply" for n in sorted(DEMO_SHAPES)]
+    rows = (tmp_path / "results" / "evaluation.md").read_text().splitlines()[2:]
+    assert [r.split(" | ")[:4] for r in rows] == [["| actor", "narrow", "vtc", "shapes"]]
+
+
 def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(finished_run):
     landmarks = finished_run / "in" / "targets" / "broad" / "landmarks.json"
     original = landmarks.read_text()
@@ -214,6 +285,10 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
                     "mesh_image": 1, "resample": 1, "topology": 1, "usd_export": 1, "all": 1}  # fmt: skip
         expected |= {"transfer": chunks, "frame": N_FRAMES, "metrics_chunk": chunks, "metrics": 1}
         expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
+        # the pair's shape set: transferred again (one more job), relinked, its rig and scores
+        expected["transfer"] += 1
+        expected["metrics_chunk"] += 1
+        expected |= {"shape": len(DEMO_SHAPES), "rig": 1, "rig_residual": 1, "shape_set_metrics": 1}
         assert planned_jobs(finished_run) == expected
         assert all(job["target"] == "broad" for rule in expected if rule not in ("all", "evaluation")
                    for job in planned(finished_run, rule))  # fmt: skip

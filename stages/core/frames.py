@@ -75,3 +75,17 @@ def output_paths(frame_paths: list[Path], out_dir: Path, suffix: str) -> list[Pa
             f"several frames share the name {duplicates[0]!r}; outputs would overwrite each other"
         )
     return [out_dir / f"{name}{suffix}" for name in names]
+
+
+def read_named_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:
+    """Names and points (N, V, 3) from the transfer jobs' .npz files (``names``, ``points``), in name order.
+
+    Frames come back in time order (their names sort so), a shape set by shape name."""
+    names, points = [], []
+    for path in paths:
+        with np.load(path) as data:
+            names += [str(n) for n in data["names"]]
+            points.append(data["points"])
+    stacked = np.concatenate(points)
+    order = np.argsort(names, kind="stable")
+    return [names[i] for i in order], stacked[order]

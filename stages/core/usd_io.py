@@ -12,6 +12,7 @@ only the time-sampled points and extents, to be put over the user's asset
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,15 @@ import numpy as np
 from stages.core.files import atomic_path
 from stages.core.mesh_io import USD_SUFFIXES, Mesh, MeshError
 
-__all__ = ["USD_SUFFIXES", "read_usd", "write_animated_copy", "write_over"]
+__all__ = [
+    "USD_SUFFIXES",
+    "define_mesh",
+    "flattened_copy",
+    "prim_name",
+    "read_usd",
+    "write_animated_copy",
+    "write_over",
+]
 
 
 @dataclass(frozen=True)
@@ -87,6 +96,33 @@ def read_usd(path: str | Path) -> tuple[Mesh, list[str], list[PrimMesh]]:
         np.concatenate(uvs) if has_uvs else None,
     )
     return joined, names, prims
+
+
+def prim_name(text: str) -> str:
+    """A valid USD prim name from any text (letters, digits, underscores; no leading digit)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text) or "mesh"
+    return f"_{name}" if name[0].isdigit() else name
+
+
+def define_mesh(stage, path, template: Mesh):
+    """A ``Mesh`` prim of the template's polygons and face-varying UVs (``primvars:st``), no points yet.
+
+    ``subdivisionScheme = "none"``: a result is the final surface, not a cage."""
+    from pxr import Sdf, UsdGeom, Vt
+
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices.astype(np.int32)))
+    if template.corner_uvs is not None:
+        uvs, index = np.unique(template.corner_uvs.astype(np.float32), axis=0, return_inverse=True)
+        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+            "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying
+        )
+        st.Set(Vt.Vec2fArray.FromNumpy(uvs))
+        st.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
+    return mesh
 
 
 def corner_order(counts: np.ndarray, left_handed: bool) -> np.ndarray:
@@ -164,21 +200,29 @@ def write_over(path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, s
         del stage
 
 
+def flattened_copy(asset: Path, path: Path, meters_per_unit: float = 0.01, up_axis: str = "Y"):
+    """The asset flattened into a new file at ``path``, opened: units and up axis are the asset's, or
+    where it says none, the ones given."""
+    from pxr import Usd, UsdGeom
+
+    Usd.Stage.Open(str(asset)).Flatten().Export(str(path))
+    stage = Usd.Stage.Open(str(path))
+    if not UsdGeom.StageHasAuthoredMetersPerUnit(stage):
+        UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+    if not stage.HasAuthoredMetadata(UsdGeom.Tokens.upAxis):
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
+    return stage
+
+
 def write_animated_copy(
     path: Path, asset: Path, frames: np.ndarray, fps: float = 30.0, meters_per_unit=0.01, up_axis="Y", start=0
 ) -> None:
     """The asset, flattened, with its meshes animated: opens on its own. Units and up axis are the
     asset's, or where it says none, the ones given."""
-    from pxr import Usd, UsdGeom
 
     _, _, prims = read_usd(asset)
     with atomic_path(path) as tmp:
-        Usd.Stage.Open(str(asset)).Flatten().Export(str(tmp))
-        stage = Usd.Stage.Open(str(tmp))
-        if not UsdGeom.StageHasAuthoredMetersPerUnit(stage):
-            UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
-        if not stage.HasAuthoredMetadata(UsdGeom.Tokens.upAxis):
-            UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
+        stage = flattened_copy(asset, tmp, meters_per_unit, up_axis)
         set_timing(stage, len(frames), fps, start)
         author_frames(stage, prims, frames, start, over=False)
         stage.GetRootLayer().Save()

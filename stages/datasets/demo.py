@@ -229,6 +229,7 @@ def actor(n_theta: int = 56, n_h: int = 64) -> SyntheticFace:
 
 
 DEMO_CAPTURE = "actor"
+DEMO_SHAPES = ("smile", "jaw_open", "brow_raise", "blink")  # its shape set: each expression at full weight
 DEMO_TARGETS = {"broad": ".obj", "narrow": ".ply"}
 
 
@@ -251,6 +252,9 @@ def write_demo_capture(captures_dir: Path, n_frames: int) -> None:
     writer = MeshWriter(source.mesh, ".obj")
     for name, weights in zip(demo_frame_names(n_frames), demo_weights(n_frames), strict=True):
         writer.write(source.expression(weights), capture / "frames" / f"{name}.obj")
+    (capture / "shapes").mkdir(exist_ok=True)
+    for name in DEMO_SHAPES:
+        writer.write(source.expression({name: 1.0}), capture / "shapes" / f"{name}.obj")
 
 
 DEMO_PHOTO_CAPTURE = "actor_photos"

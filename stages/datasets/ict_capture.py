@@ -7,6 +7,9 @@ other identities as targets, one on the model's mesh and one remeshed to
 another topology. The face region is used (9.4k vertices, quads; the model's
 eyeballs, teeth and mouth interior are left out). Landmarks come from the
 model's own 68 landmark vertices. Frames are binary PLY (exact, fast to read).
+The capture also holds the actor's shape set, ``shapes/<expression>.ply`` (all
+53 of the model's expressions), so that its weights can be solved and checked
+against the performance's own.
 
     python -m stages.datasets.ict_capture --ict ../shared/data/ict-facekit \\
         --captures-dir C --targets-dir T [--frames 300]
@@ -64,6 +67,11 @@ def performance_weights(n_frames: int) -> list[dict[str, float]]:
     return frames
 
 
+def shape_names(ict: str | Path) -> list[str]:
+    """The capture's shape set: every expression of the model (53, ARKit-like names)."""
+    return ICTFaceKit(ict).expression_names
+
+
 def landmarks_of(kit: ICTFaceKit, mesh: Mesh) -> Landmarks:
     return Landmarks(mesh.vertices[kit.info["idx_to_landmark_verts"]])
 
@@ -84,6 +92,10 @@ def write_capture(kit: ICTFaceKit, captures_dir: Path, n_frames: int) -> None:
         for expression, weight in weights.items():
             vertices += weight * kit.delta(expression)
         writer.write(vertices[:region], folder / "frames" / f"{name}.ply")
+    # the same actor's shape set: the frames are these shapes mixed by performance_weights
+    (folder / "shapes").mkdir(exist_ok=True)
+    for name in kit.expression_names:
+        writer.write((identity + kit.delta(name))[:region], folder / "shapes" / f"{name}.ply")
 
 
 def write_targets(kit: ICTFaceKit, targets_dir: Path) -> None:

@@ -41,11 +41,13 @@ def is_photo(path: Path) -> bool:
 class Inputs:
     """A run's captures and targets, their reference results, and what builds them (if anything)."""
 
-    captures: dict[str, tuple[Path, list[Path]]]  # capture: (neutral, frames in time order)
+    captures: dict[str, tuple[Path, list[Path]]]  # capture: (neutral, frames in time order; may be [])
     targets: dict[str, Path]  # target: neutral
-    built_references: dict[tuple[str, str], list[Path]] = field(default_factory=dict)
+    # (capture, target): a reference per frame; (capture, target, "shapes"): one per shape
+    built_references: dict[tuple, list[Path]] = field(default_factory=dict)
     built: list[Path] = field(default_factory=list)  # every file the build command writes
     command: str | None = None  # the shell command that writes them
+    shapes: dict[str, list[Path]] = field(default_factory=dict)  # capture: its shape set, by name
 
     def exists_or_built(self, paths: list[Path]) -> list[Path]:
         """Those of ``paths`` (optional inputs, such as landmark files) that exist or will be built."""
@@ -56,12 +58,22 @@ class Inputs:
         """The target's known answer for each of the capture's frames, or [] (README: references)."""
         if self.command is not None:
             return self.built_references.get((capture, target), [])
-        folder = self.targets[target].parent / "reference" / capture
+        return self.references_in(self.targets[target].parent / "reference" / capture, capture, target)
+
+    def shape_references(self, capture: str, target: str) -> list[Path]:
+        """The target's known answer for each of the capture's shapes (reference/<capture>/shapes/), or []."""
+        if self.command is not None:
+            return self.built_references.get((capture, target, "shapes"), [])
+        folder = self.targets[target].parent / "reference" / capture / "shapes"
+        return self.references_in(folder, capture, target, self.shapes.get(capture, []))
+
+    def references_in(self, folder: Path, capture: str, target: str, poses: list[Path] | None = None):
+        """One file in ``folder`` per frame (or per pose given), named like it; [] where there is none."""
         if not folder.is_dir():
             return []
         suffixes = IMAGE_SUFFIXES if is_photo(self.targets[target]) else MESH_SUFFIXES
         found, missing = [], []
-        for frame in self.captures[capture][1]:
+        for frame in self.captures[capture][1] if poses is None else poses:
             match = [folder / f"{frame.stem}{s}" for s in suffixes if (folder / f"{frame.stem}{s}").is_file()]
             (found if match else missing).append(match[0] if match else frame.stem)
         if missing:
@@ -84,20 +96,25 @@ def find_neutral(folder: Path) -> Path | None:
 
 
 def folder_inputs(captures_dir: Path, targets_dir: Path) -> Inputs:
-    """Every ``<captures_dir>/<capture>/`` with a neutral and frames; every ``<targets_dir>/<target>/``."""
+    """Every ``<captures_dir>/<capture>/`` with a neutral and frames or shapes; every
+    ``<targets_dir>/<target>/``."""
     if not captures_dir.is_dir():
         raise ConfigError(f"captures_dir {str(captures_dir)!r} is not a folder")
-    captures = {}
+    captures, shapes = {}, {}
     for folder in sorted(p for p in captures_dir.iterdir() if p.is_dir()):
         neutral = find_neutral(folder)
         if neutral is None:
             continue
         kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
         frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
-        if not frames:
+        shape_set = shape_files(folder) if not is_photo(neutral) else []
+        if not frames and not shape_set:
             what = "photos" if is_photo(neutral) else "meshes"
-            raise ConfigError(f"{folder}: no frames (expected {what} in {folder / 'frames'})")
+            also = "" if is_photo(neutral) else f", or a shape set in {folder / 'shapes'}"
+            raise ConfigError(f"{folder}: no frames (expected {what} in {folder / 'frames'}{also})")
         captures[folder.name] = (neutral, frames)
+        if shape_set:
+            shapes[folder.name] = shape_set
     if not captures:
         raise ConfigError(
             f"captures_dir {str(captures_dir)!r} holds no capture (a folder with neutral.<ext>)"
@@ -111,7 +128,20 @@ def folder_inputs(captures_dir: Path, targets_dir: Path) -> Inputs:
             targets[folder.name] = neutral
     if not targets:
         raise ConfigError(f"targets_dir {str(targets_dir)!r} holds no target (a folder with neutral.<ext>)")
-    return Inputs(captures, targets)
+    return Inputs(captures, targets, shapes=shapes)
+
+
+def shape_files(folder: Path) -> list[Path]:
+    """A capture's ``shapes/<name>.<ext>``, by name; two files of one name are an error."""
+    found = sorted(p for p in (folder / "shapes").glob("*") if p.suffix.lower() in MESH_SUFFIXES)
+    stems = [p.stem for p in found]
+    twice = sorted({s for s in stems if stems.count(s) > 1})
+    if twice:
+        files = ", ".join(p.name for p in found if p.stem == twice[0])
+        raise ConfigError(
+            f"{folder / 'shapes'}: several files for the shape {twice[0]!r} ({files}); keep one"
+        )
+    return found
 
 
 # -- built sets ------------------------------------------------------------------------------------
@@ -121,11 +151,14 @@ def beside(path: Path, name: str = "landmarks.json") -> Path:
     return path.with_name(name)
 
 
-def written(captures: dict, targets: dict, references: dict, landmarks: bool = True) -> list[Path]:
-    """Every neutral, frame and reference a builder writes, and each neutral's landmarks.json."""
+def written(
+    captures: dict, targets: dict, references: dict, landmarks: bool = True, shapes: dict | None = None
+) -> list[Path]:
+    """Every neutral, frame, shape and reference a builder writes, and each neutral's landmarks.json."""
     neutrals = [n for n, _ in captures.values()] + list(targets.values())
     files = [p for n in neutrals for p in ((n, beside(n)) if landmarks else (n,))]
     files += [f for _, frames in captures.values() for f in frames]
+    files += [f for paths in (shapes or {}).values() for f in paths]
     return files + [p for paths in references.values() for p in paths]
 
 
@@ -142,23 +175,19 @@ def demo_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
             [photos / "frames" / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)],
         ),
     }
+    shape_set = {demo.DEMO_CAPTURE: [meshes / "shapes" / f"{n}.obj" for n in sorted(demo.DEMO_SHAPES)]}
     target_set = {t: targets / t / f"neutral{s}" for t, s in demo.DEMO_TARGETS.items()}
     target_set[demo.DEMO_PHOTO_TARGET] = targets / demo.DEMO_PHOTO_TARGET / "neutral.png"
     reference_folder = targets / demo.DEMO_PHOTO_TARGET / "reference" / demo.DEMO_PHOTO_CAPTURE
     references = [reference_folder / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)]
-    built = written(capture_set, target_set, {(demo.DEMO_PHOTO_CAPTURE, demo.DEMO_PHOTO_TARGET): references})
+    photo_pair = (demo.DEMO_PHOTO_CAPTURE, demo.DEMO_PHOTO_TARGET)
+    built = written(capture_set, target_set, {photo_pair: references}, shapes=shape_set)
     # the 2D demo's photos come with their landmarks too
     photos = capture_set[demo.DEMO_PHOTO_CAPTURE][1] + references
     built += [f.with_suffix(".landmarks.json") for f in photos]
     command = ["python", "-m", "stages.datasets.demo", "--captures-dir", str(captures)]
     command += ["--targets-dir", str(targets), "--frames", str(DEMO_FRAMES)]
-    return Inputs(
-        capture_set,
-        target_set,
-        {(demo.DEMO_PHOTO_CAPTURE, demo.DEMO_PHOTO_TARGET): references},
-        built,
-        shlex.join(command),
-    )
+    return Inputs(capture_set, target_set, {photo_pair: references}, built, shlex.join(command), shape_set)
 
 
 def model_folder(config: dict, key: str, inputs: str, what: str) -> str:
@@ -176,11 +205,16 @@ def ict_capture_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
     capture_set = {
         ict_capture.CAPTURE: (folder / "neutral.obj", [folder / "frames" / f"{n}.ply" for n in names])
     }
+    try:
+        shape_names = ict_capture.shape_names(ict)
+    except FileNotFoundError as error:
+        raise ConfigError(f"ict_facekit_dir: {error}") from None
+    shape_set = {ict_capture.CAPTURE: [folder / "shapes" / f"{n}.ply" for n in shape_names]}
     target_set = {t: targets / t / "neutral.obj" for t in ict_capture.TARGETS}
-    built = written(capture_set, target_set, {})
+    built = written(capture_set, target_set, {}, shapes=shape_set)
     command = ["python", "-m", "stages.datasets.ict_capture", "--ict", ict, "--captures-dir", str(captures)]
     command += ["--targets-dir", str(targets), "--frames", str(config["ict_capture_frames"])]
-    return Inputs(capture_set, target_set, {}, built, shlex.join(command))
+    return Inputs(capture_set, target_set, {}, built, shlex.join(command), shape_set)
 
 
 def ict_evaluation_inputs(config: dict, captures: Path, targets: Path) -> Inputs:

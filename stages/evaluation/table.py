@@ -1,6 +1,8 @@
 """One table over every pair and method: the summaries of stages/evaluation/metrics.py and the solve times.
 
-Writes CSV (every summary figure; no times, so two runs give the same file),
+A pair's frames and its shape set (a capture's ``shapes/``) are rows of their
+own, the latter of kind ``shapes`` with its worst shape where references are
+given. Writes CSV (every summary figure; no times, so two runs give the same file),
 Markdown and HTML (the chosen columns below, and milliseconds per frame from
 the transfer jobs' timing files: the one column that changes between runs).
 
@@ -58,10 +60,18 @@ def read_timing(paths: list[Path]) -> dict[tuple[str, str, str], float]:
 
 
 def table_rows(documents: list[dict]) -> list[dict]:
-    return [
-        {"capture": d["capture"], "target": d["target"], "method": d["method"]} | d["summary"]
-        for d in sorted(documents, key=lambda d: (d["capture"], d["target"], d["method"]))
-    ]
+    """One row per document: a pair's frames, or its shape set (``rows: shapes``, with its worst shape)."""
+    rows = []
+    for d in sorted(documents, key=lambda d: (d["capture"], d["target"], d["method"], d.get("rows", ""))):
+        row = {"capture": d["capture"], "target": d["target"], "method": d["method"]}
+        row["rows"] = d.get("rows", "frames")
+        row |= d["summary"]
+        scored = [f for f in d.get("frames", []) if "reference_mean" in f]
+        if row["rows"] == "shapes" and scored:
+            worst = max(scored, key=lambda f: f["reference_mean"])
+            row["worst_shape"] = f"{worst['frame']} ({worst['reference_mean']:.2%})"
+        rows.append(row)
+    return rows
 
 
 def cell(value, fmt: str) -> str:
@@ -72,6 +82,10 @@ def cell(value, fmt: str) -> str:
 
 def chosen_columns(rows: list[dict], timing: dict) -> list[tuple[str, str, str]]:
     columns = [c for c in COLUMNS_3D + COLUMNS_2D if any(c[0] in r for r in rows)]
+    if any(r.get("rows") == "shapes" for r in rows):  # shape sets beside frames: say which a row scores
+        columns.insert(0, ("rows", "rows", "{}"))
+    if any("worst_shape" in r for r in rows):
+        columns.append(("worst_shape", "worst shape", "{}"))
     if timing:
         columns.append(("ms_per_frame", "ms / frame", "{:.1f}"))
     return columns
@@ -121,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         writer.writerows(rows)
         write_text_atomically(args.out_csv, text.getvalue())
         for row in rows:
-            row["ms_per_frame"] = timing.get((row["capture"], row["target"], row["method"]))
+            if row["rows"] == "frames":
+                row["ms_per_frame"] = timing.get((row["capture"], row["target"], row["method"]))
         columns = chosen_columns(rows, timing)
         write_text_atomically(args.out_markdown, markdown(rows, columns))
         write_text_atomically(args.out_html, html_table(rows, columns))

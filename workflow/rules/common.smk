@@ -14,7 +14,7 @@ from pathlib import Path
 from snakemake.utils import validate
 
 # `--config metrics=false` arrives as the text "false": read such words as booleans.
-for _key in ("metrics", "pictures", "preview"):
+for _key in ("metrics", "pictures", "preview", "rig_usda"):
     if _key in config and str(config[_key]).lower() in ("true", "false", "yes", "no"):
         config[_key] = str(config[_key]).lower() in ("true", "yes")
 
@@ -86,7 +86,7 @@ def select_methods(pairs):
 
 try:
     INPUTS = resolve_inputs(config)
-    CAPTURES, TARGETS = INPUTS.captures, INPUTS.targets
+    CAPTURES, TARGETS, SHAPES = INPUTS.captures, INPUTS.targets, INPUTS.shapes
     PAIRS = select_pairs(CAPTURES, TARGETS)
     METHODS_FOR_MESHES, METHODS_FOR_PHOTOS = select_methods(PAIRS)
 except ConfigError as error:
@@ -135,6 +135,9 @@ def chunk_name(k):
     return f"chunk_{k:03d}"
 
 
+SHAPES_CHUNK = "shapes"  # a capture's shape set is one job, like a chunk of frames: one factorization
+
+
 def chunks(capture):
     """{chunk name: its frames}: the capture's frames in jobs of frames_per_job, in time order."""
     frames = CAPTURES[capture][1]
@@ -148,7 +151,13 @@ def chunk_of(capture, frame):
 
 
 def chunk_frames(w):
-    return chunks(w.capture)[w.chunk]
+    """A job's frames, or for the shapes chunk the capture's shapes."""
+    return SHAPES[w.capture] if w.chunk == SHAPES_CHUNK else chunks(w.capture)[w.chunk]
+
+
+def capture_chunks(capture):
+    """Every job of a 3D capture: its chunks of frames, then its shape set if it has one."""
+    return list(chunks(capture)) + ([SHAPES_CHUNK] if capture in SHAPES else [])
 
 
 def source_neutral(w):
@@ -211,7 +220,7 @@ def labels(w):
 
 
 def capture_checks(w):
-    return [at(rules.check_frames.output[0], capture=w.capture, chunk=c) for c in chunks(w.capture)]
+    return [at(rules.check_frames.output[0], capture=w.capture, chunk=c) for c in capture_chunks(w.capture)]
 
 
 
@@ -222,6 +231,10 @@ def job_folder(w):
     """The folder of the job that made this frame (chunks/{chunk}...)."""
     job = rules.analogy2d if is_photo(TARGETS[w.target]) else rules.transfer
     return at(str(job.output.frames), **dict(w.items()), chunk=chunk_of(w.capture, w.frame))
+
+
+def shapes_job_folder(w):
+    return at(str(rules.transfer.output.frames), **dict(w.items()), chunk=SHAPES_CHUNK)
 
 
 
@@ -247,11 +260,36 @@ def chunk_points(w):
 
 
 
+# -- the rig's inputs (rig.smk) --------------------------------------------------------------
+
+
+def shape_points(w):
+    return at(rules.transfer.output.points, **dict(w.items()), chunk=SHAPES_CHUNK, suffix=result_suffix(w.target))
+
+
+def capture_weights(w):
+    """The capture's weights when it has frames as well as shapes, else none."""
+    return [at(rules.shape_weights.output[0], capture=w.capture)] if CAPTURES[w.capture][1] else []
+
+
+def rig_arguments(w, input):
+    arguments = ["--names", json.dumps(config["shape_names"]), "--fps", str(config["fps"])]
+    arguments += ["--meters-per-unit", str(config["meters_per_unit"]), "--up-axis", config["up_axis"]]
+    arguments += ["--name", w.target]
+    return shlex.join(arguments + (["--weights", *input.weights] if input.weights else []))
+
+
+
 # -- the evaluation rules' inputs and arguments (evaluate.smk) ------------------------------
 
 
 def chunk_references(w):
     """The references of a chunk's frames (3D), or []."""
+    if w.chunk == SHAPES_CHUNK:
+        try:
+            return INPUTS.shape_references(w.capture, w.target)
+        except ConfigError as error:
+            raise WorkflowError(f"configuration: {error}") from None
     refs = references(w.capture, w.target)
     if not refs:
         return []
@@ -310,8 +348,12 @@ def sheet_inputs(w):
 
 
 def evaluated_metrics():
-    return [at(rules.metrics.output.json, capture=c, target=t, method_dir=method_dir(m))
-            for c, t in PAIRS if evaluated(t) for m in pair_methods(c, t)]  # fmt: skip
+    """Every pair's scores per method: of its frames, and of its shape set where it has one."""
+    frames = [at(rules.metrics.output.json, capture=c, target=t, method_dir=method_dir(m))
+              for c, t in PAIRS if evaluated(t) and CAPTURES[c][1] for m in pair_methods(c, t)]  # fmt: skip
+    shapes = [at(rules.shape_set_metrics.output[0], capture=c, target=t, method_dir=method_dir(m))
+              for c, t in PAIRS if evaluated(t) and c in SHAPES for m in pair_methods(c, t)]  # fmt: skip
+    return frames + shapes
 
 
 def evaluated_timing():
@@ -335,6 +377,10 @@ def all_results():
             pair = dict(capture=capture, target=target, method_dir=method_dir(method))
             suffix = result_suffix(target)
             files += [at(rules.frame.output[0], **pair, frame=n, suffix=suffix) for n in names]
+            if capture in SHAPES:
+                files += rig_results(capture, pair, suffix)
+            if not names:  # a shape set alone: no animation to export, score or picture
+                continue
             if three_d:
                 files.append(at(rules.usd_export.output[0], **pair))
             if three_d and is_usd_asset(capture, target):
@@ -345,11 +391,22 @@ def all_results():
                 files.append(at(rules.pictures.output[0], **pair))
             if config["preview"] and evaluated(target) and three_d:
                 files.append(at(rules.preview.output[0], **pair))
-        if config["pictures"] and evaluated(target):
+        if config["pictures"] and evaluated(target) and names:
             sheets = rules.sheet.output[0]
             files += [at(sheets, capture=capture, target=target, frame=n) for n in picture_frames(capture)]
-    if config["metrics"] and any(evaluated(t) for _, t in PAIRS):
+    if config["metrics"] and evaluated_metrics():
         files.append(at(rules.evaluation.output.markdown))
+    return files
+
+
+def rig_results(capture, pair, suffix):
+    """A shape set's results on a pair: each shape, the rig, and with frames the rig's correction."""
+    files = [at(rules.shape.output[0], **pair, frame=f.stem, suffix=suffix) for f in SHAPES[capture]]
+    files.append(at(rules.rig.output[0], **pair))
+    if config["rig_usda"]:
+        files.append(at(rules.rig_usda.output[0], **pair))
+    if CAPTURES[capture][1]:
+        files.append(at(rules.rig_residual.output[0], **pair))
     return files
 
 
@@ -361,12 +418,13 @@ def run_summary():
     lines = ["", "Made:"]
     by_folder = {}
     for path in made:
-        parent = path.parent if path.parent.name in ("frames", "sheets") else path
+        parent = path.parent if path.parent.name in ("frames", "shapes", "sheets") else path
         by_folder.setdefault(parent, []).append(path)
     usd = [p for p in by_folder if p.suffix == ".usdc"]
     for folder, paths in by_folder.items():
         what = f"{len(paths)} frames" if folder.name == "frames" else None
         what = f"{len(paths)} sheets" if folder.name == "sheets" else what
+        what = f"{len(paths)} shapes" if folder.name == "shapes" else what
         if what is None and folder.is_dir():
             lines.append(f"  {folder}/")
         else:
@@ -376,6 +434,9 @@ def run_summary():
         lines.append("Maya or Omniverse.")
     if any(p.name == "animation_over.usdc" for p in usd):
         lines.append("animation_over.usdc is a layer of overs: sublayer it over your own asset.")
+    if any(p.name == "rig.usdc" for p in usd):
+        lines.append("rig.usdc: the shapes as blend shapes (Blender: shape keys) driven by the capture's weights;")
+        lines.append("rig_residual.usdc: the same rig with what the weights miss, to play the capture exactly.")
     lines.append("Everything in one page: snakemake --report report.html")
     return "\n".join(lines)
 
@@ -389,12 +450,13 @@ localrules:
     cylindrical_target,
     topology,
     frame,
+    shape,
 
 
 wildcard_constraints:
     capture=r"[^/]+",
     target=r"[^/]+",
     method_dir="|".join(sorted(METHOD_OF_DIR)),  # "" (vtc) or "<baseline>/"
-    chunk=r"chunk_\d+",
+    chunk=r"chunk_\d+|shapes",
     frame=r"[^/]+",
     suffix=r"\.[A-Za-z0-9]+",

@@ -54,6 +54,24 @@ rule metrics:
         " --out-json {output.json:q} --out-csv {output.csv:q} 2> {log:q}"
 
 
+rule shape_set_metrics:
+    """A shape set's scores, one row per shape (the table's `shapes` rows)."""
+    input:
+        scored=lambda w: at(rules.metrics_chunk.output[0], **dict(w.items()), chunk=SHAPES_CHUNK),
+    output:
+        method_file("shape_metrics.json"),
+    log:
+        method_file("logs/shape_metrics.log"),
+    conda:
+        CONDA_ENV
+    params:
+        label=lambda w: json.dumps({"capture": w.capture, "target": w.target, "method": METHOD_OF_DIR[w.method_dir],
+                                    "rows": "shapes"}),
+    shell:
+        "python -m stages.evaluation.metrics --merge {input.scored:q} --label {params.label:q}"
+        " --out-json {output:q} 2> {log:q}"
+
+
 rule pictures:
     """Front and three-quarter views of the pictured frames, and heat maps where references are given."""
     input:

@@ -94,3 +94,12 @@ rule frame:
         made=lambda w, input: f"{input[0]}/{w.frame}{w.suffix}",
     shell:
         "(ln -f {params.made:q} {output:q} || cp -f {params.made:q} {output:q}) 2> {log:q}"
+
+
+use rule frame as shape with:
+    input:
+        shapes_job_folder,
+    output:
+        method_file("shapes/{frame}{suffix}"),
+    log:
+        method_file("logs/shape_{frame}{suffix}.log"),

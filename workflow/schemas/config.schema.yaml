@@ -115,6 +115,17 @@ properties:
     oneOf:
       - &method {enum: [vtc, eri, deformation_transfer, expression_cloning]}
       - {type: array, minItems: 1, maxItems: 4, uniqueItems: true, items: *method}
+  shape_names:
+    type: object
+    additionalProperties: {type: string, minLength: 1}
+    default: {}
+    description: >-
+      a capture's shapes (`shapes/<name>.<ext>`) keep their file stems as names in the rig
+      (`rig.usdc`); this maps a stem to another name there, e.g. `{jaw_open: jawOpen}`
+  rig_usda:
+    type: boolean
+    default: false
+    description: "`true`: also `rig.usda`, the rig as text, beside `rig.usdc`"
   metrics:
     type: boolean
     default: true
