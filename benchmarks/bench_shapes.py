@@ -16,7 +16,8 @@ Weights: a ``--frames`` performance made from known weights (the ICT capture's
 smooth, overlapping curves, several shapes active at once) solved back over the
 actor's own shapes (stages/shape_weights.py): the mean absolute difference from
 the true weights, the mean distance that the weights leave unexplained, and the
-solve time for all frames.
+solve time for all frames; then the same with 0.01 cm of noise on every
+coordinate, where weights meet their bounds and the bounded solver runs.
 """
 
 from __future__ import annotations
@@ -120,6 +121,12 @@ def main() -> None:
     figures.number("weights_residual_mean_cm", float(residual.mean()))
     figures.number("weights_explained_min", float(explained.min()))
     figures.number("weights_seconds", round(weights_s, 3))
+    # the same frames with 0.01 cm of noise per coordinate: weights meet their bounds, the bounded solver runs
+    noisy = frames + np.random.default_rng(0).normal(scale=0.01, size=frames.shape)
+    start = time.perf_counter()
+    noisy_solved, _ = ShapeBasis.of(source.vertices, shapes, names).weights(noisy)
+    figures.number("weights_noisy_mean_abs_error", float(np.abs(noisy_solved - truth).mean()))
+    figures.number("weights_noisy_seconds", round(time.perf_counter() - start, 3))
     print(f"weights of {args.frames} frames: mean abs error {np.abs(solved - truth).mean():.2e}, residual "
           f"{residual.mean():.2e} cm, {weights_s:.3f} s")  # fmt: skip
     figures.write(args.out)

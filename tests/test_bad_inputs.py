@@ -161,16 +161,41 @@ def test_an_unusable_mesh_stops_the_run_at_the_input_checks(tmp_path, where, pro
     assert checksums(tmp_path / "in") == before
 
 
-def test_a_capture_without_frames_is_a_configuration_error(tmp_path):
+def test_a_capture_without_frames_or_shapes_is_a_configuration_error(tmp_path):
     write_demo(tmp_path / "in", n_frames=2)
-    for frame in (tmp_path / "in" / "captures" / "actor" / "frames").iterdir():
-        frame.unlink()
+    for folder in ("frames", "shapes"):
+        for pose in (tmp_path / "in" / "captures" / "actor" / folder).iterdir():
+            pose.unlink()
     before = checksums(tmp_path / "in")
     result = run(tmp_path)
     assert result.returncode != 0
     assert "actor: no frames (expected meshes in" in result.stdout + result.stderr
+    assert "or a shape set in" in result.stdout + result.stderr
     assert not (tmp_path / "results").exists()  # nothing at all ran
     assert checksums(tmp_path / "in") == before
+
+
+def test_two_files_for_one_shape_are_a_configuration_error(tmp_path):
+    write_demo(tmp_path / "in", n_frames=2)
+    shapes = tmp_path / "in" / "captures" / "actor" / "shapes"
+    write_mesh(read_mesh(shapes / "smile.obj"), shapes / "smile.ply")
+    result = run(tmp_path)
+    assert result.returncode != 0
+    assert (
+        "several files for the shape 'smile' (smile.obj, smile.ply); keep one"
+        in result.stdout + result.stderr
+    )
+    assert not (tmp_path / "results").exists()
+
+
+def test_a_shape_of_another_topology_stops_the_run_at_the_input_checks(tmp_path):
+    write_demo(tmp_path / "in", n_frames=2)
+    shape = tmp_path / "in" / "captures" / "actor" / "shapes" / "blink.obj"
+    write_mesh(read_mesh(tmp_path / "in" / "targets" / "broad" / "neutral.obj"), shape)  # another mesh
+    result = run(tmp_path)
+    assert_stopped_before_heavy_work(
+        tmp_path, result, shape, "frame does not have the source neutral's topology"
+    )
 
 
 # -- landmark files beside a mesh ---------------------------------------------------------------------
