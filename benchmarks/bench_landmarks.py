@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.core.mesh_landmarks import detect_landmarks  # noqa: E402
 from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
-from stages.landmarks3d import detect_landmarks  # noqa: E402
 
 GROUPS = {"jaw": range(0, 17), "brows": range(17, 27), "nose": range(27, 36), "eyes": range(36, 48),
           "mouth": range(48, 68)}  # fmt: skip

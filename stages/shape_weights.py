@@ -137,8 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                 "frames": [p.stem for p in args.frames],
                 "weights": np.round(weights, 7).tolist(),
                 "explained": np.round(explained, 6).tolist(),
-                "seconds": seconds,
-            },
+            },  # the solve time goes to the log alone: two runs give the same file
         )
         print(
             f"{len(frames)} frames on {len(names)} shapes in {seconds:.3f} s; the weights explain "

@@ -49,6 +49,7 @@ def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, problem, message)
         import pymeshlab
 
         capture = tmp_path / "in" / "captures" / "actor"
+        shutil.rmtree(capture / "shapes")  # the frames are what this is about
         mesh = read_mesh(frame)
         moved = mesh.vertices.copy()
         moved[5] = moved[6]

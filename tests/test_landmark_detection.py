@@ -10,8 +10,8 @@ import pytest
 from stages import landmarks3d
 from stages.core.landmarks import LandmarkError, closest_points
 from stages.core.mesh_io import write_mesh
+from stages.core.mesh_landmarks import detect_landmarks
 from stages.datasets.demo import actor
-from stages.landmarks3d import detect_landmarks
 from tests.conftest import ICT_DIR
 from tests.meshes import uv_sphere
 

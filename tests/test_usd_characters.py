@@ -204,3 +204,43 @@ def test_blender_plays_every_prim(usd_run):
             # Blender stands our Y-up world up in its Z-up one: (x, y, z) -> (x, -z, y)
             blender = expected[k][part][:, [0, 2, 1]] * [1, -1, 1]
             np.testing.assert_allclose(np.array(played[name][str(k)]), blender, atol=1e-4)
+
+
+def test_a_capture_as_one_usd_file_of_time_samples_gives_the_frames_a_folder_gives(tmp_path):
+    """The demo actor's performance as frames/*.obj and as frames.usda (one Mesh prim, time-sampled
+    points under a translated Xform): the same results, and the capture folder only read."""
+    from pxr import Gf, Usd, UsdGeom, Vt
+
+    write_demo(tmp_path / "in", n_frames=FRAMES)
+    actor = tmp_path / "in" / "captures" / "actor"
+    usd_actor = tmp_path / "in" / "captures" / "actor_usd"
+    usd_actor.mkdir()
+    for name in ("neutral.obj", "landmarks.json"):
+        (usd_actor / name).write_bytes((actor / name).read_bytes())
+    neutral = read_mesh(actor / "neutral.obj")
+    stage = Usd.Stage.CreateNew(str(usd_actor / "frames.usda"))
+    root = UsdGeom.Xform.Define(stage, "/performance")
+    root.AddTranslateOp().Set(Gf.Vec3d(*OFFSET.tolist()))
+    mesh = define_mesh(stage, "/performance/face", neutral, neutral.vertices, uvs=False)
+    frames = sorted((actor / "frames").iterdir())
+    for k, frame in enumerate(frames):  # time codes 1001.. as a DCC's shot would have them
+        points = read_mesh(frame).vertices - OFFSET
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)), Usd.TimeCode(1001 + k))
+    stage.GetRootLayer().Save()
+    before = {p: p.read_bytes() for p in usd_actor.iterdir()}
+    config = ["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", "pictures=false"]
+    pairs = "pairs=[{capture: actor, target: broad}, {capture: actor_usd, target: broad}]"
+    run = snakemake(tmp_path, config=config + [pairs])
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert {p: p.read_bytes() for p in usd_actor.iterdir()} == before  # only read
+    unpacked = sorted(p.name for p in (tmp_path / "results" / "actor_usd" / "usd_frames").glob("*.ply"))
+    assert unpacked == [f"f{k:04d}.ply" for k in range(FRAMES)]
+    for k, frame in enumerate(frames):
+        # float32 points in the USD file: the frames agree to float32's precision
+        np.testing.assert_allclose(
+            read_mesh(tmp_path / "results" / "actor_usd" / "broad" / "frames" / f"f{k:04d}.obj").vertices,
+            read_mesh(tmp_path / "results" / "actor" / "broad" / "frames" / frame.name).vertices,
+            atol=1e-4,
+        )
+    again = snakemake(tmp_path, "--dry-run", config=config + [pairs])
+    assert "Nothing to be done" in again.stdout + again.stderr

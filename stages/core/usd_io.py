@@ -27,6 +27,8 @@ __all__ = [
     "flattened_copy",
     "prim_name",
     "read_usd",
+    "sample_names",
+    "time_samples",
     "write_animated_copy",
     "write_over",
 ]
@@ -48,17 +50,26 @@ def mesh_prims(stage):
     return [p for p in stage.Traverse(Usd.TraverseInstanceProxies()) if p.IsA(UsdGeom.Mesh) and p.IsActive()]
 
 
-def read_usd(path: str | Path) -> tuple[Mesh, list[str], list[PrimMesh]]:
-    """The joined mesh in world space, each face's prim path, and each prim's vertex range."""
-    from pxr import Usd, UsdGeom
+def open_stage(path: Path):
+    from pxr import Usd
 
-    path = Path(path)
     if not path.is_file():
         raise MeshError(f"{path}: no such USD file")
     stage = Usd.Stage.Open(str(path))
     if stage is None:
         raise MeshError(f"{path}: cannot be opened as a USD stage")
-    time = Usd.TimeCode.Default()
+    return stage
+
+
+def read_usd(path: str | Path, time_code: float | None = None) -> tuple[Mesh, list[str], list[PrimMesh]]:
+    """The joined mesh in world space, each face's prim path, and each prim's vertex range.
+
+    ``time_code``: the points (and transforms) at that time sample; the default value otherwise."""
+    from pxr import Usd, UsdGeom
+
+    path = Path(path)
+    stage = open_stage(path)
+    time = Usd.TimeCode.Default() if time_code is None else Usd.TimeCode(time_code)
     vertices, counts, indices, uvs, names, prims = [], [], [], [], [], []
     has_uvs = True
     first = 0
@@ -123,6 +134,22 @@ def define_mesh(stage, path, template: Mesh):
         st.Set(Vt.Vec2fArray.FromNumpy(uvs))
         st.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
     return mesh
+
+
+def time_samples(path: str | Path) -> list[float]:
+    """The time codes at which any Mesh prim's points are sampled (a capture's frames), in order."""
+    stage = open_stage(Path(path))
+    from pxr import UsdGeom
+
+    times = set()
+    for prim in mesh_prims(stage):
+        times.update(UsdGeom.Mesh(prim).GetPointsAttr().GetTimeSamples())
+    return sorted(times)
+
+
+def sample_names(count: int) -> list[str]:
+    """The frame names of a USD capture's time samples, in time order (as names sort): f0000, f0001..."""
+    return [f"f{k:04d}" for k in range(count)]
 
 
 def corner_order(counts: np.ndarray, left_handed: bool) -> np.ndarray:

@@ -21,6 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stages.core.mesh_io import MeshError
+from stages.core.usd_io import sample_names, time_samples
 from stages.datasets import demo, ict_capture, ict_evaluation, london
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".usd", ".usda", ".usdc")
@@ -48,6 +50,7 @@ class Inputs:
     built: list[Path] = field(default_factory=list)  # every file the build command writes
     command: str | None = None  # the shell command that writes them
     shapes: dict[str, list[Path]] = field(default_factory=dict)  # capture: its shape set, by name
+    usd_captures: dict[str, Path] = field(default_factory=dict)  # capture: its frames.usd (unpacked)
 
     def exists_or_built(self, paths: list[Path]) -> list[Path]:
         """Those of ``paths`` (optional inputs, such as landmark files) that exist or will be built."""
@@ -95,18 +98,25 @@ def find_neutral(folder: Path) -> Path | None:
     return found[0] if found else None
 
 
-def folder_inputs(captures_dir: Path, targets_dir: Path) -> Inputs:
-    """Every ``<captures_dir>/<capture>/`` with a neutral and frames or shapes; every
-    ``<targets_dir>/<target>/``."""
+def folder_inputs(captures_dir: Path, targets_dir: Path, results_dir: Path = Path("results")) -> Inputs:
+    """Every ``<captures_dir>/<capture>/`` with a neutral and frames (a ``frames/`` folder or one
+    ``frames.usd``) or shapes; every ``<targets_dir>/<target>/``. A USD capture's frames are unpacked
+    into ``<results_dir>/<capture>/usd_frames/`` (stages/usd_capture.py)."""
     if not captures_dir.is_dir():
         raise ConfigError(f"captures_dir {str(captures_dir)!r} is not a folder")
-    captures, shapes = {}, {}
+    captures, shapes, usd_captures = {}, {}, {}
     for folder in sorted(p for p in captures_dir.iterdir() if p.is_dir()):
         neutral = find_neutral(folder)
         if neutral is None:
             continue
         kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
         frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
+        usd = usd_capture(folder)
+        if usd is not None and frames:
+            raise ConfigError(f"{folder}: frames both in {usd.name} and in frames/; keep one")
+        if usd is not None and not is_photo(neutral):
+            usd_captures[folder.name] = usd
+            frames = [results_dir / folder.name / "usd_frames" / f"{n}.ply" for n in usd_frame_names(usd)]
         shape_set = shape_files(folder) if not is_photo(neutral) else []
         if not frames and not shape_set:
             what = "photos" if is_photo(neutral) else "meshes"
@@ -128,7 +138,22 @@ def folder_inputs(captures_dir: Path, targets_dir: Path) -> Inputs:
             targets[folder.name] = neutral
     if not targets:
         raise ConfigError(f"targets_dir {str(targets_dir)!r} holds no target (a folder with neutral.<ext>)")
-    return Inputs(captures, targets, shapes=shapes)
+    return Inputs(captures, targets, shapes=shapes, usd_captures=usd_captures)
+
+
+def usd_capture(folder: Path) -> Path | None:
+    """A capture's ``frames.usd`` (``.usda``, ``.usdc``), if it has one."""
+    found = [folder / f"frames{s}" for s in (".usd", ".usda", ".usdc") if (folder / f"frames{s}").is_file()]
+    if len(found) > 1:
+        raise ConfigError(f"{folder}: several USD captures ({', '.join(p.name for p in found)}); keep one")
+    return found[0] if found else None
+
+
+def usd_frame_names(path: Path) -> list[str]:
+    try:
+        return sample_names(len(time_samples(path)))
+    except MeshError as error:
+        raise ConfigError(str(error)) from None
 
 
 def shape_files(folder: Path) -> list[Path]:
@@ -264,7 +289,8 @@ def resolve_inputs(config: dict) -> Inputs:
         missing = [key for key in ("captures_dir", "targets_dir") if key not in given]
         if missing:
             raise ConfigError(f"inputs: folders needs {' and '.join(missing)} (your captures and characters)")
-        return folder_inputs(Path(config["captures_dir"]), Path(config["targets_dir"]))
+        folders = Path(config["captures_dir"]), Path(config["targets_dir"])
+        return folder_inputs(*folders, Path(config["results_dir"]))
     if given:
         raise ConfigError(
             f"{' and '.join(given)} are read only with inputs: folders (inputs: {source} builds its own "

@@ -152,7 +152,14 @@ def chunk_of(capture, frame):
 
 def chunk_frames(w):
     """A job's frames, or for the shapes chunk the capture's shapes."""
-    return SHAPES[w.capture] if w.chunk == SHAPES_CHUNK else chunks(w.capture)[w.chunk]
+    return SHAPES[w.capture] if w.chunk == SHAPES_CHUNK else frame_files(w.capture, chunks(w.capture)[w.chunk])
+
+
+def frame_files(capture, frames):
+    """Frames as a job's inputs: a USD capture's are unpacked first (the usd_capture checkpoint)."""
+    if capture in INPUTS.usd_captures:
+        checkpoints.usd_capture.get(capture=capture)
+    return frames
 
 
 def capture_chunks(capture):
@@ -337,7 +344,7 @@ def sheet_inputs(w):
     """Source neutral, source expression, target, then each method's result of the frame."""
     methods = pair_methods(w.capture, w.target)
     suffix = result_suffix(w.target)
-    source_frame = next(f for f in CAPTURES[w.capture][1] if f.stem == w.frame)
+    source_frame = next(f for f in frame_files(w.capture, CAPTURES[w.capture][1]) if f.stem == w.frame)
     results = [at(rules.frame.output[0], **dict(w.items()), method_dir=method_dir(m), suffix=suffix) for m in methods]
     pictured = [CAPTURES[w.capture][0], source_frame, TARGETS[w.target], *results]
     if is_photo(TARGETS[w.target]):

@@ -15,3 +15,19 @@ if INPUTS.command is not None:
             command=INPUTS.command,
         shell:
             "{params.command} > {log:q} 2>&1"
+
+
+# A capture given as one USD file (frames.usd: time-sampled points) is unpacked into frame files
+# under the results, never beside the capture (stages/usd_capture.py); a checkpoint, so that the
+# jobs that read those frames wait for it.
+checkpoint usd_capture:
+    input:
+        lambda w: INPUTS.usd_captures[w.capture],
+    output:
+        directory(capture_file("usd_frames")),
+    conda:
+        CONDA_ENV
+    log:
+        capture_file("logs/usd_capture.log"),
+    shell:
+        "python -m stages.usd_capture --capture {input:q} --out-dir {output:q} 2> {log:q}"

@@ -9,7 +9,7 @@ rule shape_weights:
         checked=lambda w: [at(rules.check_frames.output[0], capture=w.capture, chunk=c) for c in capture_chunks(w.capture)],
         neutral=lambda w: CAPTURES[w.capture][0],
         shapes=lambda w: SHAPES[w.capture],
-        frames=lambda w: CAPTURES[w.capture][1],
+        frames=lambda w: frame_files(w.capture, CAPTURES[w.capture][1]),
     output:
         capture_file("weights.json"),
     conda:

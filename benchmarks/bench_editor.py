@@ -1,0 +1,111 @@
+"""The landmark editor in headless Chromium: time to interactive, and a drag, save and rerun cycle.
+
+    python benchmarks/bench_editor.py [--ict ../shared/data/ict-facekit] [--out FILE]
+
+Time to interactive: from asking Chromium for the page until the editor says
+it is ready (the mesh and its points drawn, a point can be dragged), for the
+demo's target (3.6k vertices) and for ICT FaceKit's whole head (26,719
+vertices, its model landmarks saved beside it). The cycle: on the demo's inputs
+tree, already run once through the workflow (one pair, no pictures or
+metrics), drag the nose tip 30 px, save, and rerun from the page until it says
+done. Needs Debian's chromium and chromium-driver and selenium.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.recording import Figures, add_out_argument  # noqa: E402
+from stages.core.landmarks import Landmarks, write_landmarks  # noqa: E402
+from stages.core.mesh_io import write_mesh  # noqa: E402
+from stages.datasets.demo import write_demo  # noqa: E402
+from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
+from stages.landmark_editor import Editor, serve  # noqa: E402
+from tests.test_landmark_editor import CONFIG, browser, wait_for  # noqa: E402
+from tests.workflow_runs import snakemake  # noqa: E402
+
+
+def started(folder: Path, workdir: Path):
+    editor = Editor(folder, workdir, CONFIG)
+    httpd = serve(editor)
+    editor.preload()  # as the command line does
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    return httpd, f"http://127.0.0.1:{httpd.server_address[1]}/{editor.token}/"
+
+
+def interactive_seconds(driver, url: str) -> float:
+    start = time.perf_counter()
+    driver.get(url)
+    wait_for(driver, "return window.editor.ready")
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
+    add_out_argument(parser, "bench_editor")
+    args = parser.parse_args()
+    figures = Figures("bench_editor")
+    work = Path(tempfile.mkdtemp(prefix="bench_editor_"))
+    write_demo(work / "in", n_frames=2)
+    kit = ICTFaceKit(args.ict)
+    head = work / "in" / "targets" / "ict_head"
+    head.mkdir()
+    write_mesh(kit.neutral, head / "neutral.obj")
+    write_landmarks(
+        Landmarks(kit.neutral.vertices[kit.info["idx_to_landmark_verts"]]), head / "landmarks.json"
+    )
+    config = ["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", *CONFIG]
+    start = time.perf_counter()
+    run = snakemake(work, config=config)
+    assert run.returncode == 0, run.stderr[-2000:]
+    figures.number("first_run_s", round(time.perf_counter() - start, 1))
+    httpd, url = started(work / "in", work)
+    driver = browser()
+    try:
+        interactive_seconds(driver, f"{url}?item=targets/broad/neutral.obj")  # Chromium's own start-up aside
+        title = "Time to interactive (s): page asked for until the editor is ready"
+        rows = figures.table("interactive", title, ["neutral", "vertices", "seconds"])
+        for item, vertices in (("targets/broad/neutral.obj", 3584), ("targets/ict_head/neutral.obj", 26719)):
+            rows.append([item, vertices, round(interactive_seconds(driver, f"{url}?item={item}"), 2)])
+            print(f"{item}: interactive in {rows[-1][2]} s")
+        from selenium.webdriver.common.action_chains import ActionChains
+
+        driver.get(f"{url}?item=targets/broad/neutral.obj")
+        wait_for(driver, "return window.editor.ready")
+        cycle = time.perf_counter()
+        x, y = driver.execute_script("return window.editor.screenOf(30)")
+        canvas = driver.find_element("css selector", "canvas")
+        left, top = driver.execute_script(
+            "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top]", canvas
+        )
+        origin = (round(x - left - canvas.size["width"] / 2), round(y - top - canvas.size["height"] / 2))
+        actions = ActionChains(driver).move_to_element_with_offset(canvas, *origin).click_and_hold()
+        for step in range(1, 6):
+            actions.move_to_element_with_offset(canvas, origin[0] + 6 * step, origin[1])
+        actions.release().perform()
+        driver.find_element("id", "save").click()
+        wait_for(driver, "return document.getElementById('status').textContent.startsWith('saved')")
+        saved = time.perf_counter() - cycle
+        driver.find_element("id", "rerun").click()
+        wait_for(driver, "return document.getElementById('rerun-status').textContent === 'done'", timeout=600)
+        total = time.perf_counter() - cycle
+        figures.number("drag_and_save_s", round(saved, 2))
+        figures.number("drag_save_rerun_s", round(total, 1))
+        print(f"drag and save {saved:.2f} s; with the rerun of the demo pair {total:.1f} s")
+    finally:
+        driver.quit()
+        httpd.shutdown()
+    figures.write(args.out)
+
+
+if __name__ == "__main__":
+    main()

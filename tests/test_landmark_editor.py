@@ -1,0 +1,283 @@
+"""The landmark editor: in a real browser (headless Chromium, Selenium), and its server's promises.
+
+The browser tests need Debian's chromium and chromium-driver and the selenium package
+(pip install -e .[dev]); they skip with the reason where those are missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+
+from stages.core.landmarks import read_landmarks
+from stages.core.mesh_io import read_mesh
+from stages.datasets.demo import write_demo
+from stages.landmark_editor import Editor, serve
+from tests.workflow_runs import snakemake
+
+CONFIG = ["pairs=[{capture: actor, target: broad}]", "pictures=false", "metrics=false"]
+TARGET = "targets/broad/neutral.obj"
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    """The demo's inputs tree, run once through the workflow (so that a rerun redoes only an edit)."""
+    work = tmp_path_factory.mktemp("editor")
+    write_demo(work / "in", n_frames=2)
+    run = snakemake(
+        work, config=["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", *CONFIG]
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    return work
+
+
+@pytest.fixture()
+def server(workspace):
+    editor = Editor(workspace / "in", workspace, CONFIG)
+    httpd = serve(editor)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{httpd.server_address[1]}/{editor.token}/"
+    yield editor, base
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def request(url: str, body: bytes | None = None, headers: dict | None = None) -> tuple[int, bytes]:
+    try:
+        with urllib.request.urlopen(
+            urllib.request.Request(url, data=body, headers=headers or {}), timeout=60
+        ) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as error:
+        return error.code, error.read()
+
+
+def post(url: str, value) -> tuple[int, dict]:
+    status, body = request(url, json.dumps(value).encode(), {"Content-Type": "application/json"})
+    return status, json.loads(body)
+
+
+# -- the server's promises ------------------------------------------------------------------------------
+
+
+def test_it_listens_on_loopback_only_and_wants_its_token_on_every_request(server):
+    editor, base = server
+    host = base.split("//")[1].split(":")[0]
+    assert host == "127.0.0.1"
+    root = base.rsplit("/", 2)[0]
+    assert request(f"{root}/api/items")[0] == 403  # no token
+    assert request(f"{root}/not-the-token/api/items")[0] == 403
+    assert request(f"{root}/not-the-token/index.html")[0] == 403
+    status, body = request(f"{base}api/items")
+    assert status == 200
+    assert set(json.loads(body)["items"]) == {
+        "captures/actor/neutral.obj",
+        TARGET,
+        "targets/narrow/neutral.ply",
+    }
+
+
+def test_no_request_reaches_outside_its_folder(server, workspace, tmp_path):
+    editor, base = server
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    shutil.copy(workspace / "in" / "targets" / "broad" / "neutral.obj", outside / "neutral.obj")
+    (workspace / "in" / "targets" / "evil").symlink_to(outside, target_is_directory=True)
+    try:
+        for item in ["../in/targets/broad/neutral.obj", "targets/../../in/targets/broad/neutral.obj",
+                     str(workspace / "in" / TARGET), "/etc/passwd", "targets/evil/neutral.obj"]:  # fmt: skip
+            status, _ = request(f"{base}api/face?item={urllib.request.quote(item)}")
+            assert status == 403, item
+            status, _ = post(f"{base}api/save", {"item": item, "landmarks": {}})
+            assert status == 403, item
+        assert "targets/evil/neutral.obj" not in json.loads(request(f"{base}api/items")[1])["items"]
+        assert not (outside / "landmarks.json").exists()
+        assert request(f"{base}api/picture?name=../../in/{TARGET}")[0] == 403
+        assert request(f"{base}api/face?item=targets/broad/landmarks.json")[0] == 404  # not a neutral
+    finally:
+        (workspace / "in" / "targets" / "evil").unlink()
+
+
+def test_a_malformed_request_gets_a_4xx_and_changes_nothing(server, workspace):
+    _, base = server
+    saved = workspace / "in" / "targets" / "broad" / "landmarks.json"
+    before = saved.read_bytes()
+    json_headers = {"Content-Type": "application/json"}
+    assert request(f"{base}api/save", b"{not json", json_headers)[0] == 400
+    assert request(f"{base}api/save", b"[1, 2]", json_headers)[0] == 400
+    assert request(f"{base}api/save", b"", json_headers)[0] == 400
+    landmarks = json.loads(before)
+    landmarks["points"] = landmarks["points"][:67]
+    status, answer = post(f"{base}api/save", {"item": TARGET, "landmarks": landmarks})
+    assert status == 422 and "needs 68 points" in answer["error"]
+    landmarks = json.loads(before)
+    landmarks["points"][3][0] = "far"
+    assert post(f"{base}api/save", {"item": TARGET, "landmarks": landmarks})[0] in (400, 422)
+    assert post(f"{base}api/cast", {"item": TARGET, "origin": [0, 0], "direction": [0, 0, -1]})[0] == 400
+    assert post(f"{base}api/nowhere", {"item": TARGET})[0] == 404
+    assert saved.read_bytes() == before
+    assert not saved.with_name("landmarks.json.bak").exists()
+
+
+def test_saving_writes_the_schema_and_keeps_the_previous_file(server, workspace):
+    _, base = server
+    saved = workspace / "in" / "captures" / "actor" / "landmarks.json"
+    before = saved.read_bytes()
+    landmarks = json.loads(before)
+    landmarks["points"][30][2] += 0.01
+    try:
+        status, answer = post(
+            f"{base}api/save", {"item": "captures/actor/neutral.obj", "landmarks": landmarks}
+        )
+        assert status == 200 and answer == {"saved": "landmarks.json", "backup": "landmarks.json.bak"}
+        assert saved.with_name("landmarks.json.bak").read_bytes() == before
+        np.testing.assert_allclose(read_landmarks(saved).points, landmarks["points"])
+    finally:
+        saved.write_bytes(before)
+        saved.with_name("landmarks.json.bak").unlink()
+
+
+def test_the_ray_under_the_pointer_lands_on_the_surface(server, workspace):
+    _, base = server
+    mesh = read_mesh(workspace / "in" / TARGET)
+    centre = mesh.vertices.mean(0)
+    status, answer = post(f"{base}api/cast", {"item": TARGET, "origin": [centre[0], centre[1], 100.0],
+                                              "direction": [0, 0, -1]})  # fmt: skip
+    assert status == 200
+    point = np.array(answer["point"])
+    assert abs(point[0] - centre[0]) < 1e-5 and point[2] > centre[2]  # the front of the face
+    assert post(f"{base}api/cast", {"item": TARGET, "origin": [500, 0, 100], "direction": [0, 0, -1]})[1] == {
+        "point": None
+    }
+
+
+def test_ctrl_c_stops_it_cleanly(workspace):
+    process = subprocess.Popen([sys.executable, "-m", "stages.landmark_editor", str(workspace / "in")],
+                               stdout=subprocess.PIPE, text=True)  # fmt: skip
+    line = process.stdout.readline()
+    assert "landmark editor for" in line and "http://127.0.0.1:" in line
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=10) == 0
+    assert "stopped" in process.stdout.read()
+
+
+# -- in a real browser --------------------------------------------------------------------------------
+
+
+def browser():
+    chromium, driver = shutil.which("chromium"), shutil.which("chromedriver")
+    if not chromium or not driver:
+        pytest.skip(
+            "Debian's chromium and chromium-driver are missing: apt-get install chromium chromium-driver"
+        )
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.options import Options
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        pytest.skip("selenium is not installed: pip install -e .[dev]")
+    options = Options()
+    options.binary_location = chromium
+    # headless, software WebGL, and no background connections (the machine's network is closed)
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+                 "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--window-size=1200,800"):  # fmt: skip
+        options.add_argument(flag)
+    return webdriver.Chrome(options=options, service=Service(driver))
+
+
+def wait_for(driver, script: str, timeout: float = 60.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = driver.execute_script(script)
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for: {script}")
+
+
+def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_rerun(server, workspace):
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    _, base = server
+    saved = workspace / "in" / "targets" / "broad" / "landmarks.json"
+    before = saved.read_bytes()
+    driver = browser()
+    try:
+        driver.get(f"{base}?item={TARGET}")
+        wait_for(driver, "return window.editor.ready")
+        assert (
+            driver.execute_script("return document.getElementById('status').textContent")
+            == "landmarks.json as saved"
+        )
+        # the dry run of an unchanged tree: nothing to do
+        wait_for(driver, "return document.querySelector('#dry-run li')")
+        x, y = driver.execute_script("return window.editor.screenOf(30)")  # the nose tip
+        canvas = driver.find_element("css selector", "canvas")
+        left, top = driver.execute_script(
+            "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top]", canvas
+        )
+        actions = ActionChains(driver)
+        actions.move_to_element_with_offset(canvas, 0, 0).perform()  # the canvas centre
+        width, height = canvas.size["width"], canvas.size["height"]
+        start = (round(x - left - width / 2), round(y - top - height / 2))
+        actions.move_to_element_with_offset(canvas, *start).click_and_hold()
+        for step in range(1, 6):  # drag 30 px to the subject's left, in steps as a hand does
+            actions.move_to_element_with_offset(canvas, start[0] + 6 * step, start[1])
+        actions.release().perform()
+        moved = np.array(driver.execute_script("return window.editor.points.values[30]"))
+        original = read_landmarks(saved).points[30]
+        assert np.linalg.norm(moved - original) > 0.1  # it moved...
+        mesh = read_mesh(workspace / "in" / TARGET)
+        from stages.core.landmarks import closest_points
+
+        on_surface = closest_points(mesh, moved[None])[0][0]
+        assert np.linalg.norm(on_surface - moved) < 1e-4  # ...on the surface
+        driver.find_element("id", "save").click()
+        wait_for(driver, "return document.getElementById('status').textContent.startsWith('saved')")
+        np.testing.assert_allclose(read_landmarks(saved).points[30], moved, atol=1e-6)
+        assert saved.with_name("landmarks.json.bak").read_bytes() == before
+        # what a rerun would do: that target's landmarks and what follows from them
+        listed = "[...document.querySelectorAll('#dry-run li')].map(li => li.dataset.rule)"
+        rules = wait_for(driver, f"const r = {listed};"
+                                 " return r.includes('target_landmarks') ? r : null")  # fmt: skip
+        assert {"target_landmarks", "align", "transfer"} <= set(rules)
+        # the moved point is drawn where it was saved: its colour (nose: yellow) at its place on screen
+        x, y = driver.execute_script("return window.editor.screenOf(30)")
+        shot = workspace / "editor.png"
+        driver.save_screenshot(str(shot))
+        from stages.core.image_io import read_image
+
+        pixels = read_image(shot)[0]
+        r, g, b = pixels[round(y), round(x), :3].astype(float) / (255 if pixels.dtype == np.uint8 else 1)
+        assert r > 0.8 and g > 0.7 and b < 0.4, (r, g, b)
+        started = time.monotonic()
+        driver.find_element("id", "rerun").click()
+        wait_for(driver, "return document.getElementById('rerun-status').textContent === 'done'", timeout=300)
+        rerun_s = time.monotonic() - started
+        wait_for(
+            driver, "const img = document.querySelector('#pictures img'); return img && img.naturalWidth > 0"
+        )
+        assert read_landmarks(workspace / "results" / "actor" / "broad" / "landmarks" / "target.json").points[
+            30
+        ][0] == (pytest.approx(moved[0], abs=1e-4))
+        print(f"rerun of the demo pair from the editor: {rerun_s:.1f} s")
+    finally:
+        driver.quit()
+        saved.write_bytes(before)
+        if saved.with_name("landmarks.json.bak").exists():
+            saved.with_name("landmarks.json.bak").unlink()
+        os.utime(saved)
