@@ -36,7 +36,7 @@ from tests.workflow_runs import snakemake  # noqa: E402
 def started(folder: Path, workdir: Path):
     editor = Editor(folder, workdir, CONFIG)
     httpd = serve(editor)
-    editor.preload()  # as the command line does
+    editor.preload()  # as the command line does (the benchmark ends after it has read everything)
     threading.Thread(target=httpd.serve_forever, daemon=True).start()
     return httpd, f"http://127.0.0.1:{httpd.server_address[1]}/{editor.token}/"
 

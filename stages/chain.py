@@ -18,6 +18,7 @@ from stages.core.mesh_io import Mesh
 from stages.core.part_motion import PartMotion
 from stages.core.similarity import apply_transform, similarity_transform
 from stages.mesh_image import mesh_image
+from stages.refine import refine_correspondence
 from stages.resample import resample, sample_exact, sample_mesh_image
 from stages.retarget import Retargeter, character_motion, skin_retargeter
 from stages.topology import correct_topology
@@ -31,6 +32,7 @@ class Correspondence:
     reduced_source: Mesh
     kept: np.ndarray
     resampled_target: Mesh
+    dense: bool = False  # every source vertex matched (refined): no harmonic guess for hidden vertices
 
     def retargeter(
         self,
@@ -52,7 +54,7 @@ class Correspondence:
         aligned = apply_transform(self.to_source, target.vertices)
         correspondence = (reduced, kept, resampled)
         return skin_retargeter(
-            correspondence, aligned, target, self.frame, motion, method, frames, face_names
+            correspondence, aligned, target, self.frame, motion, method, frames, face_names, self.dense
         )
 
     def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks):
@@ -73,7 +75,9 @@ def correspond(
     target_landmarks: Landmarks,
     width: int = 2048,
     sampler: str = "mesh_image",
+    correspondence: str = "paper",
 ) -> Correspondence:
+    """``correspondence``: ``paper`` (the paper's chain) or ``refined`` (then stages/refine.py)."""
     names = shared_extras(source_landmarks, target_landmarks)
     to_source = similarity_transform(
         target_landmarks.feature_points(names), source_landmarks.feature_points(names)
@@ -95,6 +99,9 @@ def correspond(
             return sample_exact(target_unrolled, aligned.vertices, sv)
 
     points, matched = resample(source, source_landmarks, aligned, aligned_landmarks, frame, sample)
+    if correspondence == "refined":
+        points = refine_correspondence(source, source_landmarks, aligned, aligned_landmarks).points
+        matched = np.ones(source.n_vertices, dtype=bool)
     reduced, kept = correct_topology(source, matched)
     resampled = reduced.with_vertices(points[kept])
-    return Correspondence(to_source, frame, matched, reduced, kept, resampled)
+    return Correspondence(to_source, frame, matched, reduced, kept, resampled, correspondence == "refined")

@@ -246,19 +246,24 @@ class Editor:
         self.config = list(config or [])
         self.faces: dict[Path, Face] = {}
         self.rerun_lock = threading.Lock()
+        self.stopping = threading.Event()
 
     def preload(self) -> threading.Thread:
         """Read every neutral in the background, so that the page opens each one without waiting."""
 
         def read_all():
             for path in self.workspace.neutrals():
+                if self.stopping.is_set():
+                    return
                 face = self.faces.setdefault(path, Face(path))
                 try:
                     _ = face.rgb if face.photo else face.triangles
                 except (MeshError, OSError, ValueError):
                     pass  # opening it will say what is wrong
 
-        thread = threading.Thread(target=read_all, daemon=True)
+        # not a daemon: a reader stopped inside its C++ mesh library aborts the interpreter at exit, so
+        # the command line waits for it (it stops between files once told)
+        thread = threading.Thread(target=read_all)
         thread.start()
         return thread
 
@@ -466,7 +471,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     server = serve(editor, args.port)
-    editor.preload()
+    reader = editor.preload()
     host, port = server.server_address[:2]
     print(f"landmark editor for {editor.workspace.root}: http://{host}:{port}/{editor.token}/", flush=True)
     try:
@@ -475,6 +480,8 @@ def main(argv: list[str] | None = None) -> int:
         print("stopped", flush=True)
     finally:
         server.server_close()
+        editor.stopping.set()
+        reader.join()
     return 0
 
 

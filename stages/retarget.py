@@ -233,15 +233,18 @@ def character_motion(
 
 
 def skin_retargeter(
-    correspondence, aligned, target, frame, motion, method="vtc", frames=None, face_names=None
+    correspondence, aligned, target, frame, motion, method="vtc", frames=None, face_names=None, dense=False
 ):
     """The Retargeter onto the target's skin: all of the target, or a character's skin alone (the
-    other parts follow it, ``motion.pose``). ``correspondence``: (reduced source, kept, resampled target)."""
+    other parts follow it, ``motion.pose``). ``correspondence``: (reduced source, kept, resampled target).
+
+    ``dense``: the correspondence matches every source vertex (stages/refine.py), so the target's
+    vertices that the cylinder cannot see bind to it like any other, with no harmonic guess."""
     skin_mesh, skin = target, aligned
     if motion is not None:
         skin_mesh, face_names = sub_mesh(target, motion.skin, face_names)
         skin = aligned[motion.skin]
-    hidden = hidden_vertices(skin_mesh.with_vertices(skin), frame)
+    hidden = None if dense else hidden_vertices(skin_mesh.with_vertices(skin), frame)
     return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names)
 
 
@@ -269,6 +272,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--method", choices=METHODS, default="vtc", help="VTC or a baseline (paper Sect. VII)"
     )
+    parser.add_argument(
+        "--correspondence", choices=["paper", "refined"], default="paper",
+        help="refined: every source vertex is matched (stages/refine.py), hidden target vertices included",
+    )  # fmt: skip
     parser.add_argument("--target-parts", type=Path, help="the target's parts and roles (stages/parts.py)")
     parser.add_argument("--target-landmarks", type=Path, help="the target's landmarks (with --target-parts)")
     parser.add_argument("--source-parts", type=Path, help="the source's parts (with --target-parts)")
@@ -307,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.method,
                 len(frames),
                 face_names,
+                dense=args.correspondence == "refined",
             )
         else:
             retarget = Retargeter(reduced, kept, resampled, method=args.method, frames=len(frames))

@@ -449,3 +449,20 @@ def test_a_photo_capture_with_only_mesh_targets_says_which_targets_there_are(fin
         "capture 'actor_photos' holds photos but no target does: the targets are broad (meshes)"
         in run.stdout + run.stderr
     )
+
+
+def test_the_refined_correspondence_matches_every_source_vertex(tmp_path):
+    write_demo(tmp_path / "in", n_frames=2)
+    config = CONFIG + ["pairs=[{capture: actor, target: narrow}]", "correspondence=refined", "pictures=false"]
+    run = snakemake(tmp_path, config=config)
+    assert run.returncode == 0, run.stderr[-3000:]
+    pair = tmp_path / "results" / "actor" / "narrow"
+    source = read_mesh(tmp_path / "in" / "captures" / "actor" / "neutral.obj")
+    assert len(np.load(pair / "topology" / "kept.npy")) == source.n_vertices  # topology correction drops none
+    report = json.loads((pair / "refinement.json").read_text())
+    assert report["matched"] == source.n_vertices and report["paper_matched"] < source.n_vertices
+    assert read_image(pair / "refinement_slide.png")[0].std() > 0.02  # the picture of the residual slide
+    with np.load(pair / "correspondence_refined.npz") as refined:
+        assert refined["matched"].all() and np.isfinite(refined["target_points"]).all()
+    frames = sorted((pair / "frames").iterdir())
+    assert [f.name for f in frames] == ["f0000.ply", "f0001.ply"]

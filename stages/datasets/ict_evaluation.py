@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,7 @@ from stages.core.landmarks import Landmarks, closest_points, write_landmarks
 from stages.core.mesh_io import Mesh, MeshWriter, write_mesh
 from stages.datasets.ict_capture import ACTOR, landmarks_of
 from stages.datasets.ict_capture import TARGETS as PERFORMANCE_TARGETS
-from stages.datasets.ict_facekit import ICTFaceKit
+from stages.datasets.ict_facekit import FACE_REGION_VERTICES, ICTFaceKit
 from stages.datasets.remesh import remesh
 
 ACTORS = {"ict_actor": ACTOR, "ict_actor_2": {"identity009": 1.3, "identity002": -0.6, "identity005": 0.8}}
@@ -104,16 +105,36 @@ def write_captures(kit: ICTFaceKit, captures_dir: Path) -> None:
             )
 
 
+@dataclass
+class Target:
+    """An evaluation target: its mesh and landmarks, and how to carry the model's answer onto it."""
+
+    mesh: Mesh
+    landmarks: Landmarks
+    binding: tuple[np.ndarray, np.ndarray] | None  # a remeshed target's place on the model mesh
+
+    def reference(self, model_vertices: np.ndarray) -> np.ndarray:
+        """The model's vertices (an expression of this identity) on this target's own mesh."""
+        if self.binding is None:
+            return model_vertices
+        corners, weights = self.binding
+        return np.einsum("nk,nkd->nd", weights, model_vertices[corners])
+
+
+def target_of(kit: ICTFaceKit, identity: dict[str, float], remeshing: str | None) -> Target:
+    model = kit.face_region(kit.vertices(identity=identity))
+    landmarks = landmarks_of(kit, model)
+    if not remeshing:
+        return Target(model, landmarks, None)
+    target = remesh(model, edge_fraction=0.9, quads=remeshing == "quads")
+    _, corners, weights = closest_points(model, target.vertices)  # where each new vertex sits
+    return Target(target, Landmarks(closest_points(target, landmarks.points)[0]), (corners, weights))
+
+
 def write_targets(kit: ICTFaceKit, targets_dir: Path) -> None:
     for name, (identity, remeshing) in TARGETS.items():
-        model = kit.face_region(kit.vertices(identity=identity))
-        landmarks = landmarks_of(kit, model)
-        target, binding = model, None
-        if remeshing:
-            target = remesh(model, edge_fraction=0.9, quads=remeshing == "quads")
-            landmarks = Landmarks(closest_points(target, landmarks.points)[0])
-            _, corners, weights = closest_points(model, target.vertices)  # where each new vertex sits
-            binding = corners, weights
+        made = target_of(kit, identity, remeshing)
+        target, landmarks = made.mesh, made.landmarks
         folder = targets_dir / name
         write_mesh(target, folder / "neutral.obj")
         write_landmarks(landmarks, folder / "landmarks.json")
@@ -121,9 +142,7 @@ def write_targets(kit: ICTFaceKit, targets_dir: Path) -> None:
         for capture in ACTORS:
             (folder / "reference" / capture).mkdir(parents=True, exist_ok=True)
             for frame, weights in EXPRESSIONS.items():
-                moved = expressive(kit, identity, weights)[: model.n_vertices]
-                if binding is not None:
-                    moved = np.einsum("nk,nkd->nd", binding[1], moved[binding[0]])
+                moved = made.reference(expressive(kit, identity, weights)[:FACE_REGION_VERTICES])
                 writer.write(moved, folder / "reference" / capture / f"{frame}.ply")
 
 

@@ -197,10 +197,40 @@ rule resample:
         " --out {output.correspondence:q} 2> {log:q}"
 
 
+rule refine:
+    """Every source vertex matched on the target, no slide (correspondence: refined; stages/refine.py)."""
+    input:
+        source=source_neutral,
+        source_landmarks=rules.source_landmarks.output.landmarks,
+        target=rules.align.output.mesh,
+        target_landmarks=rules.align.output.landmarks,
+        paper=rules.resample.output.correspondence,
+    output:
+        correspondence=pair_file("correspondence_refined.npz"),
+        report=pair_file("refinement.json"),
+        picture=pair_file("refinement_slide.png"),
+    conda:
+        CONDA_ENV
+    log:
+        pair_file("logs/refine.log"),
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    shell:
+        "python -m stages.refine --source-mesh {input.source:q} --source-landmarks {input.source_landmarks:q}"
+        " --target-mesh {input.target:q} --target-landmarks {input.target_landmarks:q}"
+        " --paper-correspondence {input.paper:q} --out {output.correspondence:q} --report {output.report:q}"
+        " --picture {output.picture:q} 2> {log:q}"
+
+
+# The correspondence topology correction and the transfer use: the paper's, or the refined one.
+CORRESPONDENCE = {"paper": rules.resample.output.correspondence, "refined": rules.refine.output.correspondence}
+
+
 rule topology:
     input:
         source=source_neutral,
-        correspondence=rules.resample.output.correspondence,
+        correspondence=CORRESPONDENCE[config["correspondence"]],
     output:
         source=pair_file("topology/source_reduced.obj"),
         target=pair_file("topology/target_resampled.obj"),

@@ -32,6 +32,7 @@ rule transfer:
     params:
         topology=config["output_topology"],
         method=lambda w: METHOD_OF_DIR[w.method_dir],
+        correspondence=config["correspondence"],
     resources:
         # from the inputs' sizes (stages/core/job_resources.py)
         mem_mb=lambda w: mesh_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))["mem_mb"],
@@ -44,6 +45,7 @@ rule transfer:
         " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
         " --frame {input.frame:q} --out-dir {output.frames:q} --topology {params.topology}"
         " --points-out {output.points:q} --timing-out {output.timing:q} --method {params.method}"
+        " --correspondence {params.correspondence}"
         " --target-parts {input.target_parts:q} --target-landmarks {input.target_landmarks:q}"
         " --source-parts {input.source_parts:q} --source-landmarks {input.source_landmarks:q} 2> {log:q}"
 

@@ -97,6 +97,13 @@ properties:
     enum: [mesh_image, exact]
     default: mesh_image
     description: "`mesh_image` (the paper's lookup in the rendered mesh image) or `exact` (ray casting on the target mesh)"
+  correspondence:
+    enum: [paper, refined]
+    default: paper
+    description: >-
+      `paper`: the paper's correspondence (cylinder, mesh image, feature-point triangulation, topology
+      correction); `refined`: then densely refined by non-rigid ICP so that every source vertex is
+      matched and none slides (`stages/refine.py`; figures in docs/method.md)
   output_topology:
     enum: [target, source]
     default: target
