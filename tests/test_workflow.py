@@ -466,3 +466,24 @@ def test_the_refined_correspondence_matches_every_source_vertex(tmp_path):
         assert refined["matched"].all() and np.isfinite(refined["target_points"]).all()
     frames = sorted((pair / "frames").iterdir())
     assert [f.name for f in frames] == ["f0000.ply", "f0001.ply"]
+
+
+def test_the_real_face_demo_writes_what_the_workflow_expects_and_nothing_else(tmp_path):
+    """The demo (inputs: demo) builds from the shipped sample exactly the files its rule declares."""
+    from stages.datasets import sample_demo
+    from stages.datasets.registry import resolve_inputs
+
+    inputs = resolve_inputs({"inputs": "demo", "frames_per_job": 25})
+    assert sample_demo.main(["--captures-dir", str(tmp_path / "demo" / "captures"), "--targets-dir",
+                             str(tmp_path / "demo" / "targets"), "--frames", "30"]) == 0  # fmt: skip
+    written = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert written == sorted(inputs.built)
+    actor = read_mesh(tmp_path / "demo" / "captures" / "actor" / "neutral.obj")
+    assert actor.n_vertices == 9409 and actor.corner_uvs is not None  # ICT FaceKit's face region, with UVs
+    remeshed = read_mesh(tmp_path / "demo" / "targets" / "ict_c_remeshed" / "neutral.ply")
+    assert not remeshed.same_topology(actor)
+    assert len(inputs.shapes["actor"]) == 9
+    photo, _ = read_image(tmp_path / "demo" / "captures" / "actor_photos" / "neutral.jpg")
+    assert photo.shape[:2] == (419, 311)
+    # no landmark file beside the photos: the workflow detects them
+    assert not list((tmp_path / "demo" / "captures" / "actor_photos").rglob("*.landmarks.json"))

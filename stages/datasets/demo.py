@@ -1,4 +1,4 @@
-"""Synthetic faces for the demo and the tests: made here, so the project ships no data.
+"""Synthetic faces for the tests: made here, exact, quick (the demo itself uses real faces: sample_demo.py).
 
 A face is a surface over parameters (theta, h): the point at angle theta
 around a vertical axis and height h, at radius r(theta, h) built from smooth
@@ -10,9 +10,9 @@ with forehead furrows (fine detail), blink. Units: centimetres.
 
     python -m stages.datasets.demo --captures-dir C --targets-dir T [--frames 30]
 
-writes the demo layout the workflow reads (``inputs: demo`` builds it into demo/)::
+writes them in the folder layout the workflow reads (``inputs: folders``)::
 
-    C/actor/neutral.obj, landmarks.json, frames/f0000.obj ...
+    C/actor/neutral.obj, landmarks.json, frames/f0000.obj ..., shapes/smile.obj ...
     C/actor_photos/neutral.png, landmarks.json, frames/p0000.png, p0000.landmarks.json ...
     T/broad/neutral.obj, landmarks.json      (quads, other proportions)
     T/narrow/neutral.ply, landmarks.json     (triangles, other proportions)

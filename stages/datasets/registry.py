@@ -3,7 +3,7 @@
 The configuration key ``inputs`` picks one::
 
     folders            the user's captures_dir and targets_dir: read, never written
-    demo               the synthetic demo (demo.py): built into demo/
+    demo               the real-face demo from the shipped sample (sample_demo.py): built into demo/
     ict_capture        a 300-frame ICT FaceKit performance (ict_capture.py): ict/
     ict_evaluation     the ICT FaceKit evaluation set, references too (ict_evaluation.py): evaluation/
     london_evaluation  the London Set photos, references too (london.py): london/
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from stages.core.mesh_io import MeshError
 from stages.core.usd_io import sample_names, time_samples
-from stages.datasets import demo, ict_capture, ict_evaluation, london
+from stages.datasets import ict_capture, ict_evaluation, london, sample_demo
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".usd", ".usda", ".usdc")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
@@ -188,31 +188,32 @@ def written(
 
 
 def demo_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
-    meshes = captures / demo.DEMO_CAPTURE
-    photos = captures / demo.DEMO_PHOTO_CAPTURE
+    """The real-face demo from the shipped sample (sample_demo.py)."""
+    meshes = captures / sample_demo.CAPTURE
+    photos = sample_demo.photo_paths(captures, targets)
     capture_set = {
-        demo.DEMO_CAPTURE: (
+        sample_demo.CAPTURE: (
             meshes / "neutral.obj",
-            [meshes / "frames" / f"{n}.obj" for n in demo.demo_frame_names(DEMO_FRAMES)],
+            [meshes / "frames" / f"{n}.ply" for n in sample_demo.frame_names(DEMO_FRAMES)],
         ),
-        demo.DEMO_PHOTO_CAPTURE: (
-            photos / "neutral.png",
-            [photos / "frames" / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)],
-        ),
+        sample_demo.PHOTO_CAPTURE: (photos["capture"], [photos["frame"]]),
     }
-    shape_set = {demo.DEMO_CAPTURE: [meshes / "shapes" / f"{n}.obj" for n in sorted(demo.DEMO_SHAPES)]}
-    target_set = {t: targets / t / f"neutral{s}" for t, s in demo.DEMO_TARGETS.items()}
-    target_set[demo.DEMO_PHOTO_TARGET] = targets / demo.DEMO_PHOTO_TARGET / "neutral.png"
-    reference_folder = targets / demo.DEMO_PHOTO_TARGET / "reference" / demo.DEMO_PHOTO_CAPTURE
-    references = [reference_folder / f"{n}.png" for n in demo.photo_frame_names(demo.DEMO_PHOTO_FRAMES)]
-    photo_pair = (demo.DEMO_PHOTO_CAPTURE, demo.DEMO_PHOTO_TARGET)
-    built = written(capture_set, target_set, {photo_pair: references}, shapes=shape_set)
-    # the 2D demo's photos come with their landmarks too
-    photos = capture_set[demo.DEMO_PHOTO_CAPTURE][1] + references
-    built += [f.with_suffix(".landmarks.json") for f in photos]
-    command = ["python", "-m", "stages.datasets.demo", "--captures-dir", str(captures)]
+    shape_set = {sample_demo.CAPTURE: [meshes / "shapes" / f"{n}.ply" for n in sample_demo.shape_names()]}
+    target_set = {t: targets / t / f"neutral{s}" for t, s in sample_demo.TARGETS.items()}
+    target_set[sample_demo.PHOTO_TARGET] = photos["target"]
+    photo_pair = (sample_demo.PHOTO_CAPTURE, sample_demo.PHOTO_TARGET)
+    built = written(
+        capture_set, target_set, {photo_pair: [photos["reference"]]}, landmarks=False, shapes=shape_set
+    )
+    built += [
+        beside(n)
+        for n in (capture_set[sample_demo.CAPTURE][0], *(target_set[t] for t in sample_demo.TARGETS))
+    ]
+    command = ["python", "-m", "stages.datasets.sample_demo", "--captures-dir", str(captures)]
     command += ["--targets-dir", str(targets), "--frames", str(DEMO_FRAMES)]
-    return Inputs(capture_set, target_set, {photo_pair: references}, built, shlex.join(command), shape_set)
+    return Inputs(
+        capture_set, target_set, {photo_pair: [photos["reference"]]}, built, shlex.join(command), shape_set
+    )
 
 
 def model_folder(config: dict, key: str, inputs: str, what: str) -> str:
