@@ -216,6 +216,8 @@ def spoil_landmarks(path: Path, problem: str) -> None:
         data["extra"] = {k: [10 * c for c in v] for k, v in data["extra"].items()}
     elif problem == "2d":
         data["points"] = [p[:2] for p in points]
+    elif problem == "layout":  # another detector's layout, named as such
+        data["layout"] = "mediapipe468"
     if problem == "invalid-json":
         path.write_text(json.dumps(data)[:-40])
     else:
@@ -231,6 +233,7 @@ def spoil_landmarks(path: Path, problem: str) -> None:
         ("target", "far", "units off the mesh surface"),
         ("target", "2d", "must each have 3 coordinates ([x, y, z], in the mesh's units)"),
         ("target", "invalid-json", "not valid JSON"),
+        ("target", "layout", "layout 'mediapipe468' is not supported; use 'ibug68'"),
         # the capture's landmarks.json goes through the same stage: two cases show it
         ("capture", "count", "needs 68 points, the file has 67; give all 68"),
         ("capture", "far", "units off the mesh surface"),
