@@ -34,10 +34,9 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
 from stages.chain import correspond  # noqa: E402
-from stages.core.landmarks import Landmarks, closest_points  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, landmarks_of, performance_weights  # noqa: E402
+from stages.datasets.ict_evaluation import target_of  # noqa: E402
 from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
-from stages.datasets.remesh import remesh  # noqa: E402
 from stages.retarget import Retargeter  # noqa: E402
 from stages.shape_weights import ShapeBasis  # noqa: E402
 
@@ -76,15 +75,11 @@ def main() -> None:
          "correspondence (s)", "shape set (s)"],
     )  # fmt: skip
     for target_name, identity in TARGETS.items():
-        model = kit.face_region(kit.vertices(identity=identity))
-        landmarks = landmarks_of(kit, model)
-        target = model
-        references = np.stack([(kit.vertices(identity=identity) + kit.delta(n))[:region] for n in names])
-        if target_name == REMESHED:
-            target = remesh(model, edge_fraction=0.9)
-            landmarks = Landmarks(closest_points(target, landmarks.points)[0])
-            _, corners, weights = closest_points(model, target.vertices)
-            references = np.einsum("nk,snkd->snd", weights, references[:, corners])
+        made = target_of(kit, identity, "triangles" if target_name == REMESHED else None)
+        target, landmarks = made.mesh, made.landmarks
+        references = np.stack(
+            [made.reference((kit.vertices(identity=identity) + kit.delta(n))[:region]) for n in names]
+        )
         start = time.perf_counter()
         chain = correspond(source, landmarks_of(kit, source), target, landmarks)
         correspondence_s = time.perf_counter() - start

@@ -86,6 +86,13 @@ def mirror_pairs() -> list[int]:
     return partner
 
 
+NEUTRAL_DEPTH = 3  # a neutral in the folder itself, a capture or target folder, or an inputs tree
+
+
+def is_neutral_name(path: Path) -> bool:
+    return path.stem == "neutral" and path.suffix.lower() in MESH_SUFFIXES + PHOTO_SUFFIXES
+
+
 class Workspace:
     """The folder the editor was given: its neutrals, and the only place it reads or writes."""
 
@@ -95,14 +102,8 @@ class Workspace:
             raise RequestError(f"{folder} is not a folder")
 
     def neutrals(self) -> list[Path]:
-        found = []
-        for depth in ("", "*/", "*/*/"):
-            found += [
-                p
-                for p in self.root.glob(f"{depth}neutral.*")
-                if p.suffix.lower() in MESH_SUFFIXES + PHOTO_SUFFIXES
-            ]
-        return sorted({p.resolve() for p in found if self.inside(p)})
+        found = [p for depth in ("", "*/", "*/*/") for p in self.root.glob(f"{depth}neutral.*")]
+        return sorted({p.resolve() for p in found if is_neutral_name(p) and self.inside(p)})
 
     def inside(self, path: Path) -> bool:
         try:
@@ -120,7 +121,8 @@ class Workspace:
         path = self.root / item
         if not self.inside(path):  # a symlink leading out
             raise RequestError(f"{item!r} leads outside the editor's folder", HTTPStatus.FORBIDDEN)
-        if path.resolve() not in self.neutrals():
+        # what neutrals() lists, checked on this one path: a drag asks once per pointer move
+        if len(Path(item).parts) > NEUTRAL_DEPTH or not is_neutral_name(path) or not path.is_file():
             raise RequestError(f"{item!r} is not a neutral in the editor's folder", HTTPStatus.NOT_FOUND)
         return path
 

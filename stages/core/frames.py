@@ -77,15 +77,18 @@ def output_paths(frame_paths: list[Path], out_dir: Path, suffix: str) -> list[Pa
     return [out_dir / f"{name}{suffix}" for name in names]
 
 
-def read_named_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:
-    """Names and points (N, V, 3) from the transfer jobs' .npz files (``names``, ``points``), in name order.
-
-    Frames come back in time order (their names sort so), a shape set by shape name."""
+def read_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:
+    """Names and points (N, V, 3) from the transfer jobs' .npz files (``names``, ``points``), as stored."""
     names, points = [], []
     for path in paths:
         with np.load(path) as data:
             names += [str(n) for n in data["names"]]
             points.append(data["points"])
-    stacked = np.concatenate(points)
+    return names, np.concatenate(points)
+
+
+def read_named_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:
+    """:func:`read_points` in name order: frames in time order (their names sort so), a shape set by name."""
+    names, points = read_points(paths)
     order = np.argsort(names, kind="stable")
-    return [names[i] for i in order], stacked[order]
+    return [names[i] for i in order], points[order]

@@ -342,16 +342,6 @@ def write_outputs(
         write_text_atomically(csv_path, text.getvalue())
 
 
-def read_points(paths: list[Path]) -> tuple[list[str], np.ndarray]:
-    """Frame names and result points of the transfer jobs' .npz files."""
-    names, points = [], []
-    for path in paths:
-        with np.load(path) as data:
-            names += [str(n) for n in data["names"]]
-            points.append(data["points"])
-    return names, np.concatenate(points)
-
-
 def main(argv: list[str] | None = None) -> int:
     from stages.core.image_io import ImageError, read_image
     from stages.core.landmarks import LandmarkError, read_landmarks
@@ -403,7 +393,7 @@ def main(argv: list[str] | None = None) -> int:
                     row = photo_scores(read_image(path)[0], reference, marks, target_landmarks)
                 rows.append(row)
         else:
-            from stages.core.frames import read_frames
+            from stages.core.frames import read_frames, read_points
 
             source = read_mesh(args.source_neutral)
             target = read_mesh(args.target_neutral)

@@ -162,10 +162,9 @@ def mesh_sheet(meshes: list[Mesh], landmarks: list[np.ndarray], labels: list[str
 
 
 def main(argv: list[str] | None = None) -> int:
-    from stages.core.frames import read_frames
+    from stages.core.frames import read_frames, read_points
     from stages.core.image_io import ImageError, read_image
     from stages.core.landmarks import LandmarkError, read_landmarks
-    from stages.evaluation.metrics import read_points
 
     parser = argparse.ArgumentParser(
         prog="python -m stages.evaluation.pictures", description=__doc__.split("\n")[0]
