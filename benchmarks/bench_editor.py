@@ -14,6 +14,7 @@ done. Needs Debian's chromium and chromium-driver and selenium.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import tempfile
 import threading
@@ -29,7 +30,8 @@ from stages.core.mesh_io import write_mesh  # noqa: E402
 from stages.datasets.demo import write_demo  # noqa: E402
 from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
 from stages.landmark_editor import Editor, serve  # noqa: E402
-from tests.test_landmark_editor import CONFIG, browser, wait_for  # noqa: E402
+from tests.browser import browser, drag_point, wait_for  # noqa: E402
+from tests.test_landmark_editor import CONFIG  # noqa: E402
 from tests.workflow_runs import snakemake  # noqa: E402
 
 
@@ -77,30 +79,26 @@ def main() -> None:
         for item, vertices in (("targets/broad/neutral.obj", 3584), ("targets/ict_head/neutral.obj", 26719)):
             rows.append([item, vertices, round(interactive_seconds(driver, f"{url}?item={item}"), 2)])
             print(f"{item}: interactive in {rows[-1][2]} s")
-        from selenium.webdriver.common.action_chains import ActionChains
-
+        saved = work / "in" / "targets" / "broad" / "landmarks.json"
+        before = saved.read_bytes()
         driver.get(f"{url}?item=targets/broad/neutral.obj")
         wait_for(driver, "return window.editor.ready")
         cycle = time.perf_counter()
-        x, y = driver.execute_script("return window.editor.screenOf(30)")
-        canvas = driver.find_element("css selector", "canvas")
-        left, top = driver.execute_script(
-            "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top]", canvas
-        )
-        origin = (round(x - left - canvas.size["width"] / 2), round(y - top - canvas.size["height"] / 2))
-        actions = ActionChains(driver).move_to_element_with_offset(canvas, *origin).click_and_hold()
-        for step in range(1, 6):
-            actions.move_to_element_with_offset(canvas, origin[0] + 6 * step, origin[1])
-        actions.release().perform()
+        drag_point(driver, 30, 30)  # the nose tip
         driver.find_element("id", "save").click()
         wait_for(driver, "return document.getElementById('status').textContent.startsWith('saved')")
-        saved = time.perf_counter() - cycle
+        saved_s = time.perf_counter() - cycle
+        if saved.read_bytes() == before:
+            raise SystemExit("the drag moved nothing: the cycle would time a rerun with no change")
         driver.find_element("id", "rerun").click()
         wait_for(driver, "return document.getElementById('rerun-status').textContent === 'done'", timeout=600)
         total = time.perf_counter() - cycle
-        figures.number("drag_and_save_s", round(saved, 2))
+        figures.number("drag_and_save_s", round(saved_s, 2))
         figures.number("drag_save_rerun_s", round(total, 1))
-        print(f"drag and save {saved:.2f} s; with the rerun of the demo pair {total:.1f} s")
+        log = max((work / ".snakemake" / "log").glob("*.snakemake.log"), key=lambda f: f.stat().st_mtime)
+        ran = re.findall(r"^(?:local)?rule (\w+):", log.read_text(), re.M)
+        figures.number("rerun_jobs", {rule: ran.count(rule) for rule in sorted(set(ran))})
+        print(f"drag and save {saved_s:.2f} s; with the rerun of the demo pair {total:.1f} s")
     finally:
         driver.quit()
         httpd.shutdown()

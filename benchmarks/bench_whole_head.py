@@ -8,9 +8,11 @@ fluid, eye blend and occlusion meshes and lashes. The source is another
 identity, once as its face region only (a skin-only capture) and once as its
 whole head (a source with parts). Per frame and part role: the mean distance
 from the reference T + (S' - S) and the reference's own motion there, the
-largest RMS distance of a rigid part from its best rigid motion, and the
-largest gap that opens between parts touching in the neutral, and the
-triangles that intersect others (result against reference). Then the cost
+largest RMS distance of a rigid part from its best rigid motion; the same for
+three pieces of the skin (the face region, and the mouth socket and eye
+sockets that the cylinder cannot see); the largest gap that opens between
+parts touching in the neutral; the triangles that intersect others (result
+against reference); and the front view of the mouth. Then the cost
 per frame of a ``--frames`` performance (stages.datasets.ict_capture) onto the
 whole head and onto the same person's face region alone, in the same run.
 """
@@ -35,7 +37,12 @@ from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: 
 from stages.core.similarity import off_rigid  # noqa: E402
 from stages.core.vtc import frames_per_solve  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
-from stages.datasets.ict_facekit import FACE_REGION_VERTICES, ICTFaceKit  # noqa: E402
+from stages.datasets.ict_facekit import (  # noqa: E402
+    EYE_SOCKET_VERTICES,
+    FACE_REGION_VERTICES,
+    MOUTH_SOCKET_VERTICES,
+    ICTFaceKit,
+)
 from stages.evaluation.metrics import self_intersecting  # noqa: E402
 
 EXPRESSIONS = {
@@ -46,6 +53,12 @@ EXPRESSIONS = {
 }
 ROLES = ("skin", "eyeball", "upper_teeth", "lower_teeth", "gums", "attached")
 RIGID = ("eyeball", "upper_teeth", "lower_teeth")
+LIPS_DEPTH = 1.0  # cm: skin this close behind a tooth seen from the front is a lip it pokes through
+SKIN_PIECES = {
+    "face region": np.arange(FACE_REGION_VERTICES),
+    "mouth socket": MOUTH_SOCKET_VERTICES,
+    "eye sockets": EYE_SOCKET_VERTICES,
+}
 
 
 class Head:
@@ -73,16 +86,17 @@ class Head:
         return np.stack([self.chain.to_target_frame(p) for p in posed])
 
 
-def front_hits(vertices: np.ndarray, triangles: np.ndarray, rays: np.ndarray) -> np.ndarray:
-    """Per ray, the triangle it meets first (-1 for none), by Open3D's ray casting."""
+def front_hits(vertices: np.ndarray, triangles: np.ndarray, rays: np.ndarray):
+    """Per ray, the triangle it meets first (-1 for none) and how far along (inf), by Open3D's ray casting."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
     )
-    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["primitive_ids"].numpy()
-    return np.where(hit == scene.INVALID_ID, -1, hit).astype(np.int64)
+    cast = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))
+    hit = cast["primitive_ids"].numpy()
+    return np.where(hit == scene.INVALID_ID, -1, hit).astype(np.int64), cast["t_hit"].numpy()
 
 
 def mouth_rays(target, landmarks: np.ndarray, step: float) -> np.ndarray:
@@ -136,9 +150,11 @@ def main() -> None:
     front = figures.table(
         "front_view",
         "Front view of the mouth (rays along -z every 0.02 cm): rays that meet the reference's skin first "
-        "but an interior part (teeth, gums, tongue) of the result first",
-        ["source", "frame", "rays on the reference's skin", "interior in front of the lips"],
-    )
+        "but an interior part (teeth, gums, tongue) of the result first, and of those, rays where the "
+        f"result's own face lies less than {LIPS_DEPTH} cm behind that part (the part is through the lips)",
+        ["source", "frame", "rays on the reference's skin", "interior where the reference shows skin",
+         "interior through the lips"],
+    )  # fmt: skip
     rays = mouth_rays(target, target.vertices[kit.info["idx_to_landmark_verts"]], 0.02)
     triangles_all = target.triangles()
     face_of_triangle = np.repeat(np.arange(target.n_faces), target.face_vertex_counts - 2)
@@ -169,12 +185,12 @@ def main() -> None:
                     f"{label:10s} {frame:21s} {role:12s} error {error:.4f} motion {moved:.4f}",
                     file=sys.stderr,
                 )
-            face = np.arange(FACE_REGION_VERTICES)  # the face region alone, of the skin
-            error = float(np.linalg.norm(result[k][face] - reference[k][face], axis=1).mean())
-            moved = float(np.linalg.norm(reference[k][face] - target.vertices[face], axis=1).mean())
-            rows.append(
-                [label, frame, "face region", round(error, 4), round(moved, 4), round(error / moved, 3), None]
-            )
+            # pieces of the skin: the face region, and the mouth bag and eye sockets the cylinder cannot see
+            for piece, vertices in SKIN_PIECES.items():
+                error = float(np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean())
+                moved = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).mean()
+                ratio = round(error / moved, 3) if moved > 1e-3 else None
+                rows.append([label, frame, piece, round(error, 4), round(float(moved), 4), ratio, None])
         triangles = target.triangles()
         for k, frame in enumerate(EXPRESSIONS):
             counts = [len(self_intersecting(v, triangles)) for v in (reference[k], result[k])]
@@ -184,12 +200,15 @@ def main() -> None:
         interior = np.zeros(target.n_vertices, dtype=bool)
         inside_roles = ("upper_teeth", "lower_teeth", "gums", "tongue")
         interior[np.concatenate([p.vertices for p in head.parts if p.role in inside_roles])] = True
+        lips_triangles = triangles_all[corner < FACE_REGION_VERTICES]  # not the mouth bag behind the gums
         for k, frame in enumerate(EXPRESSIONS):
-            on_reference = front_hits(reference[k], triangles_all, rays)
-            on_result = front_hits(result[k], triangles_all, rays)
+            on_reference, _ = front_hits(reference[k], triangles_all, rays)
+            on_result, depth = front_hits(result[k], triangles_all, rays)
+            _, lips_depth = front_hits(result[k], lips_triangles, rays)
             lips = (on_reference >= 0) & skin[corner[np.maximum(on_reference, 0)]]
-            inside = (on_result >= 0) & interior[corner[np.maximum(on_result, 0)]]
-            front.append([label, frame, int(lips.sum()), int((lips & inside).sum())])
+            inside = lips & (on_result >= 0) & interior[corner[np.maximum(on_result, 0)]]
+            through = inside & (lips_depth - depth < LIPS_DEPTH)
+            front.append([label, frame, int(lips.sum()), int(inside.sum()), int(through.sum())])
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])
     # speed: a performance onto the whole head and onto the face region alone, same source

@@ -60,8 +60,9 @@ class Correspondence:
     def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks):
         """How the target's parts other than its skin move (stages.retarget.character_motion)."""
         aligned = apply_transform(self.to_source, target.vertices)
+        frame = None if self.dense else self.frame  # the refined correspondence matches the hidden skin
         return character_motion(
-            target, aligned, parts, target_landmarks, source, source_parts, source_landmarks
+            target, aligned, parts, target_landmarks, source, source_parts, source_landmarks, frame
         )
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:

@@ -251,7 +251,7 @@ class Editor:
         self.stopping = threading.Event()
 
     def preload(self) -> threading.Thread:
-        """Read every neutral in the background, so that the page opens each one without waiting."""
+        """Read every neutral in the background, so that the page opens and drags each one without waiting."""
 
         def read_all():
             for path in self.workspace.neutrals():
@@ -259,7 +259,8 @@ class Editor:
                     return
                 face = self.faces.setdefault(path, Face(path))
                 try:
-                    _ = face.rgb if face.photo else face.triangles
+                    # a mesh's ray-casting scene too: the first drag step would wait for it otherwise
+                    _ = face.rgb if face.photo else (face.triangles, face.scene)
                 except (MeshError, OSError, ValueError):
                     pass  # opening it will say what is wrong
 
@@ -278,9 +279,18 @@ class Editor:
         if tree is None:
             raise RequestError("reruns need an inputs tree (a folder holding captures/ and targets/)")
         snakefile = Path(__file__).resolve().parents[1] / "Snakefile"
-        config = ["inputs=folders", f"captures_dir={tree[0]}", f"targets_dir={tree[1]}", *self.config]
+        captures, targets = (self.spelt(folder) for folder in tree)
+        config = ["inputs=folders", f"captures_dir={captures}", f"targets_dir={targets}", *self.config]
         command = [sys.executable, "-m", "snakemake", "-s", str(snakefile), "-d", str(self.workdir), *args]
         return subprocess.run(command + ["--config", *config], capture_output=True, text=True, timeout=1800)
+
+    def spelt(self, folder: Path) -> str:
+        """A folder as a run in the working directory most likely named it: relative where it is inside.
+        Snakemake reruns a job whose inputs are spelt otherwise than last time ("set of input files has
+        changed"), so an absolute path here would redo every job of a tree first run as ``in/captures``."""
+        folder = folder.resolve()
+        inside = folder.is_relative_to(self.workdir)
+        return folder.relative_to(self.workdir).as_posix() if inside else str(folder)
 
     def dry_run(self) -> dict:
         run = self.snakemake("--dry-run", "--cores", "2")

@@ -10,12 +10,13 @@ is downloaded; core/facemesh.py) finds 468 points in the picture, and rays lift 
 ``RaycastingScene``). ``core.facemesh.FACEMESH_TO_IBUG68`` picks the 68 iBUG points among
 them, plus forehead and cheeks. The front is +z with +y up unless told.
 
-    python -m stages.landmarks3d --mesh M.obj [--landmarks landmarks.json] --out OUT.json \
+    python -m stages.landmarks3d --mesh M.obj [--landmarks landmarks.json] [--out OUT.json] \
         [--front 0 0 1] [--up 0 1 0] [--picture front.png]
 
 writes the snapped (or detected) landmarks in the same schema, so a user can
 correct them, save them as ``landmarks.json`` beside the mesh, and rerun what
-depends on them.
+depends on them; ``--picture`` marks them on a front render (the workflow makes
+it in a job of its own, given the landmarks it wrote).
 """
 
 from __future__ import annotations
@@ -59,12 +60,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.landmarks3d", description=__doc__.split("\n")[0])
     parser.add_argument("--mesh", required=True, type=Path)
     parser.add_argument("--landmarks", type=Path, help="default: landmarks.json beside the mesh, else detect")
-    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--out", type=Path, help="the landmarks as used (JSON)")
     parser.add_argument("--front", type=float, nargs=3, default=(0.0, 0.0, 1.0), help="where the face looks")
     parser.add_argument("--up", type=float, nargs=3, default=(0.0, 1.0, 0.0))
     parser.add_argument("--picture", type=Path, help="also save the front render, points marked (PNG)")
 
     def work(args: argparse.Namespace) -> None:
+        if args.out is None and args.picture is None:
+            parser.error("nothing to write: give --out, --picture or both")
         mesh = read_mesh(args.mesh)
         given = args.landmarks or args.mesh.with_name("landmarks.json")
         if given.is_file():
@@ -80,8 +83,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{args.mesh}: landmarks detected; correct them and save as {given} to override",
                 file=sys.stderr,
             )
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        write_landmarks(landmarks, args.out)
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            write_landmarks(landmarks, args.out)
 
     return run_stage(parser, argv, work, errors=(LandmarkError, MeshError))
 

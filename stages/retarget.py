@@ -219,17 +219,19 @@ def character_motion(
     source: Mesh,
     source_parts: list[Part],
     source_landmarks: Landmarks,
+    frame: CylinderFrame | None = None,
 ) -> PartMotion | None:
     """How a character's parts move by their roles (core.part_motion); None where the target is one skin.
 
     ``aligned``: the target's vertices in the source's frame; ``source_parts``: [] or one skin part for a
-    skin-only source."""
+    skin-only source; ``frame``: the paper's cylinder, whose hidden skin follows a guide (None with the
+    refined correspondence, which matches it)."""
     if len(parts) == 1 and len(parts[0].vertices) == target.n_vertices:
         return None
     axes = FaceAxes.of(target_landmarks)
     bite = bite_of(target, parts, axes, target_landmarks)
     source_parts = source_parts if len(source_parts) > 1 else []
-    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks)
+    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame)
 
 
 def skin_retargeter(
@@ -297,14 +299,14 @@ def main(argv: list[str] | None = None) -> int:
         parts = None  # the target is one skin: VTC moves all of it
         if args.topology == "target":
             aligned = apply_transform(to_source, target_neutral.vertices)
+            frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
             if args.target_parts:  # eyes, teeth, lashes...: each part by its role
                 own = read_parts(args.source_parts, source_neutral.n_vertices) if args.source_parts else []
                 target_parts = read_parts(args.target_parts, target_neutral.n_vertices)
                 landmarks = (read_landmarks(args.target_landmarks), read_landmarks(args.source_landmarks))
-                parts = character_motion(
-                    target_neutral, aligned, target_parts, landmarks[0], source_neutral, own, landmarks[1]
-                )
-            frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
+                hidden_of = None if args.correspondence == "refined" else frame
+                parts = character_motion(target_neutral, aligned, target_parts, landmarks[0], source_neutral,
+                                         own, landmarks[1], hidden_of)  # fmt: skip
             retarget = skin_retargeter(
                 (reduced, kept, resampled),
                 aligned,

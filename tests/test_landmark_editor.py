@@ -24,6 +24,7 @@ from stages.core.landmarks import read_landmarks
 from stages.core.mesh_io import read_mesh
 from stages.datasets.demo import write_demo
 from stages.landmark_editor import Editor, serve
+from tests.browser import browser, drag_point, wait_for
 from tests.workflow_runs import snakemake
 
 CONFIG = ["pairs=[{capture: actor, target: broad}]", "pictures=false", "metrics=false"]
@@ -176,42 +177,7 @@ def test_ctrl_c_stops_it_cleanly(workspace):
 # -- in a real browser --------------------------------------------------------------------------------
 
 
-def browser():
-    chromium, driver = shutil.which("chromium"), shutil.which("chromedriver")
-    if not chromium or not driver:
-        pytest.skip(
-            "Debian's chromium and chromium-driver are missing: apt-get install chromium chromium-driver"
-        )
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.options import Options
-        from selenium.webdriver.chrome.service import Service
-    except ImportError:
-        pytest.skip("selenium is not installed: pip install -e .[dev]")
-    options = Options()
-    options.binary_location = chromium
-    # headless, software WebGL, and no background connections (the machine's network is closed)
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-                 "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--window-size=1200,800"):  # fmt: skip
-        options.add_argument(flag)
-    return webdriver.Chrome(options=options, service=Service(driver))
-
-
-def wait_for(driver, script: str, timeout: float = 60.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = driver.execute_script(script)
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for: {script}")
-
-
 def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_rerun(server, workspace):
-    from selenium.webdriver.common.action_chains import ActionChains
-
     _, base = server
     saved = workspace / "in" / "targets" / "broad" / "landmarks.json"
     before = saved.read_bytes()
@@ -223,21 +189,10 @@ def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_re
             driver.execute_script("return document.getElementById('status').textContent")
             == "landmarks.json as saved"
         )
-        # the dry run of an unchanged tree: nothing to do
-        wait_for(driver, "return document.querySelector('#dry-run li')")
-        x, y = driver.execute_script("return window.editor.screenOf(30)")  # the nose tip
-        canvas = driver.find_element("css selector", "canvas")
-        left, top = driver.execute_script(
-            "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top]", canvas
-        )
-        actions = ActionChains(driver)
-        actions.move_to_element_with_offset(canvas, 0, 0).perform()  # the canvas centre
-        width, height = canvas.size["width"], canvas.size["height"]
-        start = (round(x - left - width / 2), round(y - top - height / 2))
-        actions.move_to_element_with_offset(canvas, *start).click_and_hold()
-        for step in range(1, 6):  # drag 30 px to the subject's left, in steps as a hand does
-            actions.move_to_element_with_offset(canvas, start[0] + 6 * step, start[1])
-        actions.release().perform()
+        # the dry run of an unchanged tree: nothing to do (the editor spells the tree as the run did)
+        nothing = wait_for(driver, "return document.querySelector('#dry-run li')?.textContent")
+        assert nothing.startswith("nothing"), nothing
+        drag_point(driver, 30, 30)  # the nose tip, 30 px to the subject's left
         moved = np.array(driver.execute_script("return window.editor.points.values[30]"))
         original = read_landmarks(saved).points[30]
         assert np.linalg.norm(moved - original) > 0.1  # it moved...
@@ -255,6 +210,7 @@ def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_re
         rules = wait_for(driver, f"const r = {listed};"
                                  " return r.includes('target_landmarks') ? r : null")  # fmt: skip
         assert {"target_landmarks", "align", "transfer"} <= set(rules)
+        assert not {"check_frames", "source_landmarks", "shape_weights"} & set(rules)  # the capture's own
         # the moved point is drawn where it was saved: its colour (nose: yellow) at its place on screen
         x, y = driver.execute_script("return window.editor.screenOf(30)")
         shot = workspace / "editor.png"

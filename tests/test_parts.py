@@ -188,6 +188,22 @@ def test_lower_teeth_follow_the_jaw(whole_head):
     assert motion > 3.0 and error <= (0.1 if source == "whole-head source" else 0.45)
 
 
+def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
+    """The mouth bag and the eye sockets have no partner through the cylinder: they follow the source's own
+    hidden skin where it has one, else the skull and the jaw (VTC's guess was 123 % and 263 % off)."""
+    from stages.datasets.ict_facekit import EYE_SOCKET_VERTICES, MOUTH_SOCKET_VERTICES
+
+    source, target, _, result, reference = whole_head
+    # measured (bench_whole_head): whole-head source 4.3 % and 40 %, skin-only source 45 % and 107 %
+    bounds = {"whole-head source": (0.1, 0.5), "skin-only source": (0.55, 1.2)}[source]
+    for (frame, vertices), bound in zip((("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES)),
+                                        bounds, strict=True):  # fmt: skip
+        k = list(EXPRESSIONS).index(frame)
+        motion = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).mean()
+        error = np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean()
+        assert motion > 0.1 and error <= bound * motion, (frame, error, motion)
+
+
 def split_uv_seams(mesh: Mesh, face_names: list[str]) -> Mesh:
     """The mesh as game, glTF and FBX exports write it: a vertex per distinct (position, UV), the
     duplicates after the originals; seams inside one named piece (along a border between two names

@@ -14,6 +14,12 @@
   tongue bends and lashes sweep as the source's do. Where such a part touches
   the skin, it is shifted by what its roots miss of the skin, so that it keeps
   touching it.
+- Skin that the cylinder cannot see (the mouth bag, the inner lips, the eye
+  sockets) has no partner in the paper's correspondence, so VTC can only guess
+  it from the visible skin around it. It follows the source's own hidden skin
+  where that is near, as a followed part does, else the skull or the jaw by its
+  side of the bite, as gums do; the guide fades in from the visible skin, so
+  the lips' outer surface stays VTC's.
 - Attached parts without a partner follow the skin like a wrap deformer: each
   vertex is bound in the neutral where its part's nearest root (a vertex
   touching the skin) meets the skin, with its offset in that triangle's frame,
@@ -28,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
 from stages.core.parts import FaceAxes, Part, sub_mesh
@@ -40,11 +47,16 @@ GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this hei
 MATCH_RADIUS = 0.25  # a source part partners a target part whose centre is this close (eye distances)
 FALLOFF = 0.05  # a root's correction fades out this far along its part, a third of a lash (eye distances)
 FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a source partner where found
+# Hidden skin follows the source's hidden skin up to 1.5 HIDDEN_MATCH away (fully within half of it), its
+# guide fading in over HIDDEN_FADE from the visible skin (eye distances; bench_whole_head measured both).
+HIDDEN_MATCH = 0.1
+HIDDEN_FADE = 0.05
 
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (V, 3) moved by each of N 4 x 4 matrices: (N, V, 3)."""
-    return np.einsum("nij,vj->nvi", matrices[:, :3, :3], points) + matrices[:, None, :3, 3]
+    # matmul rather than einsum: BLAS, several times faster on a whole head's interior (measured)
+    return points @ matrices[:, :3, :3].transpose(0, 2, 1) + matrices[:, None, :3, 3]
 
 
 @dataclass
@@ -221,6 +233,43 @@ class RootCorrection:
         followed[:, self.rows] += self.falloff * miss[:, self.root_of_row]
 
 
+class HiddenSkin:
+    """The target's skin that the cylinder cannot see, moved by a guide instead of VTC's guess (module doc).
+
+    ``hidden``: those target vertices; ``visible``: the rest of its skin; ``source_hidden``: the source's
+    own hidden skin (may be empty); ``skull_weight``: per hidden vertex, 1 above the bite, 0 below it.
+    """
+
+    def __init__(
+        self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, eye_distance: float
+    ):
+        from scipy.spatial import cKDTree
+
+        self.vertices, self.rest = hidden, aligned[hidden]
+        self.skull_weight = skull_weight[None, :, None]
+        from_visible = cKDTree(aligned[visible]).query(self.rest)[0]
+        self.fade = np.clip(from_visible / (HIDDEN_FADE * eye_distance), 0.0, 1.0)[None, :, None]
+        self.follow = np.zeros((1, len(hidden), 1))
+        self.corners = np.zeros((len(hidden), 3), dtype=np.int64)
+        self.weights = np.zeros((len(hidden), 3))
+        self.source_neutral = source.vertices
+        surface = sub_mesh(source, source_hidden)[0]
+        if surface.n_faces:
+            snapped, corners, self.weights = closest_points(surface, self.rest)
+            self.corners = source_hidden[corners]
+            reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
+            self.follow = np.clip(1.5 - reach, 0.0, 1.0)[None, :, None]
+
+    def pose(self, guessed: np.ndarray, skull: np.ndarray, jaw: np.ndarray, source_frames: np.ndarray):
+        """(N, H, 3): the hidden vertices, from VTC's guess ``guessed`` (N, H, 3) and the rigid motions."""
+        w = self.skull_weight
+        rigid = w * transform_points(skull, self.rest) + (1 - w) * transform_points(jaw, self.rest)
+        moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
+        followed = self.rest + np.einsum("pk,npkd->npd", self.weights, moved)
+        guide = self.follow * followed + (1 - self.follow) * rigid
+        return (1 - self.fade) * guessed + self.fade * guide
+
+
 class PartMotion:
     """Moves every part of the target by its role, given the skin's VTC result and the source frames."""
 
@@ -234,9 +283,12 @@ class PartMotion:
         source: Mesh,
         source_parts: list[Part],
         source_landmarks: Landmarks,
+        frame: CylinderFrame | None = None,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
-        ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source."""
+        ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
+        ``frame``: the cylinder of the paper's correspondence, whose hidden skin :class:`HiddenSkin`
+        moves (None where every vertex has a partner: the refined correspondence)."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
@@ -246,17 +298,18 @@ class PartMotion:
         # is still enough to fit a head motion to), and the jaw follows the source's chin.
         self.skull = RigidRegion(role_vertices(source_parts, "upper_teeth"))
         self.jaw = RigidRegion(role_vertices(source_parts, "lower_teeth"))
+        source_skin = role_vertices(source_parts, "skin") if source_parts else np.arange(len(source_neutral))
         if len(self.jaw.vertices) < 3:
-            source_skin = (
-                role_vertices(source_parts, "skin") if source_parts else np.arange(len(source_neutral))
-            )
             chin = skin_region(source_neutral, source_skin, source_landmarks, JAW_LANDMARKS, source_axes)
             self.jaw = RigidRegion(chin)
         self.with_skull = role_vertices(parts, "eyeball", "upper_teeth")
         self.with_jaw = role_vertices(parts, "lower_teeth", "tongue")
         self.gums = role_vertices(parts, "gums")
-        heights = target_axes.local(target.vertices[self.gums])[:, 1]
-        self.gum_weight = np.clip((heights - bite) / GUM_BAND + 0.5, 0.0, 1.0)  # 1: with the skull
+
+        def skull_weight(vertices):  # 1: with the skull, 0: with the jaw, across a band at the bite
+            return np.clip((target_axes.local(target.vertices[vertices])[:, 1] - bite) / GUM_BAND + 0.5, 0, 1)
+
+        self.gum_weight = skull_weight(self.gums)
         self.eyes = []  # (target eyeball, source eyeball) per side where both have one: gaze
         for side in (-1, 1):
             target_eye = eyeball_of_side(parts, target_axes, target.vertices, side)
@@ -275,6 +328,14 @@ class PartMotion:
         if len(self.attached):
             anchors = attachment_anchors(aligned, touching_skin, wrapped)
             self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors)
+        self.hidden_skin = None
+        if frame is not None:
+            hidden = self.skin[hidden_vertices(sub_mesh(surface, self.skin)[0], frame)]
+            source_hidden = source_skin[hidden_vertices(sub_mesh(source, source_skin)[0], frame)]
+            if len(hidden):
+                visible = np.setdiff1d(self.skin, hidden)
+                self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
+                                              skull_weight(hidden), source_axes.eye_distance)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
@@ -287,6 +348,9 @@ class PartMotion:
         out[:, self.skin] = skin_result
         skull = self.skull.motions(self.source_neutral, source_frames)
         jaw = self.jaw.motions(self.source_neutral, source_frames)
+        if self.hidden_skin is not None:
+            hidden = self.hidden_skin.vertices
+            out[:, hidden] = self.hidden_skin.pose(out[:, hidden], skull, jaw, source_frames)
         out[:, self.with_skull] = transform_points(skull, self.aligned[self.with_skull])
         out[:, self.with_jaw] = transform_points(jaw, self.aligned[self.with_jaw])
         if len(self.gums):

@@ -18,6 +18,9 @@ from stages.core.mesh_io import Mesh, read_mesh
 
 FACE_REGION_VERTICES = 9409
 FACE_REGION_POLYGONS = 9230
+# Pieces of the model's skin, as its README lists their vertices: inside the skin part, not parts of their own
+MOUTH_SOCKET_VERTICES = np.arange(11248, 13294)
+EYE_SOCKET_VERTICES = np.arange(13294, 14062)  # left, then right
 
 
 class ICTFaceKit:

@@ -110,19 +110,28 @@ class MeshView {
     this.dragging = hit.object.userData.index; this.controls.enabled = false;
     this.points.remember(); this.editor.select(this.dragging);
   }
-  async move(event) {
-    if (this.dragging === undefined || this.busy) return;
-    const ray = this.ray(event); const i = this.dragging;
-    this.busy = true;
-    try {
-      const { point } = await api("api/cast", { item: this.editor.item, origin: ray.origin.toArray(),
-                                                 direction: ray.direction.toArray() });
-      if (point) await this.editor.place(i, point);
-    } finally { this.busy = false; }
-  }
-  up() {
+  // A drag sends one cast at a time and keeps only the newest pointer position meanwhile, so that a fast
+  // drag (or a busy server) ends where the pointer was released rather than where the first cast went.
+  move(event) {
     if (this.dragging === undefined) return;
-    this.dragging = undefined; this.controls.enabled = true; this.editor.changed();
+    this.pendingRay = this.ray(event).clone();
+    if (!this.casting) this.casting = this.castPending(this.dragging).finally(() => { this.casting = null; });
+  }
+  async castPending(i) {
+    while (this.pendingRay) {
+      const ray = this.pendingRay; this.pendingRay = null;
+      try {
+        const { point } = await api("api/cast", { item: this.editor.item, origin: ray.origin.toArray(),
+                                                   direction: ray.direction.toArray() });
+        if (point) await this.editor.place(i, point);
+      } catch (error) { $("status").textContent = `not moved: ${error.message}`; return; }
+    }
+  }
+  async up() {
+    if (this.dragging === undefined) return;
+    this.dragging = undefined; this.controls.enabled = true;
+    if (this.casting) await this.casting;
+    this.editor.changed();
   }
   update() { this.points.values.forEach((p, i) => this.markers[i].position.set(...p)); this.render(); }
   render() { this.renderer.render(this.scene, this.camera); }
@@ -240,6 +249,7 @@ class Editor {
     this.changed();
   }
   async save() {
+    if (this.view.casting) await this.view.casting; // a drag still in flight: save where it ends
     try {
       const saved = await api("api/save", { item: this.item, landmarks: this.points.json() });
       $("status").textContent = `saved ${saved.saved}` + (saved.backup ? `; the previous one is ${saved.backup}` : "");

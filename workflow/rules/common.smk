@@ -398,6 +398,9 @@ def all_results():
                 files.append(at(rules.pictures.output[0], **pair))
             if config["preview"] and evaluated(target) and three_d:
                 files.append(at(rules.preview.output[0], **pair))
+        if not is_photo(TARGETS[target]):
+            pictures = (rules.source_landmark_picture.output[0], rules.target_landmark_picture.output[0])
+            files += [at(picture, capture=capture, target=target) for picture in pictures]
         if config["pictures"] and evaluated(target) and names:
             sheets = rules.sheet.output[0]
             files += [at(sheets, capture=capture, target=target, frame=n) for n in picture_frames(capture)]

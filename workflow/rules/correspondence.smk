@@ -42,7 +42,6 @@ rule source_landmarks:
         landmarks=lambda w: given_landmarks(source_neutral(w)),
     output:
         landmarks=pair_file("landmarks/source.json"),
-        picture=pair_file("landmarks/source.png"),
     conda:
         CONDA_ENV
     log:
@@ -51,7 +50,7 @@ rule source_landmarks:
         landmarks=lambda w: landmarks_beside(source_neutral(w)),
     shell:
         "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {params.landmarks:q}"
-        " --out {output.landmarks:q} --picture {output.picture:q} > {log:q} 2>&1"
+        " --out {output.landmarks:q} > {log:q} 2>&1"
 
 
 use rule source_landmarks as target_landmarks with:
@@ -61,11 +60,37 @@ use rule source_landmarks as target_landmarks with:
         landmarks=lambda w: given_landmarks(target_neutral(w)),
     output:
         landmarks=pair_file("landmarks/target.json"),
-        picture=pair_file("landmarks/target.png"),
     log:
         pair_file("logs/target_landmarks.log"),
     params:
         landmarks=lambda w: landmarks_beside(target_neutral(w)),
+
+
+rule source_landmark_picture:
+    """The landmarks as used, marked on a front render: a job of its own, beside the correspondence
+    rather than before it (the render is the slow part of a landmark edit's rerun)."""
+    input:
+        mesh=source_neutral,
+        landmarks=rules.source_landmarks.output.landmarks,
+    output:
+        pair_file("landmarks/source.png"),
+    conda:
+        CONDA_ENV
+    log:
+        pair_file("logs/source_landmark_picture.log"),
+    shell:
+        "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {input.landmarks:q}"
+        " --picture {output:q} > {log:q} 2>&1"
+
+
+use rule source_landmark_picture as target_landmark_picture with:
+    input:
+        mesh=target_neutral,
+        landmarks=rules.target_landmarks.output.landmarks,
+    output:
+        pair_file("landmarks/target.png"),
+    log:
+        pair_file("logs/target_landmark_picture.log"),
 
 
 rule target_parts:
