@@ -204,6 +204,16 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
         assert motion > 0.1 and error <= bound * motion, (frame, error, motion)
 
 
+def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
+    source, target, parts, result, reference = whole_head
+    lashes = np.concatenate([p.vertices for p in parts if p.name.startswith("M_EyeLashes")])
+    k = list(EXPRESSIONS).index("blink")
+    motion = np.linalg.norm(reference[k][lashes] - target.vertices[lashes], axis=1).mean()
+    error = np.linalg.norm(result[k][lashes] - reference[k][lashes], axis=1).mean()
+    # measured: 8.7 % of their motion following the source's own lashes; 43 % wrapped to a skin-only lid
+    assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.5) * motion, error / motion
+
+
 def split_uv_seams(mesh: Mesh, face_names: list[str]) -> Mesh:
     """The mesh as game, glTF and FBX exports write it: a vertex per distinct (position, UV), the
     duplicates after the originals; seams inside one named piece (along a border between two names

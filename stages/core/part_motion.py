@@ -51,6 +51,7 @@ FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a sour
 # guide fading in over HIDDEN_FADE from the visible skin (eye distances; bench_whole_head measured both).
 HIDDEN_MATCH = 0.1
 HIDDEN_FADE = 0.05
+ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
 
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -172,13 +173,26 @@ def partners(
 
 
 class FollowedParts:
-    """Target parts that take the displacement of their source partner's surface (see the module doc)."""
+    """Target parts that take the displacement of their source partner's surface (see the module doc).
+
+    Each vertex's partner point is its closest point on the partner. An attached part (a lash strip, the
+    lacrimal fluid) is first fitted onto its partner by ICP (a similarity, ATTACHED_FIT_ROUNDS rounds of
+    closest points), since the global alignment leaves two people's lashes apart by more than a strand's
+    width and a closest point would then pair the wrong places along them (measured: lashes on a blink
+    11.6 % of their motion off without the fit, 8.7 % with it; gums, fitted too, went from 4.1 to 5.5 %,
+    so the fit is for attached parts only).
+    """
 
     def __init__(self, aligned: np.ndarray, source: Mesh, pairs: list[tuple[Part, Part]]):
         self.vertices = np.concatenate([part.vertices for part, _ in pairs])
         corners, weights = [], []
         for part, partner in pairs:
-            _, c, w = closest_points(sub_mesh(source, partner.vertices)[0], aligned[part.vertices])
+            surface = sub_mesh(source, partner.vertices)[0]
+            points = aligned[part.vertices]
+            for _ in range(ATTACHED_FIT_ROUNDS if part.role == "attached" else 0):
+                fit = similarity_transform(points, closest_points(surface, points)[0], scale=True)
+                points = points @ fit[:3, :3].T + fit[:3, 3]
+            _, c, w = closest_points(surface, points)
             corners.append(partner.vertices[c])  # back to the source's own vertex numbers
             weights.append(w)
         self.corners, self.weights = np.concatenate(corners), np.concatenate(weights)
@@ -188,7 +202,7 @@ class FollowedParts:
     def pose(self, source_frames: np.ndarray) -> np.ndarray:
         """(N, P, 3): the followed vertices, moved as their source points move."""
         moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
-        return self.rest + np.einsum("pk,npkd->npd", self.weights, moved)
+        return self.rest + np.matmul(self.weights[None, :, None, :], moved)[:, :, 0]
 
 
 class RootCorrection:
@@ -265,7 +279,7 @@ class HiddenSkin:
         w = self.skull_weight
         rigid = w * transform_points(skull, self.rest) + (1 - w) * transform_points(jaw, self.rest)
         moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
-        followed = self.rest + np.einsum("pk,npkd->npd", self.weights, moved)
+        followed = self.rest + np.matmul(self.weights[None, :, None, :], moved)[:, :, 0]
         guide = self.follow * followed + (1 - self.follow) * rigid
         return (1 - self.fade) * guessed + self.fade * guide
 
