@@ -483,17 +483,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     server = serve(editor, args.port)
-    reader = editor.preload()
-    host, port = server.server_address[:2]
-    print(f"landmark editor for {editor.workspace.root}: http://{host}:{port}/{editor.token}/", flush=True)
-    try:
+    reader = None
+    try:  # from here on, so that a Ctrl-C at once (even while the URL prints) stops cleanly too
+        reader = editor.preload()
+        host, port = server.server_address[:2]
+        url = f"http://{host}:{port}/{editor.token}/"
+        print(f"landmark editor for {editor.workspace.root}: {url}", flush=True)
         server.serve_forever()
     except KeyboardInterrupt:
         print("stopped", flush=True)
     finally:
         server.server_close()
         editor.stopping.set()
-        reader.join()
+        if reader is not None:
+            reader.join()
     return 0
 
 
