@@ -246,7 +246,10 @@ def skin_retargeter(
     if motion is not None:
         skin_mesh, face_names = sub_mesh(target, motion.skin, face_names)
         skin = aligned[motion.skin]
-    hidden = None if dense else hidden_vertices(skin_mesh.with_vertices(skin), frame)
+    hidden = None
+    if not dense:  # the part motion has found them already where it moves the hidden skin
+        known = None if motion is None else motion.skin_hidden
+        hidden = known if known is not None else hidden_vertices(skin_mesh.with_vertices(skin), frame)
     return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names)
 
 

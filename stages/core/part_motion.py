@@ -343,8 +343,10 @@ class PartMotion:
             anchors = attachment_anchors(aligned, touching_skin, wrapped)
             self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors)
         self.hidden_skin = None
+        self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
         if frame is not None:
-            hidden = self.skin[hidden_vertices(sub_mesh(surface, self.skin)[0], frame)]
+            self.skin_hidden = hidden_vertices(sub_mesh(surface, self.skin)[0], frame)
+            hidden = self.skin[self.skin_hidden]
             source_hidden = source_skin[hidden_vertices(sub_mesh(source, source_skin)[0], frame)]
             if len(hidden):
                 visible = np.setdiff1d(self.skin, hidden)
