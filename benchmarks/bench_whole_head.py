@@ -43,7 +43,7 @@ from stages.datasets.ict_facekit import (  # noqa: E402
     MOUTH_SOCKET_VERTICES,
     ICTFaceKit,
 )
-from stages.evaluation.metrics import self_intersecting  # noqa: E402
+from stages.evaluation.metrics import entering_rigid_parts, self_intersecting  # noqa: E402
 
 EXPRESSIONS = {
     "jaw_open": {"jawOpen": 1.0},
@@ -143,10 +143,17 @@ def main() -> None:
                          ["source", "pairs", "largest gap"])  # fmt: skip
     crossings = figures.table(
         "self_intersections",
-        "Triangles of the whole head that intersect another: the neutral, the reference, the result",
-        ["source", "frame", "neutral", "reference", "result"],
+        "Triangles of the whole head that intersect another: the neutral, the reference, the result without "
+        "the collision pass, the result",
+        ["source", "frame", "neutral", "reference", "result without the pass", "result"],
     )
     neutral_crossings = len(self_intersecting(target.vertices, target.triangles()))
+    entering = figures.table(
+        "entering_rigid_parts",
+        "Skin, gum and attached-part vertices inside an eyeball or a tooth that lay outside it in the "
+        "neutral: the reference, the result without the collision pass (core/contacts.py), the result",
+        ["source", "frame", "reference", "result without the pass", "result"],
+    )
     front = figures.table(
         "front_view",
         "Front view of the mouth (rays along -z every 0.02 cm): rays that meet the reference's skin first "
@@ -191,10 +198,15 @@ def main() -> None:
                 moved = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).mean()
                 ratio = round(error / moved, 3) if moved > 1e-3 else None
                 rows.append([label, frame, piece, round(error, 4), round(float(moved), 4), ratio, None])
+        contacts, head.motion.contacts = head.motion.contacts, []
+        without_contacts = head.frames(frames)
+        head.motion.contacts = contacts
         triangles = target.triangles()
         for k, frame in enumerate(EXPRESSIONS):
-            counts = [len(self_intersecting(v, triangles)) for v in (reference[k], result[k])]
+            compared = (reference[k], without_contacts[k], result[k])
+            counts = [len(self_intersecting(v, triangles)) for v in compared]
             crossings.append([label, frame, neutral_crossings, *counts])
+            entering.append([label, frame] + [entering_rigid_parts(target, head.parts, v) for v in compared])
         skin = np.zeros(target.n_vertices, dtype=bool)
         skin[np.concatenate([p.vertices for p in head.parts if p.role == "skin"])] = True
         interior = np.zeros(target.n_vertices, dtype=bool)

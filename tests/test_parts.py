@@ -214,6 +214,17 @@ def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.5) * motion, error / motion
 
 
+def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
+    """The collision pass (core/contacts.py) puts back what VTC moved into a rigid part: the reference
+    itself has 32-301 such vertices per frame, the transfer without the pass had 58-319."""
+    from stages.evaluation.metrics import entering_rigid_parts
+
+    _, target, parts, result, reference = whole_head
+    for k, frame in enumerate(EXPRESSIONS):
+        assert entering_rigid_parts(target, parts, reference[k]) >= 30, frame  # lips pressed onto teeth
+        assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-6 per frame
+
+
 def split_uv_seams(mesh: Mesh, face_names: list[str]) -> Mesh:
     """The mesh as game, glTF and FBX exports write it: a vertex per distinct (position, UV), the
     duplicates after the originals; seams inside one named piece (along a border between two names

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stages.core.contacts import RigidObstacle, apart_groups, is_closed
 from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
@@ -51,6 +52,7 @@ FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a sour
 # guide fading in over HIDDEN_FADE from the visible skin (eye distances; bench_whole_head measured both).
 HIDDEN_MATCH = 0.1
 HIDDEN_FADE = 0.05
+CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
 
 
@@ -58,6 +60,28 @@ def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (V, 3) moved by each of N 4 x 4 matrices: (N, V, 3)."""
     # matmul rather than einsum: BLAS, several times faster on a whole head's interior (measured)
     return points @ matrices[:, :3, :3].transpose(0, 2, 1) + matrices[:, None, :3, 3]
+
+
+class SurfacePoints:
+    """Points fixed on a mesh's triangles by barycentric weights, evaluated on many frames at once.
+
+    A sparse matrix rather than a gather of each point's corners: on a whole head's hidden skin the
+    gather and the batched 3 x 3 products took 3.6 ms per batch of 7 frames (measured)."""
+
+    def __init__(self, corners: np.ndarray, weights: np.ndarray):
+        import scipy.sparse as sp
+
+        # over the corner vertices alone, so that a frame's other vertices are never copied
+        self.used, columns = np.unique(corners, return_inverse=True)
+        rows = np.repeat(np.arange(len(corners)), corners.shape[1])
+        shape = (len(corners), len(self.used))
+        self.matrix = sp.csr_matrix((weights.ravel(), (rows, columns.ravel())), shape=shape)
+
+    def on(self, frames: np.ndarray) -> np.ndarray:
+        """(N, V, 3) -> (N, P, 3)."""
+        n = len(frames)
+        flat = frames[:, self.used].transpose(1, 0, 2).reshape(len(self.used), 3 * n)
+        return (self.matrix @ flat).reshape(-1, n, 3).transpose(1, 0, 2)
 
 
 @dataclass
@@ -134,13 +158,20 @@ class SkinWrap:
         starts, counts = mesh.face_starts[skin_faces], mesh.face_vertex_counts[skin_faces]
         pieces = [mesh.face_vertex_indices[s : s + c] for s, c in zip(starts, counts, strict=True)]
         skin = Mesh(mesh.vertices, counts, np.concatenate(pieces))
-        snapped, self.corners, self.weights = closest_points(skin, anchors)
+        snapped, corners, weights = closest_points(skin, anchors)
+        # rows: the bound point, then its triangle's three corners (one copy of a frame's corners)
+        corner_weights = [np.tile(np.eye(3)[k], (len(corners), 1)) for k in range(3)]
+        self.at = SurfacePoints(np.vstack([corners] * 4), np.vstack([weights, *corner_weights]))
         frames = self.frames(mesh.vertices[None])[0]
         self.offsets = np.einsum("nij,nj->ni", frames, points - snapped)  # in each triangle's frame
 
     def frames(self, vertices: np.ndarray) -> np.ndarray:
-        """(N, P, 3, 3): per frame and bound point, its triangle's orthonormal frame (rows)."""
-        a, b, c = (vertices[:, self.corners[:, k]] for k in range(3))
+        """(N, P, 3, 3): per frame (N, V, 3) and bound point, its triangle's orthonormal frame (rows)."""
+        return self.frames_of(*np.split(self.at.on(vertices), 4, axis=1)[1:])
+
+    @staticmethod
+    def frames_of(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """Orthonormal frames (rows) of triangles from their corners (N, P, 3) each."""
         first = b - a
         first /= np.linalg.norm(first, axis=-1, keepdims=True)
         normal = np.cross(b - a, c - a)
@@ -149,8 +180,8 @@ class SkinWrap:
 
     def pose(self, vertices: np.ndarray) -> np.ndarray:
         """The bound points on the skin of each frame (N, V, 3) -> (N, P, 3)."""
-        on_skin = np.einsum("pk,npkd->npd", self.weights, vertices[:, self.corners])
-        return on_skin + np.einsum("npij,pi->npj", self.frames(vertices), self.offsets)
+        at, a, b, c = np.split(self.at.on(vertices), 4, axis=1)
+        return at + np.einsum("npij,pi->npj", self.frames_of(a, b, c), self.offsets)
 
 
 def partners(
@@ -195,14 +226,13 @@ class FollowedParts:
             _, c, w = closest_points(surface, points)
             corners.append(partner.vertices[c])  # back to the source's own vertex numbers
             weights.append(w)
-        self.corners, self.weights = np.concatenate(corners), np.concatenate(weights)
-        self.source_neutral = source.vertices
-        self.rest = aligned[self.vertices]
+        self.partner = SurfacePoints(np.concatenate(corners), np.concatenate(weights))
+        # where the followed vertices lie, less where their partner points lie, in the neutral
+        self.offset = aligned[self.vertices] - self.partner.on(source.vertices[None])[0]
 
     def pose(self, source_frames: np.ndarray) -> np.ndarray:
         """(N, P, 3): the followed vertices, moved as their source points move."""
-        moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
-        return self.rest + np.matmul(self.weights[None, :, None, :], moved)[:, :, 0]
+        return self.offset + self.partner.on(source_frames)
 
 
 class RootCorrection:
@@ -264,13 +294,12 @@ class HiddenSkin:
         from_visible = cKDTree(aligned[visible]).query(self.rest)[0]
         self.fade = np.clip(from_visible / (HIDDEN_FADE * eye_distance), 0.0, 1.0)[None, :, None]
         self.follow = np.zeros((1, len(hidden), 1))
-        self.corners = np.zeros((len(hidden), 3), dtype=np.int64)
-        self.weights = np.zeros((len(hidden), 3))
-        self.source_neutral = source.vertices
+        self.partner = None  # the closest points on the source's own hidden skin
         surface = sub_mesh(source, source_hidden)[0]
         if surface.n_faces:
-            snapped, corners, self.weights = closest_points(surface, self.rest)
-            self.corners = source_hidden[corners]
+            snapped, corners, weights = closest_points(surface, self.rest)
+            self.partner = SurfacePoints(source_hidden[corners], weights)
+            self.offset = self.rest - snapped
             reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
             self.follow = np.clip(1.5 - reach, 0.0, 1.0)[None, :, None]
 
@@ -278,10 +307,35 @@ class HiddenSkin:
         """(N, H, 3): the hidden vertices, from VTC's guess ``guessed`` (N, H, 3) and the rigid motions."""
         w = self.skull_weight
         rigid = w * transform_points(skull, self.rest) + (1 - w) * transform_points(jaw, self.rest)
-        moved = source_frames[:, self.corners] - self.source_neutral[self.corners]
-        followed = self.rest + np.matmul(self.weights[None, :, None, :], moved)[:, :, 0]
-        guide = self.follow * followed + (1 - self.follow) * rigid
+        guide = rigid
+        if self.partner is not None:
+            followed = self.offset + self.partner.on(source_frames)
+            guide = self.follow * followed + (1 - self.follow) * rigid
         return (1 - self.fade) * guessed + self.fade * guide
+
+
+def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxes, eye_distance: float):
+    """The collision pass (core.contacts): the closed rigid parts (eyeballs, teeth) in obstacles by what
+    moves them (the skull, the jaw, an eye's turn), each with the skin, gums and attached parts that must
+    stay out of it. Vertices of two parts that touch lie in one place: pushed alike, they keep touching."""
+    surface = target.with_vertices(aligned)
+    by_motion: dict = {}  # what moves them: the closed rigid parts
+    for part in parts:
+        if part.role not in ("upper_teeth", "lower_teeth", "eyeball"):
+            continue
+        alone = sub_mesh(surface, part.vertices)[0]
+        if is_closed(alone):
+            side = int(np.sign(axes.local(target.vertices[part.vertices]).mean(0)[0]))
+            moved_by = {"upper_teeth": "skull", "lower_teeth": "jaw", "eyeball": side}[part.role]
+            by_motion.setdefault(moved_by, []).append(part.vertices)
+    movers = role_vertices(parts, "skin", "gums", "attached")
+    obstacles = []
+    for moved_by, pieces in by_motion.items():
+        alone = [sub_mesh(surface, vertices)[0] for vertices in pieces]
+        for group in apart_groups(alone):
+            together = sub_mesh(surface, np.sort(np.concatenate([pieces[k] for k in group])))[0]
+            obstacles.append((RigidObstacle(together, aligned, movers, eye_distance), moved_by))
+    return obstacles
 
 
 class PartMotion:
@@ -324,12 +378,12 @@ class PartMotion:
             return np.clip((target_axes.local(target.vertices[vertices])[:, 1] - bite) / GUM_BAND + 0.5, 0, 1)
 
         self.gum_weight = skull_weight(self.gums)
-        self.eyes = []  # (target eyeball, source eyeball) per side where both have one: gaze
+        self.eyes = []  # (side, target eyeball, source eyeball) per side where both have one: gaze
         for side in (-1, 1):
             target_eye = eyeball_of_side(parts, target_axes, target.vertices, side)
             source_eye = eyeball_of_side(source_parts, source_axes, source_neutral, side)
             if len(target_eye) and len(source_eye) >= 3:
-                self.eyes.append((target_eye, RigidRegion(source_eye)))
+                self.eyes.append((side, target_eye, RigidRegion(source_eye)))
         pairs = partners(parts, aligned, source, source_parts, source_axes.eye_distance)
         self.followed = FollowedParts(aligned, source, pairs) if pairs else None
         partnered = {id(part) for part, _ in pairs}
@@ -357,6 +411,7 @@ class PartMotion:
             followed_parts = [part.vertices for part, _ in pairs]
             eye_distance = source_axes.eye_distance
             self.roots = RootCorrection(surface, skin_faces, touching_skin, followed_parts, eye_distance)
+        self.contacts = contacts(target, aligned, parts, target_axes, source_axes.eye_distance)
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3)."""
@@ -374,12 +429,16 @@ class PartMotion:
             upper = transform_points(skull, self.aligned[self.gums])
             lower = transform_points(jaw, self.aligned[self.gums])
             out[:, self.gums] = w * upper + (1 - w) * lower
-        for target_eye, source_eye in self.eyes:
+        motions = {"skull": skull, "jaw": jaw, -1: skull, 1: skull}  # what each obstacle moves by
+        for side, target_eye, source_eye in self.eyes:
             # the source eyeball's turn within the skull, about the target eyeball's own centre
             turn = np.linalg.inv(skull) @ source_eye.motions(self.source_neutral, source_frames)
             centre = self.aligned[target_eye].mean(0)
-            turned = np.einsum("nij,vj->nvi", turn[:, :3, :3], self.aligned[target_eye] - centre) + centre
-            out[:, target_eye] = np.einsum("nij,nvj->nvi", skull[:, :3, :3], turned) + skull[:, None, :3, 3]
+            about_centre = np.repeat(np.eye(4)[None], len(turn), axis=0)
+            about_centre[:, :3, :3] = turn[:, :3, :3]
+            about_centre[:, :3, 3] = centre - turn[:, :3, :3] @ centre
+            motions[side] = skull @ about_centre
+            out[:, target_eye] = transform_points(motions[side], self.aligned[target_eye])
         if self.followed is not None:
             followed = self.followed.pose(source_frames)
             if self.roots is not None:
@@ -387,4 +446,13 @@ class PartMotion:
             out[:, self.followed.vertices] = followed
         if self.wrap is not None:
             out[:, self.attached] = self.wrap.pose(out)
+        changed = None  # last: nothing may move a vertex back in; then the vertices pushed meanwhile
+        for _ in range(CONTACT_ROUNDS if self.contacts else 0):
+            pushed = np.concatenate(
+                [obstacle.push_out(out, motions[by], changed) for obstacle, by in self.contacts]
+            )
+            if len(pushed) == 0:
+                break
+            changed = np.zeros(out.shape[:2], dtype=bool)
+            changed.flat[pushed] = True
         return out

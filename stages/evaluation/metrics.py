@@ -176,6 +176,28 @@ def self_intersecting(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray
     return np.flatnonzero(meshset.current_mesh().face_selection_array())
 
 
+def entering_rigid_parts(neutral: Mesh, parts, vertices: np.ndarray) -> int:
+    """How many vertices of the deformable parts (skin, gums, attached) lie inside an eyeball or a tooth
+    (closed parts, core.parts roles) at ``vertices`` but not in the neutral: Open3D's occupancy, a vote of
+    three rays (not the collision pass's own test)."""
+    import open3d as o3d
+
+    from stages.core.parts import sub_mesh
+
+    deformable = np.concatenate([p.vertices for p in parts if p.role in ("skin", "gums", "attached")])
+
+    def inside(points, part):
+        alone = sub_mesh(neutral.with_vertices(points), part.vertices)[0]
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(alone.vertices.astype(np.float32)),
+                            o3d.core.Tensor(alone.triangles().astype(np.uint32)))  # fmt: skip
+        query = o3d.core.Tensor(points[deformable].astype(np.float32))
+        return scene.compute_occupancy(query, nsamples=3).numpy() > 0.5
+
+    rigid = [p for p in parts if p.role in ("eyeball", "upper_teeth", "lower_teeth")]
+    return sum(int((inside(vertices, p) & ~inside(neutral.vertices, p)).sum()) for p in rigid)
+
+
 class SurfaceCheck:
     """Flips, collapses, spikes and new self-intersections of frames against a neutral."""
 
