@@ -152,7 +152,7 @@ def test_the_whole_heads_parts_get_their_roles(whole_head):
 
 
 def test_rigid_parts_stay_rigid_and_still_parts_stay(whole_head):
-    source, target, parts, result, reference = whole_head
+    _, target, parts, result, reference = whole_head
     for k, frame in enumerate(EXPRESSIONS):
         for part in by_role(parts, "eyeball") + by_role(parts, "upper_teeth") + by_role(parts, "lower_teeth"):
             moved = result[k][part.vertices]
@@ -162,11 +162,8 @@ def test_rigid_parts_stay_rigid_and_still_parts_stay(whole_head):
             still = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).max()
             assert still < 1e-3  # the model files round to 1e-5 cm
             error = np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean()
-            # a skin-only source's jaw follows its chin, which a smile moves too (measured 0.33 cm)
-            bound = (
-                0.35 if (source, frame, role) == ("skin-only source", "smile_brows", "lower_teeth") else 0.02
-            )
-            assert error <= bound, (frame, role, error)
+            # a skin-only source's chin reads the smile as a jaw closing past the bite: held at the bite
+            assert error <= 0.02, (frame, role, error)
 
 
 def test_parts_touching_in_the_neutral_touch_in_every_frame(whole_head):

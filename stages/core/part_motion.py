@@ -53,6 +53,7 @@ FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a sour
 HIDDEN_MATCH = 0.1
 HIDDEN_FADE = 0.05
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
+JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
 ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
 
 
@@ -96,6 +97,27 @@ class RigidRegion:
             return np.repeat(np.eye(4)[None], len(frames), axis=0)
         points = neutral[self.vertices]
         return np.stack([similarity_transform(points, frame[self.vertices], scale=False) for frame in frames])
+
+
+def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The jaw's motions (N, 4, 4), held at the neutral's bite where they would close it further.
+
+    In the neutral the teeth meet, so a jaw cannot close past it; yet a skin-only source's chin reads a
+    smile as a 7 degree closing (measured), which drove the lower teeth 0.33 cm into the upper ones.
+    Relative to the skull, a jaw turning about ``axis`` (opening positive) by less than JAW_RAMP degrees
+    has its whole motion scaled down with the turn, to none (the skull's) at no opening or a closing: no
+    jump between frames, and openings beyond the ramp keep their motion as measured."""
+    from scipy.spatial.transform import Rotation
+
+    relative = np.linalg.inv(skull) @ jaw
+    turn = Rotation.from_matrix(relative[:, :3, :3]).as_rotvec()
+    share = np.clip(np.degrees(turn @ axis) / JAW_RAMP, 0.0, 1.0)
+    if (share == 1.0).all():
+        return jaw
+    scaled = np.repeat(np.eye(4)[None], len(jaw), axis=0)
+    scaled[:, :3, :3] = Rotation.from_rotvec(share[:, None] * turn).as_matrix()
+    scaled[:, :3, 3] = share[:, None] * relative[:, :3, 3]
+    return skull @ scaled
 
 
 def skin_region(neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, which, axes: FaceAxes):
@@ -370,6 +392,7 @@ class PartMotion:
         if len(self.jaw.vertices) < 3:
             chin = skin_region(source_neutral, source_skin, source_landmarks, JAW_LANDMARKS, source_axes)
             self.jaw = RigidRegion(chin)
+        self.hinge_axis = source_axes.axes[0]  # the jaw opens about the face's right axis
         self.with_skull = role_vertices(parts, "eyeball", "upper_teeth")
         self.with_jaw = role_vertices(parts, "lower_teeth", "tongue")
         self.gums = role_vertices(parts, "gums")
@@ -418,7 +441,7 @@ class PartMotion:
         out = np.repeat(self.aligned[None], len(skin_result), axis=0)
         out[:, self.skin] = skin_result
         skull = self.skull.motions(self.source_neutral, source_frames)
-        jaw = self.jaw.motions(self.source_neutral, source_frames)
+        jaw = without_closing(skull, self.jaw.motions(self.source_neutral, source_frames), self.hinge_axis)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             out[:, hidden] = self.hidden_skin.pose(out[:, hidden], skull, jaw, source_frames)
