@@ -22,7 +22,7 @@ from stages.core.parts import (
 )
 from stages.core.similarity import off_rigid
 from tests.conftest import ICT_DIR as ICT
-from tests.meshes import quad_grid
+from tests.meshes import quad_grid, random_rigid, uv_sphere
 
 # -- parts of a mesh -------------------------------------------------------------------------------
 
@@ -220,6 +220,59 @@ def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
     for k, frame in enumerate(EXPRESSIONS):
         assert entering_rigid_parts(target, parts, reference[k]) >= 30, frame  # lips pressed onto teeth
         assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-6 per frame
+
+
+def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():
+    """core/contacts.py on a closed sphere moving rigidly: a patch pressed into it ends on its surface,
+    a vertex inside it in the neutral (the model's design) and a patch out of reach stay as posed."""
+    import open3d as o3d
+
+    from stages.core.contacts import RigidObstacle
+
+    sphere = uv_sphere(24, 15, radius=5.0)
+    x, y = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5))
+    patch = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 5.3)])  # 0.3 above the north pole
+    far = patch + [0.0, 0.0, 3.0]  # beyond CONTACT_REACH (1 at an eye distance of 10)
+    aligned = np.vstack([sphere.vertices, patch, [[0.0, 0.0, 4.0]], far])
+    first = sphere.n_vertices
+    movers = np.arange(first, len(aligned))
+    obstacle = RigidObstacle(sphere, aligned, movers, eye_distance=10.0)
+    assert list(obstacle.movers) == list(range(first, first + 25))  # neither the inside one nor the far
+    motion = random_rigid(3)[None]
+    pressed = aligned.copy()
+    pressed[first:, 2] -= 1.0  # the patch 0.7 into the sphere, the far patch still outside
+    out = (pressed @ motion[0, :3, :3].T + motion[0, :3, 3])[None]
+    before = out.copy()
+    assert len(obstacle.push_out(out, motion)) == 25
+    at_rest = (out[0] - motion[0, :3, 3]) @ motion[0, :3, :3]
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(sphere.vertices.astype(np.float32)),
+                        o3d.core.Tensor(sphere.triangles().astype(np.uint32)))  # fmt: skip
+    distance = scene.compute_signed_distance(o3d.core.Tensor(at_rest[first : first + 25].astype(np.float32)))
+    # CLEARANCE at this eye distance, along the interpolated normal (not the facet's): within 1 %
+    assert np.allclose(distance.numpy(), 0.05, atol=5e-4)
+    assert np.array_equal(out[0, first + 25 :], before[0, first + 25 :])
+    assert np.array_equal(out[0, :first], before[0, :first])
+
+
+def test_a_jaw_does_not_close_past_the_bite():
+    """A closing turn is taken out (the teeth meet in the neutral), an opening beyond JAW_RAMP is kept,
+    and one within it is scaled with its angle, so that frames do not jump."""
+    from scipy.spatial.transform import Rotation
+
+    from stages.core.part_motion import JAW_RAMP, without_closing
+
+    right = np.array([1.0, 0.0, 0.0])
+    jaw = np.repeat(np.eye(4)[None], 4, axis=0)
+    angles = [-5.0, 0.0, JAW_RAMP / 2, 10.0]
+    jaw[:, :3, :3] = Rotation.from_rotvec(np.radians(angles)[:, None] * right).as_matrix()
+    jaw[:, :3, 3] = [0.0, -0.2, 0.1]
+    skull = np.repeat(random_rigid(5)[None], 4, axis=0)
+    held = np.linalg.inv(skull) @ without_closing(skull, skull @ jaw, right)
+    assert np.allclose(held[0], np.eye(4)) and np.allclose(held[1], np.eye(4))
+    assert np.allclose(held[3], jaw[3])
+    turn = np.degrees(Rotation.from_matrix(held[2, :3, :3]).as_rotvec() @ right)
+    assert np.isclose(turn, JAW_RAMP / 4) and np.allclose(held[2, :3, 3], jaw[2, :3, 3] / 2)
 
 
 def split_uv_seams(mesh: Mesh, face_names: list[str]) -> Mesh:
