@@ -219,7 +219,7 @@ def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
     _, target, parts, result, reference = whole_head
     for k, frame in enumerate(EXPRESSIONS):
         assert entering_rigid_parts(target, parts, reference[k]) >= 30, frame  # lips pressed onto teeth
-        assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-6 per frame
+        assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-4 per frame
 
 
 def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():

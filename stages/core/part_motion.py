@@ -59,6 +59,8 @@ ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source 
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (V, 3) moved by each of N 4 x 4 matrices: (N, V, 3)."""
+    if (matrices == np.eye(4)).all():  # a stabilised capture's skull: nothing to multiply
+        return np.broadcast_to(points, (len(matrices), *points.shape))
     # matmul rather than einsum: BLAS, several times faster on a whole head's interior (measured)
     return points @ matrices[:, :3, :3].transpose(0, 2, 1) + matrices[:, None, :3, 3]
 
