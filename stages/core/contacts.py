@@ -66,6 +66,7 @@ def outward_normals(surface: Mesh) -> np.ndarray:
 
 
 def adjacency(triangles: np.ndarray, n_vertices: int):
+    """The triangles' edges as a sparse vertex graph (for its connected pieces)."""
     import scipy.sparse as sp
 
     edges = triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -96,6 +97,7 @@ def crossing_count(scene, points: np.ndarray) -> np.ndarray:
 
 
 def scene_of(surface: Mesh):
+    """An Open3D ray-casting scene of the surface's triangles (float32, as Open3D works)."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
@@ -151,6 +153,7 @@ class RigidObstacle:
         self.landing = np.minimum(self.rest_distance, self.clearance)
 
     def inside(self, points: np.ndarray) -> np.ndarray:
+        """Per point (in the rest frame): whether it lies inside the obstacle."""
         return crossing_count(self.scene, points) % 2 == 1
 
     def closest(self, points: np.ndarray):
