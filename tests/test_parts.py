@@ -228,6 +228,7 @@ def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():
     import open3d as o3d
 
     from stages.core.contacts import RigidObstacle
+    from stages.core.landmarks import ray_casting_scene
 
     sphere = uv_sphere(24, 15, radius=5.0)
     x, y = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5))
@@ -245,9 +246,7 @@ def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():
     before = out.copy()
     assert len(obstacle.push_out(out, motion)) == 25
     at_rest = (out[0] - motion[0, :3, 3]) @ motion[0, :3, :3]
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(sphere.vertices.astype(np.float32)),
-                        o3d.core.Tensor(sphere.triangles().astype(np.uint32)))  # fmt: skip
+    scene = ray_casting_scene(sphere)
     distance = scene.compute_signed_distance(o3d.core.Tensor(at_rest[first : first + 25].astype(np.float32)))
     # CLEARANCE at this eye distance, along the interpolated normal (not the facet's): within 1 %
     assert np.allclose(distance.numpy(), 0.05, atol=5e-4)

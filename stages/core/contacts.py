@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from stages.core.landmarks import closest_on, ray_casting_scene
 from stages.core.mesh_io import Mesh
 
 CONTACT_REACH = 0.1  # eye distances: vertices this close to an obstacle in the neutral may enter it
@@ -96,21 +97,9 @@ def crossing_count(scene, points: np.ndarray) -> np.ndarray:
     return scene.count_intersections(o3d.core.Tensor(rays)).numpy()
 
 
-def scene_of(surface: Mesh):
-    """An Open3D ray-casting scene of the surface's triangles (float32, as Open3D works)."""
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(surface.vertices.astype(np.float32)),
-        o3d.core.Tensor(surface.triangles().astype(np.uint32)),
-    )
-    return scene
-
-
 def apart_groups(surfaces: list[Mesh]) -> list[list[int]]:
     """Closed surfaces in groups within which none has a vertex inside another (greedily, in order)."""
-    scenes = [scene_of(surface) for surface in surfaces]
+    scenes = [ray_casting_scene(surface) for surface in surfaces]
     groups: list[list[int]] = []
     for k, surface in enumerate(surfaces):
         for group in groups:
@@ -140,7 +129,7 @@ class RigidObstacle:
         self.points, self.triangles = welded(surface)
         surface = Mesh(self.points, np.full(len(self.triangles), 3), self.triangles.ravel())
         self.normals = outward_normals(surface)
-        self.scene = scene_of(surface)
+        self.scene = ray_casting_scene(surface)
         self.clearance = CLEARANCE * eye_distance
         reach = cKDTree(self.points).query(aligned[movers], distance_upper_bound=CONTACT_REACH * eye_distance)
         movers = movers[np.isfinite(reach[0])]
@@ -158,12 +147,8 @@ class RigidObstacle:
 
     def closest(self, points: np.ndarray):
         """The closest surface points and the surface's outward normal there (interpolated)."""
-        import open3d as o3d
-
-        answer = self.scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))
-        corners = self.triangles[answer["primitive_ids"].numpy().astype(np.int64)]
-        uv = answer["primitive_uvs"].numpy().astype(np.float64)
-        weights = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+        triangle, weights = closest_on(self.scene, points)
+        corners = self.triangles[triangle]
         normal = np.einsum("nk,nkd->nd", weights, self.normals[corners])
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
         return np.einsum("nk,nkd->nd", weights, self.points[corners]), normal

@@ -165,21 +165,32 @@ def write_landmarks(landmarks: Landmarks, path: str | Path) -> None:
     write_json_atomically(path, landmarks.to_json())
 
 
-def closest_points(mesh: Mesh, points: np.ndarray):
-    """Closest surface points, their triangle and barycentric coordinates (Open3D)."""
+def ray_casting_scene(mesh: Mesh):
+    """An Open3D ray-casting scene of the mesh's triangles (float32, as Open3D works)."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    triangles = mesh.triangles()
     scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.triangles().astype(np.uint32))
     )
+    return scene
+
+
+def closest_on(scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the scene's closest triangle and the barycentric coordinates of the closest point."""
+    import open3d as o3d
+
     answer = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, dtype=np.float32)))
     triangle = answer["primitive_ids"].numpy().astype(np.int64)
     uv = answer["primitive_uvs"].numpy().astype(np.float64)
-    weights = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+    return triangle, np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+
+
+def closest_points(mesh: Mesh, points: np.ndarray):
+    """Closest surface points, their triangle and barycentric coordinates (Open3D)."""
+    triangle, weights = closest_on(ray_casting_scene(mesh), points)
     # Recompute the points in float64 from the barycentrics (Open3D works in float32).
-    corners = triangles[triangle]
+    corners = mesh.triangles()[triangle]
     snapped = np.einsum("nk,nkd->nd", weights, mesh.vertices[corners])
     return snapped, corners, weights
 

@@ -351,12 +351,12 @@ def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxe
         if is_closed(alone):
             side = int(np.sign(axes.local(target.vertices[part.vertices]).mean(0)[0]))
             moved_by = {"upper_teeth": "skull", "lower_teeth": "jaw", "eyeball": side}[part.role]
-            by_motion.setdefault(moved_by, []).append(part.vertices)
+            by_motion.setdefault(moved_by, []).append((part.vertices, alone))
     movers = role_vertices(parts, "skin", "gums", "attached")
     obstacles = []
-    for moved_by, pieces in by_motion.items():
-        alone = [sub_mesh(surface, vertices)[0] for vertices in pieces]
-        for group in apart_groups(alone):
+    for moved_by, closed in by_motion.items():
+        pieces = [vertices for vertices, _ in closed]
+        for group in apart_groups([alone for _, alone in closed]):
             together = sub_mesh(surface, np.sort(np.concatenate([pieces[k] for k in group])))[0]
             obstacles.append((RigidObstacle(together, aligned, movers, eye_distance), moved_by))
     return obstacles

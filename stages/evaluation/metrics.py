@@ -182,15 +182,13 @@ def entering_rigid_parts(neutral: Mesh, parts, vertices: np.ndarray) -> int:
     three rays (not the collision pass's own test)."""
     import open3d as o3d
 
+    from stages.core.landmarks import ray_casting_scene
     from stages.core.parts import sub_mesh
 
     deformable = np.concatenate([p.vertices for p in parts if p.role in ("skin", "gums", "attached")])
 
     def inside(points, part):
-        alone = sub_mesh(neutral.with_vertices(points), part.vertices)[0]
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(o3d.core.Tensor(alone.vertices.astype(np.float32)),
-                            o3d.core.Tensor(alone.triangles().astype(np.uint32)))  # fmt: skip
+        scene = ray_casting_scene(sub_mesh(neutral.with_vertices(points), part.vertices)[0])
         query = o3d.core.Tensor(points[deformable].astype(np.float32))
         return scene.compute_occupancy(query, nsamples=3).numpy() > 0.5
 
