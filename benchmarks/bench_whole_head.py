@@ -32,7 +32,8 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
 from stages.chain import correspond  # noqa: E402
-from stages.core.landmarks import Landmarks  # noqa: E402
+from stages.core.landmarks import Landmarks, ray_casting_scene  # noqa: E402
+from stages.core.mesh_io import Mesh  # noqa: E402
 from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: E402
 from stages.core.similarity import off_rigid  # noqa: E402
 from stages.core.vtc import frames_per_solve  # noqa: E402
@@ -53,6 +54,7 @@ EXPRESSIONS = {
 }
 ROLES = ("skin", "eyeball", "upper_teeth", "lower_teeth", "gums", "attached")
 RIGID = ("eyeball", "upper_teeth", "lower_teeth")
+EXCESS = 10  # triangles: a pair of part groups whose crossings exceed the reference's by more is listed
 LIPS_DEPTH = 1.0  # cm: skin this close behind a tooth seen from the front is a lip it pokes through
 SKIN_PIECES = {
     "face region": np.arange(FACE_REGION_VERTICES),
@@ -90,13 +92,10 @@ def front_hits(vertices: np.ndarray, triangles: np.ndarray, rays: np.ndarray):
     """Per ray, the triangle it meets first (-1 for none) and how far along (inf), by Open3D's ray casting."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
-    )
+    scene = ray_casting_scene(Mesh(vertices, np.full(len(triangles), 3), triangles.ravel()))
     cast = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))
-    hit = cast["primitive_ids"].numpy()
-    return np.where(hit == scene.INVALID_ID, -1, hit).astype(np.int64), cast["t_hit"].numpy()
+    hit = cast["primitive_ids"].numpy().astype(np.int64)  # before the -1: Open3D's ids are uint32
+    return np.where(hit == scene.INVALID_ID, -1, hit), cast["t_hit"].numpy()
 
 
 def mouth_rays(target, landmarks: np.ndarray, step: float) -> np.ndarray:
@@ -115,6 +114,27 @@ def per_frame_seconds(head: Head, source_frames: np.ndarray) -> float:
     for first in range(0, len(source_frames), size):
         head.frames(source_frames[first : first + size])
     return (time.perf_counter() - start) / len(source_frames)
+
+
+def crossing_groups(parts) -> dict[str, np.ndarray]:
+    """The parts' vertices by role, the eyelashes apart from the other attached parts."""
+    groups: dict[str, list[np.ndarray]] = {}
+    for part in parts:
+        name = "eyelashes" if part.name.startswith("M_EyeLashes") else part.role
+        groups.setdefault(name, []).append(part.vertices)
+    return {name: np.concatenate(vertices) for name, vertices in groups.items()}
+
+
+def crossings_between(vertices: np.ndarray, triangles: np.ndarray, of_group: np.ndarray, names) -> dict:
+    """Per pair of groups (a group with itself too), how many of their triangles cross one of the other's:
+    the triangles crossing within both together, less those crossing within either alone."""
+    alone = {a: set(self_intersecting(vertices, triangles[of_group == a]).tolist()) for a in names}
+    counts = {(a, a): len(alone[a]) for a in names}
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            both = triangles[(of_group == a) | (of_group == b)]
+            counts[(a, b)] = len(self_intersecting(vertices, both)) - len(alone[a]) - len(alone[b])
+    return counts
 
 
 def main() -> None:
@@ -148,6 +168,13 @@ def main() -> None:
         ["source", "frame", "neutral", "reference", "result without the pass", "result"],
     )
     neutral_crossings = len(self_intersecting(target.vertices, target.triangles()))
+    by_parts = figures.table(
+        "self_intersections_by_parts",
+        f"Where the result crosses more than the reference: triangles of one group of parts crossing a "
+        f"triangle of another (or of the same), for every pair and frame where the result's count exceeds "
+        f"the reference's by more than {EXCESS}: the neutral, the reference, the result",
+        ["source", "frame", "parts", "neutral", "reference", "result"],
+    )
     entering = figures.table(
         "entering_rigid_parts",
         "Skin, gum and attached-part vertices inside an eyeball or a tooth that lay outside it in the "
@@ -202,11 +229,23 @@ def main() -> None:
         without_contacts = head.frames(frames)
         head.motion.contacts = contacts
         triangles = target.triangles()
+        groups = crossing_groups(head.parts)
+        group_of = np.empty(target.n_vertices, dtype=object)
+        for name, vertices in groups.items():
+            group_of[vertices] = name
+        of_triangle, group_names = group_of[triangles[:, 0]], sorted(groups)
+        in_neutral = crossings_between(target.vertices, triangles, of_triangle, group_names)
         for k, frame in enumerate(EXPRESSIONS):
             compared = (reference[k], without_contacts[k], result[k])
             counts = [len(self_intersecting(v, triangles)) for v in compared]
             crossings.append([label, frame, neutral_crossings, *counts])
             entering.append([label, frame] + [entering_rigid_parts(target, head.parts, v) for v in compared])
+            in_reference, in_result = (crossings_between(v, triangles, of_triangle, group_names)
+                                       for v in (reference[k], result[k]))  # fmt: skip
+            for pair, count in in_result.items():
+                if count - in_reference[pair] > EXCESS:
+                    pair_counts = [in_neutral[pair], in_reference[pair], count]
+                    by_parts.append([label, frame, " / ".join(pair), *pair_counts])
         skin = np.zeros(target.n_vertices, dtype=bool)
         skin[np.concatenate([p.vertices for p in head.parts if p.role == "skin"])] = True
         interior = np.zeros(target.n_vertices, dtype=bool)

@@ -46,7 +46,7 @@ from urllib.parse import parse_qs, urlparse
 import numpy as np
 
 from stages.core.files import write_text_atomically
-from stages.core.landmarks import LandmarkError, Landmarks, parse_landmarks, read_landmarks
+from stages.core.landmarks import LandmarkError, Landmarks, parse_landmarks, ray_casting_scene, read_landmarks
 from stages.core.mesh_io import MeshError, read_mesh
 
 WEB = Path(__file__).resolve().parent / "editor_web"
@@ -160,15 +160,7 @@ class Face:
 
     @cached_property
     def scene(self):
-        import open3d as o3d
-
-        scene = o3d.t.geometry.RaycastingScene()
-        mesh = self.mesh
-        scene.add_triangles(
-            o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-            o3d.core.Tensor(mesh.triangles().astype(np.uint32)),
-        )
-        return scene
+        return ray_casting_scene(self.mesh)
 
     @cached_property
     def rgb(self) -> np.ndarray:

@@ -52,7 +52,7 @@ from scipy.spatial import cKDTree
 
 from stages.core.cli import run_stage
 from stages.core.files import write_json_atomically, write_npz_atomically
-from stages.core.landmarks import LandmarkError, Landmarks, read_landmarks
+from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene, read_landmarks
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 from stages.core.similarity import apply_transform, similarity_transform
 from stages.core.vtc import Tents, factorize_spd
@@ -81,10 +81,7 @@ class TargetSurface:
 
         self.o3d = o3d
         triangles = mesh.triangles()
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(
-            o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
-        )
+        self.scene = ray_casting_scene(mesh)
         edges = np.sort(
             np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1
         )

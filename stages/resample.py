@@ -42,7 +42,7 @@ from scipy.spatial import Delaunay
 from stages.core.cli import run_stage
 from stages.core.cylinder import CylinderFrame, hidden_vertices, unrolled
 from stages.core.files import write_json_atomically, write_npz_atomically
-from stages.core.landmarks import LandmarkError, Landmarks, read_landmarks, shared_extras
+from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene, read_landmarks, shared_extras
 from stages.core.mesh_image_file import ImageExtent, read_exr
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 
@@ -96,12 +96,8 @@ def sample_exact(target_unrolled: Mesh, target_points: np.ndarray, sv: np.ndarra
     """xyz where a ray down the r axis at (s, v) meets the target's unrolled mesh."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
+    scene = ray_casting_scene(target_unrolled)
     triangles = target_unrolled.triangles()
-    scene.add_triangles(
-        o3d.core.Tensor(target_unrolled.vertices.astype(np.float32)),
-        o3d.core.Tensor(triangles.astype(np.uint32)),
-    )
     top = float(target_unrolled.vertices[:, 2].max()) + 1.0
     rays = np.zeros((len(sv), 6), dtype=np.float32)
     rays[:, :2], rays[:, 2], rays[:, 5] = sv, top, -1.0

@@ -24,6 +24,7 @@ from stages.core.landmarks import (
     RIGHT_EYE_OUTER,
     LandmarkError,
     Landmarks,
+    ray_casting_scene,
 )
 from stages.core.mesh_io import Mesh
 
@@ -118,13 +119,8 @@ def hidden_vertices(mesh: Mesh, frame: CylinderFrame) -> np.ndarray:
     """
     import open3d as o3d
 
-    from stages.core.cylinder import cylindrical_mesh
-
     flat = cylindrical_mesh(mesh, frame)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(flat.vertices.astype(np.float32)), o3d.core.Tensor(flat.triangles().astype(np.uint32))
-    )
+    scene = ray_casting_scene(flat)
     top = float(flat.vertices[:, 2].max()) + 1.0
     rays = np.zeros((mesh.n_vertices, 6), dtype=np.float32)
     rays[:, :2], rays[:, 2], rays[:, 5] = flat.vertices[:, :2], top, -1.0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from stages.core.facemesh import FACEMESH_TO_IBUG68, facemesh_landmarks, facemesh_points
-from stages.core.landmarks import LandmarkError, Landmarks
+from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene
 from stages.core.mesh_io import Mesh
 from stages.core.render import render_front, view_axes
 
@@ -47,10 +47,7 @@ def lift_onto_surface(mesh: Mesh, origins: np.ndarray, front: np.ndarray, span: 
     import open3d as o3d
     from scipy.spatial import cKDTree
 
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.triangles().astype(np.uint32))
-    )
+    scene = ray_casting_scene(mesh)
     start = origins + 3 * span * front
     rays = np.concatenate([start, np.broadcast_to(-front, start.shape)], axis=1).astype(np.float32)
     distance = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
