@@ -12,7 +12,8 @@ largest RMS distance of a rigid part from its best rigid motion; the same for
 three pieces of the skin (the face region, and the mouth socket and eye
 sockets that the cylinder cannot see); the largest gap that opens between
 parts touching in the neutral; the triangles that intersect others (result
-against reference); and the front view of the mouth. Then the cost
+against reference), by pair of part groups where the result has more, and with
+a perfect correspondence; and the front view of the mouth. Then the cost
 per frame of a ``--frames`` performance (stages.datasets.ict_capture) onto the
 whole head and onto the same person's face region alone, in the same run.
 """
@@ -31,11 +32,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
-from stages.chain import correspond  # noqa: E402
-from stages.core.landmarks import Landmarks, ray_casting_scene  # noqa: E402
+from stages.chain import Correspondence, correspond  # noqa: E402
+from stages.core.cylinder import face_frame, hidden_vertices  # noqa: E402
+from stages.core.landmarks import Landmarks, ray_casting_scene, shared_extras  # noqa: E402
 from stages.core.mesh_io import Mesh  # noqa: E402
 from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: E402
-from stages.core.similarity import off_rigid  # noqa: E402
+from stages.core.similarity import apply_transform, off_rigid, similarity_transform  # noqa: E402
 from stages.core.vtc import frames_per_solve  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
 from stages.datasets.ict_facekit import (  # noqa: E402
@@ -45,6 +47,7 @@ from stages.datasets.ict_facekit import (  # noqa: E402
     ICTFaceKit,
 )
 from stages.evaluation.metrics import entering_rigid_parts, self_intersecting  # noqa: E402
+from stages.topology import correct_topology  # noqa: E402
 
 EXPRESSIONS = {
     "jaw_open": {"jawOpen": 1.0},
@@ -66,14 +69,19 @@ SKIN_PIECES = {
 class Head:
     """A source onto the target head: the correspondence, the factored system and the part motion."""
 
-    def __init__(self, kit, names, source, target, source_parts: bool, frames: int):
+    def __init__(self, kit, names, source, target, source_parts: bool, frames: int, perfect=False):
+        """``perfect``: the true partners (:func:`same_numbers`) instead of the paper's correspondence, to
+        see what the correspondence leaves."""
         marks = kit.info["idx_to_landmark_verts"]
         self.source, self.target = source, target
         source_landmarks, target_landmarks = (
             Landmarks(source.vertices[marks]),
             Landmarks(target.vertices[marks]),
         )
-        self.chain = correspond(source, source_landmarks, target, target_landmarks)
+        if perfect:
+            self.chain = same_numbers(source, source_landmarks, target, target_landmarks)
+        else:
+            self.chain = correspond(source, source_landmarks, target, target_landmarks)
         self.parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
         own = detect_roles(source, find_parts(source, names), source_landmarks).parts if source_parts else []
         self.motion = self.chain.character_motion(target, self.parts, target_landmarks, source, own,
@@ -86,6 +94,21 @@ class Head:
         if self.motion is not None:  # a whole head: the skin was solved, its parts follow
             posed = self.motion.pose(posed, source_frames)
         return np.stack([self.chain.to_target_frame(p) for p in posed])
+
+
+def same_numbers(source, source_landmarks, target, target_landmarks) -> Correspondence:
+    """The paper's chain with each partner it finds replaced by the true one: the target vertex of the same
+    number (ICT's identities share one topology; the source's vertices come first). The same vertices stay
+    unmatched (those the cylinder cannot see), so the skin hidden from it moves as in the paper's chain."""
+    names = shared_extras(source_landmarks, target_landmarks)
+    to_source = similarity_transform(
+        target_landmarks.feature_points(names), source_landmarks.feature_points(names)
+    )
+    frame = face_frame(source_landmarks)
+    matched = ~hidden_vertices(source, frame)
+    points = apply_transform(to_source, target.vertices[: source.n_vertices])
+    reduced, kept = correct_topology(source, matched)
+    return Correspondence(to_source, frame, matched, reduced, kept, reduced.with_vertices(points[kept]))
 
 
 def front_hits(vertices: np.ndarray, triangles: np.ndarray, rays: np.ndarray):
@@ -175,6 +198,15 @@ def main() -> None:
         f"the reference's by more than {EXCESS}: the neutral, the reference, the result",
         ["source", "frame", "parts", "neutral", "reference", "result"],
     )
+    perfect = figures.table(
+        "perfect_correspondence",
+        "What the correspondence leaves: the same transfer with a perfect correspondence (each partner the "
+        "paper's chain finds replaced by the target's vertex of the same number, ICT's shared topology). "
+        "Face region: mean distance from T + (S' - S) (cm); triangles crossing another, of the whole head "
+        "and of the skin with itself",
+        ["source", "frame", "face region", "face region, perfect", "crossing: reference", "result",
+         "result, perfect", "skin with skin: reference", "result", "result, perfect"],
+    )  # fmt: skip
     entering = figures.table(
         "entering_rigid_parts",
         "Skin, gum and attached-part vertices inside an eyeball or a tooth that lay outside it in the "
@@ -260,6 +292,16 @@ def main() -> None:
             inside = lips & (on_result >= 0) & interior[corner[np.maximum(on_result, 0)]]
             through = inside & (lips_depth - depth < LIPS_DEPTH)
             front.append([label, frame, int(lips.sum()), int(inside.sum()), int(through.sum())])
+        paired = Head(kit, names, source, target, with_parts, len(frames), perfect=True).frames(frames)
+        face_vertices = SKIN_PIECES["face region"]
+        skin_triangles = triangles[of_triangle == "skin"]
+        for k, frame in enumerate(EXPRESSIONS):
+            compared = (reference[k], result[k], paired[k])
+            errors = [float(np.linalg.norm(v[face_vertices] - reference[k][face_vertices], axis=1).mean())
+                      for v in compared[1:]]  # fmt: skip
+            everything = [len(self_intersecting(v, triangles)) for v in compared]
+            skin_only = [len(self_intersecting(v, skin_triangles)) for v in compared]
+            perfect.append([label, frame, *(round(e, 4) for e in errors), *everything, *skin_only])
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])
     # speed: a performance onto the whole head and onto the face region alone, same source

@@ -40,7 +40,7 @@ from stages.core.files import write_json_atomically, write_npz_atomically
 from stages.core.frames import output_paths, read_frames
 from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks
 from stages.core.mesh_io import Mesh, MeshError, MeshWriter, frame_suffix, read_mesh
-from stages.core.part_motion import PartMotion
+from stages.core.part_motion import PartMotion, SurfacePoints
 from stages.core.parts import (
     FaceAxes,
     Part,
@@ -178,7 +178,9 @@ class Retargeter:
                 aligned_target = aligned_target[keep]
                 hidden = None if hidden is None else hidden[keep]
             target_tents = Tents.of(target_topology)
-            self.binding = bind_to_surface(target_tents, aligned_target, resampled_target, tents)
+            bound = bind_to_surface(target_tents, aligned_target, resampled_target, tents)
+            corners, weights, self.offsets = bound
+            self.binding = SurfacePoints(corners, weights)  # a sparse matrix: faster than gathering corners
             self.aligned_target = aligned_target
             if hidden is not None and hidden.any():
                 self.hidden_motion = HiddenMotion(target_tents, hidden)
@@ -196,11 +198,10 @@ class Retargeter:
             results = np.stack([self.baseline.transfer(frame) for frame in deformed])
         if self.binding is None:
             return results
-        corners, weights, offsets = self.binding
-        moved = np.einsum("nk,fnkd->fnd", weights, results[:, corners]) + offsets
+        moved = self.binding.on(results) + self.offsets
         if self.hidden_motion is not None:
             # every frame's displacement as columns of one (N, 3 frames) array: one solve
-            n, frames = len(offsets), len(deformed)
+            n, frames = len(self.offsets), len(deformed)
             displacement = (moved - self.aligned_target).transpose(1, 0, 2).reshape(n, 3 * frames)
             extended = self.hidden_motion.extend(displacement).reshape(n, frames, 3).transpose(1, 0, 2)
             moved = self.aligned_target + extended

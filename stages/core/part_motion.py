@@ -65,6 +65,14 @@ def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ matrices[:, :3, :3].transpose(0, 2, 1) + matrices[:, None, :3, 3]
 
 
+def fast_index(indices: np.ndarray):
+    """Indices as a slice where they count up one by one: numpy copies through a slice many times faster
+    than through an index array (a whole head's skin into the frames: 0.04 against 0.57 ms per frame)."""
+    if len(indices) > 1 and (np.diff(indices) == 1).all():
+        return slice(int(indices[0]), int(indices[-1]) + 1)
+    return indices
+
+
 class SurfacePoints:
     """Points fixed on a mesh's triangles by barycentric weights, evaluated on many frames at once.
 
@@ -83,7 +91,8 @@ class SurfacePoints:
     def on(self, frames: np.ndarray) -> np.ndarray:
         """(N, V, 3) -> (N, P, 3)."""
         n = len(frames)
-        flat = frames[:, self.used].transpose(1, 0, 2).reshape(len(self.used), 3 * n)
+        # np.take: some 2.5 times faster than frames[:, self.used] (measured on a whole head)
+        flat = np.take(frames, self.used, axis=1).transpose(1, 0, 2).reshape(len(self.used), 3 * n)
         return (self.matrix @ flat).reshape(-1, n, 3).transpose(1, 0, 2)
 
 
@@ -329,13 +338,13 @@ class HiddenSkin:
 
     def pose(self, guessed: np.ndarray, skull: np.ndarray, jaw: np.ndarray, source_frames: np.ndarray):
         """(N, H, 3): the hidden vertices, from VTC's guess ``guessed`` (N, H, 3) and the rigid motions."""
-        w = self.skull_weight
-        rigid = w * transform_points(skull, self.rest) + (1 - w) * transform_points(jaw, self.rest)
-        guide = rigid
+        # blends as a + w (b - a): fewer passes over (N, H, 3) than w b + (1 - w) a
+        with_jaw = transform_points(jaw, self.rest)
+        guide = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
         if self.partner is not None:
             followed = self.offset + self.partner.on(source_frames)
-            guide = self.follow * followed + (1 - self.follow) * rigid
-        return (1 - self.fade) * guessed + self.fade * guide
+            guide += self.follow * (followed - guide)
+        return guessed + self.fade * (guide - guessed)
 
 
 def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxes, eye_distance: float):
@@ -441,19 +450,20 @@ class PartMotion:
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3)."""
         out = np.repeat(self.aligned[None], len(skin_result), axis=0)
-        out[:, self.skin] = skin_result
+        out[:, fast_index(self.skin)] = skin_result
         skull = self.skull.motions(self.source_neutral, source_frames)
         jaw = without_closing(skull, self.jaw.motions(self.source_neutral, source_frames), self.hinge_axis)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
-            out[:, hidden] = self.hidden_skin.pose(out[:, hidden], skull, jaw, source_frames)
-        out[:, self.with_skull] = transform_points(skull, self.aligned[self.with_skull])
-        out[:, self.with_jaw] = transform_points(jaw, self.aligned[self.with_jaw])
+            out[:, hidden] = self.hidden_skin.pose(np.take(out, hidden, axis=1), skull, jaw, source_frames)
+        with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
+        out[:, with_skull] = transform_points(skull, self.aligned[with_skull])
+        out[:, with_jaw] = transform_points(jaw, self.aligned[with_jaw])
         if len(self.gums):
             w = self.gum_weight[None, :, None]
             upper = transform_points(skull, self.aligned[self.gums])
             lower = transform_points(jaw, self.aligned[self.gums])
-            out[:, self.gums] = w * upper + (1 - w) * lower
+            out[:, fast_index(self.gums)] = lower + w * (upper - lower)
         motions = {"skull": skull, "jaw": jaw, -1: skull, 1: skull}  # what each obstacle moves by
         for side, target_eye, source_eye in self.eyes:
             # the source eyeball's turn within the skull, about the target eyeball's own centre
@@ -468,9 +478,9 @@ class PartMotion:
             followed = self.followed.pose(source_frames)
             if self.roots is not None:
                 self.roots.correct(followed, out)
-            out[:, self.followed.vertices] = followed
+            out[:, fast_index(self.followed.vertices)] = followed
         if self.wrap is not None:
-            out[:, self.attached] = self.wrap.pose(out)
+            out[:, fast_index(self.attached)] = self.wrap.pose(out)
         changed = None  # last: nothing may move a vertex back in; then the vertices pushed meanwhile
         for _ in range(CONTACT_ROUNDS if self.contacts else 0):
             pushed = np.concatenate(
