@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
 from stages.chain import Correspondence, correspond  # noqa: E402
 from stages.core.cylinder import face_frame, hidden_vertices  # noqa: E402
-from stages.core.landmarks import Landmarks, ray_casting_scene, shared_extras  # noqa: E402
+from stages.core.landmarks import Landmarks, ray_casting_scene, shared_feature_points  # noqa: E402
 from stages.core.mesh_io import Mesh  # noqa: E402
 from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: E402
 from stages.core.similarity import apply_transform, off_rigid, similarity_transform  # noqa: E402
@@ -100,10 +100,8 @@ def same_numbers(source, source_landmarks, target, target_landmarks) -> Correspo
     """The paper's chain with each partner it finds replaced by the true one: the target vertex of the same
     number (ICT's identities share one topology; the source's vertices come first). The same vertices stay
     unmatched (those the cylinder cannot see), so the skin hidden from it moves as in the paper's chain."""
-    names = shared_extras(source_landmarks, target_landmarks)
-    to_source = similarity_transform(
-        target_landmarks.feature_points(names), source_landmarks.feature_points(names)
-    )
+    on_source, on_target = shared_feature_points(source_landmarks, target_landmarks)
+    to_source = similarity_transform(on_target, on_source)  # the paper's alignment, as correspond's
     frame = face_frame(source_landmarks)
     matched = ~hidden_vertices(source, frame)
     points = apply_transform(to_source, target.vertices[: source.n_vertices])

@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     from pathlib import Path
 
-    from stages.core.landmarks import LandmarkError, read_landmarks, shared_extras, write_landmarks
+    from stages.core.landmarks import LandmarkError, read_landmarks, shared_feature_points, write_landmarks
     from stages.core.mesh_io import MeshError, read_mesh, write_mesh
 
     parser = argparse.ArgumentParser(prog="python -m stages.align", description=__doc__.split("\n")[0])
@@ -34,8 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     def work(args: argparse.Namespace) -> None:
         source = read_landmarks(args.source_landmarks)
         target = read_landmarks(args.target_landmarks)
-        names = shared_extras(source, target)
-        moving, fixed = target.feature_points(names), source.feature_points(names)
+        fixed, moving = shared_feature_points(source, target)
         matrix = similarity_transform(moving, fixed)
         mesh = read_mesh(args.target_mesh)
         residual = np.linalg.norm(apply_transform(matrix, moving) - fixed, axis=1)

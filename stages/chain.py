@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stages.core.cylinder import CylinderFrame, cylindrical_mesh, face_frame
-from stages.core.landmarks import Landmarks, shared_extras
+from stages.core.landmarks import Landmarks, shared_feature_points
 from stages.core.mesh_image_file import ImageExtent
 from stages.core.mesh_io import Mesh
 from stages.core.part_motion import PartMotion
@@ -79,10 +79,8 @@ def correspond(
     correspondence: str = "paper",
 ) -> Correspondence:
     """``correspondence``: ``paper`` (the paper's chain) or ``refined`` (then stages/refine.py)."""
-    names = shared_extras(source_landmarks, target_landmarks)
-    to_source = similarity_transform(
-        target_landmarks.feature_points(names), source_landmarks.feature_points(names)
-    )
+    on_source, on_target = shared_feature_points(source_landmarks, target_landmarks)
+    to_source = similarity_transform(on_target, on_source)
     aligned = target.with_vertices(apply_transform(to_source, target.vertices))
     aligned_landmarks = target_landmarks.mapped(lambda p: apply_transform(to_source, p))
     frame = face_frame(source_landmarks)

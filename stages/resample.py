@@ -42,7 +42,13 @@ from scipy.spatial import Delaunay
 from stages.core.cli import run_stage
 from stages.core.cylinder import CylinderFrame, hidden_vertices, unrolled
 from stages.core.files import write_json_atomically, write_npz_atomically
-from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene, read_landmarks, shared_extras
+from stages.core.landmarks import (
+    LandmarkError,
+    Landmarks,
+    ray_casting_scene,
+    read_landmarks,
+    shared_feature_points,
+)
 from stages.core.mesh_image_file import ImageExtent, read_exr
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 
@@ -124,11 +130,9 @@ def resample(
     ``target`` and its landmarks are aligned onto the source; ``sampler``
     maps (V, 2) target (s, v) locations to (points, matched).
     """
-    names = shared_extras(source_landmarks, target_landmarks)
+    on_source, on_target = shared_feature_points(source_landmarks, target_landmarks)
     locations = sample_locations(
-        unrolled(frame, source.vertices),
-        unrolled(frame, source_landmarks.feature_points(names)),
-        unrolled(frame, target_landmarks.feature_points(names)),
+        unrolled(frame, source.vertices), unrolled(frame, on_source), unrolled(frame, on_target)
     )
     points, matched = sampler(locations)
     hidden = hidden_vertices(source, frame)

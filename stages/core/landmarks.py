@@ -92,6 +92,12 @@ def shared_extras(a: Landmarks, b: Landmarks) -> list[str]:
     return sorted(set(a.extra) & set(b.extra))
 
 
+def shared_feature_points(a: Landmarks, b: Landmarks) -> tuple[np.ndarray, np.ndarray]:
+    """Both sets' feature points in correspondence (the 68 and the extras both name): (a's, b's)."""
+    names = shared_extras(a, b)
+    return a.feature_points(names), b.feature_points(names)
+
+
 def parse_landmarks(data: dict, dims: int, source: str) -> Landmarks:
     """Check the schema; raise LandmarkError naming ``source`` and the problem."""
     if not isinstance(data, dict):
