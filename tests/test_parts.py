@@ -207,8 +207,25 @@ def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     k = list(EXPRESSIONS).index("blink")
     motion = np.linalg.norm(reference[k][lashes] - target.vertices[lashes], axis=1).mean()
     error = np.linalg.norm(result[k][lashes] - reference[k][lashes], axis=1).mean()
-    # measured: 8.7 % of their motion following the source's own lashes; 43 % wrapped to a skin-only lid
+    # measured: 7.6 % of their motion following the source's own lashes; 43 % wrapped to a skin-only lid
     assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.5) * motion, error / motion
+
+
+def test_lashes_and_eye_meshes_wrapped_to_a_skin_only_lid_cross_no_more_than_the_reference(whole_head):
+    """Wrapped to the skin (a skin-only source), the lashes turn as the lid around their roots turns:
+    the whole head crosses itself no more than the reference does on a blink and a smile (measured
+    7652 and 7656 crossing triangles against 7786 and 7696; one triangle's frame per lash gave 8072 and
+    7780). A source with parts: its lashes' cards each follow their own card (bench_whole_head)."""
+    from stages.evaluation.metrics import self_intersecting
+
+    source, target, _, result, reference = whole_head
+    if source != "skin-only source":
+        pytest.skip("a source with parts still folds the lids on a blink (bench_whole_head, #17)")
+    triangles = target.triangles()
+    for frame in ("blink", "smile_brows"):
+        k = list(EXPRESSIONS).index(frame)
+        ours, theirs = (len(self_intersecting(v[k], triangles)) for v in (result, reference))
+        assert ours <= theirs, (frame, ours, theirs)
 
 
 def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
@@ -351,6 +368,75 @@ def test_the_targets_eyeballs_turn_as_the_sources_turn():
     posed = motion.pose(mesh.vertices[skin][None], frame[None])[0]
     np.testing.assert_allclose(posed[ball], frame[ball], atol=1e-9)
     np.testing.assert_allclose(posed[skin], mesh.vertices[skin], atol=0)
+
+
+def flat_strip(rows: int, length: float, height: float, along: np.ndarray) -> Mesh:
+    """A flat strip of quads, 2 vertices wide along x and ``rows`` long along ``along``, at z = height."""
+    i, j = np.meshgrid(np.arange(2), np.arange(rows), indexing="ij")
+    vertices = np.column_stack([0.1 * i.ravel(), np.zeros(i.size), np.full(i.size, height)])
+    vertices += np.outer(j.ravel() * length / (rows - 1), along)
+    v00 = np.arange(rows - 1)
+    quads = np.stack([v00, v00 + rows, v00 + rows + 1, v00 + 1], 1)
+    return Mesh(vertices, np.full(len(quads), 4), quads.ravel())
+
+
+def joined(*meshes: Mesh) -> Mesh:
+    """Several meshes as one, their vertices one after another (coincident ones left apart)."""
+    first = np.cumsum([0] + [m.n_vertices for m in meshes])[:-1]
+    return Mesh(
+        np.concatenate([m.vertices for m in meshes]),
+        np.concatenate([m.face_vertex_counts for m in meshes]),
+        np.concatenate([m.face_vertex_indices + f for m, f in zip(meshes, first, strict=True)]),
+    )
+
+
+def test_stacked_cards_on_one_root_are_two_sheets_and_a_uv_seam_is_none():
+    """Two lash cards starting on one coincident root edge and lying over each other are two sheets;
+    a strip split into two by a UV seam (the second half going on past the edge) is one."""
+    from stages.core.parts import sheets
+
+    card = flat_strip(4, 1.0, 0.0, np.array([0.0, 1.0, 0.0]))
+    over = flat_strip(4, 1.0, 0.0, np.array([0.0, 1.0, 0.3]) / np.linalg.norm([0.0, 1.0, 0.3]))
+    stacked = joined(card, over)  # vertices 0 and 4 of each, the root edge, coincide
+    assert [len(s) for s in sheets(stacked)] == [8, 8]
+    beyond = flat_strip(4, 1.0, 0.0, np.array([0.0, -1.0, 0.0]))  # the strip going on past its root
+    assert [len(s) for s in sheets(joined(card, beyond))] == [16]
+    assert len(find_parts(stacked)) == 1  # welded, the cards are one part
+
+
+def test_each_card_of_a_part_follows_its_own_card_of_the_source():
+    """Stacked cards of a lash strip: each target card's vertices find their partner points on the source
+    card matched to it, even where the other card lies closer (closest points alone would mix them)."""
+    from stages.core.part_motion import matched_pieces
+
+    along = np.array([0.0, 1.0, 0.0])
+    target = joined(flat_strip(5, 1.0, 0.0, along), flat_strip(5, 1.0, 0.02, along))
+    partner = joined(flat_strip(5, 1.0, 0.011, along), flat_strip(5, 1.0, 0.031, along))
+    closest = cKDTree(partner.vertices).query(target.vertices)[1]
+    assert (closest[10:] < 10).all()  # the upper card's closest points lie on the lower partner card
+    corners, weights = matched_pieces(target, partner)
+    card_of = np.repeat([0, 1], 10)
+    assert (card_of[corners[weights > 0]] == card_of[np.nonzero(weights > 0)[0]]).all()
+    points = np.einsum("nk,nkd->nd", weights, partner.vertices[corners])
+    np.testing.assert_allclose(points - target.vertices, [[0.0, 0.0, 0.011]] * 20, atol=1e-9)
+
+
+def test_a_wrapped_part_turns_with_the_skin_around_its_root():
+    """The wrap deformer: on a skin moved rigidly a bound lash moves by the same rigid motion; where one
+    triangle under its root wobbles, the lash turns as the skin around turns, not as that triangle."""
+    from stages.core.part_motion import SkinWrap
+
+    skin = quad_grid(12, 10, size=10.0)
+    root = 4 * 10 + 4  # an interior vertex
+    lash = skin.vertices[root] + np.outer(np.linspace(0.0, 1.0, 6), [0.0, 0.3, 1.0])
+    wrap = SkinWrap(skin, np.arange(skin.n_faces), lash, np.repeat(lash[:1], 6, axis=0), radius=1.5)
+    motion = random_rigid(3)
+    moved = skin.vertices @ motion[:3, :3].T + motion[:3, 3]
+    np.testing.assert_allclose(wrap.pose(moved[None])[0], lash @ motion[:3, :3].T + motion[:3, 3], atol=1e-9)
+    wobbled = skin.vertices.copy()
+    wobbled[root + 1] += [0.0, 0.0, 0.5]  # a neighbour of the root: its triangles tilt
+    tip = wrap.pose(wobbled[None])[0, -1]
+    assert np.linalg.norm(tip - lash[-1]) <= 0.1  # one triangle's frame would swing the tip by ~0.4
 
 
 def test_a_part_follows_the_sources_own_part_and_its_root_keeps_to_the_skin():

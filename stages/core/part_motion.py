@@ -10,8 +10,9 @@
   source's eyeball of that side turns within the skull (gaze).
 - Gums, a tongue and attached parts follow the source's own part of the same
   role there (the nearest one, within MATCH_RADIUS) where the source has one:
-  each vertex takes the displacement of its closest point on that part, so a
-  tongue bends and lashes sweep as the source's do. Where such a part touches
+  each vertex takes the displacement of its closest point on that part (on the
+  matching sheet of it: a lash card on its own card), so a tongue bends and
+  lashes sweep as the source's do. Where such a part touches
   the skin, it is shifted by what its roots miss of the skin, so that it keeps
   touching it.
 - Skin that the cylinder cannot see (the mouth bag, the inner lips, the eye
@@ -22,8 +23,8 @@
   the lips' outer surface stays VTC's.
 - Attached parts without a partner follow the skin like a wrap deformer: each
   vertex is bound in the neutral where its part's nearest root (a vertex
-  touching the skin) meets the skin, with its offset in that triangle's frame,
-  so a vertex that touches the skin keeps touching it.
+  touching the skin) meets the skin, its offset turned as the skin around
+  there turns, so a vertex that touches the skin keeps touching it.
 
 Everything here is in the source's frame (the target aligned onto the source).
 """
@@ -38,7 +39,7 @@ from stages.core.contacts import RigidObstacle, apart_groups, is_closed
 from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
-from stages.core.parts import FaceAxes, Part, sub_mesh
+from stages.core.parts import FaceAxes, Part, sheets, sub_mesh, weld_map
 from stages.core.similarity import similarity_transform
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
@@ -54,6 +55,7 @@ HIDDEN_MATCH = 0.1
 HIDDEN_FADE = 0.05
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
+WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
 ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
 
 
@@ -179,42 +181,77 @@ def attachment_anchors(
     return np.array([anchor[v] for v in sorted(anchor)])
 
 
+def skin_of(mesh: Mesh, skin_faces: np.ndarray) -> Mesh:
+    """The mesh's skin faces alone, on all of its vertices (so that its vertex numbers stay)."""
+    starts, counts = mesh.face_starts[skin_faces], mesh.face_vertex_counts[skin_faces]
+    pieces = [mesh.face_vertex_indices[s : s + c] for s, c in zip(starts, counts, strict=True)]
+    return Mesh(mesh.vertices, counts, np.concatenate(pieces))
+
+
 class SkinWrap:
     """Points bound to the skin in the neutral, posed on the deformed skin (a wrap deformer).
 
-    Each point is bound where its *anchor* meets the skin (its closest skin point), with
-    its offset from there in that skin triangle's frame: anchored at a lash's root, a
-    lash's tip turns with its lid instead of sticking to whatever skin is nearest to it.
+    Each point is bound where its *anchor* meets the skin (its closest skin point) and keeps its offset
+    from there, turned by the rotation of the skin around that place: the best rotation (weighted
+    Procrustes) of the skin vertices within 2 WRAP_RADIUS, Gaussian weights of that width, plus the
+    triangle's own corners. Anchored at a lash's root, a lash's tip turns with its lid instead of
+    sticking to whatever skin is nearest to it. One triangle's frame turned a lash as that triangle
+    alone turns, and neighbouring lashes, bound to triangles that turn apart, crossed (bench_whole_head,
+    skin-only source on a blink: lashes with lashes 1787 crossing triangles against the reference's
+    1453, the whole head 8072 against 7786; with the skin around: 1538 and 7652).
     """
 
-    def __init__(self, mesh: Mesh, skin_faces: np.ndarray, points: np.ndarray, anchors: np.ndarray):
-        starts, counts = mesh.face_starts[skin_faces], mesh.face_vertex_counts[skin_faces]
-        pieces = [mesh.face_vertex_indices[s : s + c] for s, c in zip(starts, counts, strict=True)]
-        skin = Mesh(mesh.vertices, counts, np.concatenate(pieces))
+    def __init__(
+        self, mesh: Mesh, skin_faces: np.ndarray, points: np.ndarray, anchors: np.ndarray, radius: float
+    ):
+        import scipy.sparse as sp
+        from scipy.spatial import cKDTree
+
+        skin = skin_of(mesh, skin_faces)
         snapped, corners, weights = closest_points(skin, anchors)
-        # rows: the bound point, then its triangle's three corners (one copy of a frame's corners)
-        corner_weights = [np.tile(np.eye(3)[k], (len(corners), 1)) for k in range(3)]
-        self.at = SurfacePoints(np.vstack([corners] * 4), np.vstack([weights, *corner_weights]))
-        frames = self.frames(mesh.vertices[None])[0]
-        self.offsets = np.einsum("nij,nj->ni", frames, points - snapped)  # in each triangle's frame
+        self.at = SurfacePoints(corners, weights)
+        self.offsets = points - snapped
+        # one rotation per distinct binding place (a lash strip's vertices share their roots')
+        places, self.place_of = np.unique(snapped, axis=0, return_inverse=True)
+        self.place_of = self.place_of.ravel()
+        skin_vertices = np.unique(skin.face_vertex_indices)
+        around = cKDTree(mesh.vertices[skin_vertices]).query_ball_point(places, 2 * radius)
+        first = np.unique(self.place_of, return_index=True)[1]
+        rows, columns = [], []
+        for k, near in enumerate(around):
+            chosen = np.union1d(skin_vertices[np.asarray(near, dtype=np.int64)], corners[first[k]])
+            rows.append(np.full(len(chosen), k))
+            columns.append(chosen)
+        rows, columns = np.concatenate(rows), np.concatenate(columns)
+        gauss = np.exp(-0.5 * (np.linalg.norm(mesh.vertices[columns] - places[rows], axis=1) / radius) ** 2)
+        gauss /= np.bincount(rows, gauss)[rows]
+        self.used, columns = np.unique(columns, return_inverse=True)
+        shape = (len(places), len(self.used))
+        weight = sp.csr_matrix((gauss, (rows, columns)), shape=shape)
+        self.centres = weight @ mesh.vertices[self.used]
+        # the weighted covariance of the neutral patch with a posed one, sum w (x - c) q^T, is
+        # moments @ q - c (weight @ q): the moments' three blocks weigh by the neutral's x, y and z
+        neutral = mesh.vertices[self.used]
+        self.moments = sp.vstack([weight, *(weight @ sp.diags(neutral[:, a]) for a in range(3))]).tocsr()
 
-    def frames(self, vertices: np.ndarray) -> np.ndarray:
-        """(N, P, 3, 3): per frame (N, V, 3) and bound point, its triangle's orthonormal frame (rows)."""
-        return self.frames_of(*np.split(self.at.on(vertices), 4, axis=1)[1:])
-
-    @staticmethod
-    def frames_of(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """Orthonormal frames (rows) of triangles from their corners (N, P, 3) each."""
-        first = b - a
-        first /= np.linalg.norm(first, axis=-1, keepdims=True)
-        normal = np.cross(b - a, c - a)
-        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-        return np.stack([first, np.cross(normal, first), normal], axis=-2)
+    def rotations(self, vertices: np.ndarray) -> np.ndarray:
+        """(N, places, 3, 3): the skin's rotation around each binding place, neutral to each frame."""
+        n, places = len(vertices), len(self.centres)
+        flat = np.take(vertices, self.used, axis=1).transpose(1, 0, 2).reshape(len(self.used), 3 * n)
+        mean, *by_axis = (self.moments @ flat).reshape(4, places, n, 3).transpose(0, 2, 1, 3)
+        covariance = np.stack(by_axis, axis=-2) - self.centres[None, :, :, None] * mean[:, :, None, :]
+        u, _, vt = np.linalg.svd(covariance)
+        turn = np.swapaxes(u @ vt, -1, -2)  # the rotation taking the neutral patch onto the posed one
+        flipped = np.linalg.det(turn) < 0  # a reflection: flip the least certain axis
+        if flipped.any():
+            u[flipped, :, 2] *= -1
+            turn = np.swapaxes(u @ vt, -1, -2)
+        return turn
 
     def pose(self, vertices: np.ndarray) -> np.ndarray:
         """The bound points on the skin of each frame (N, V, 3) -> (N, P, 3)."""
-        at, a, b, c = np.split(self.at.on(vertices), 4, axis=1)
-        return at + np.einsum("npij,pi->npj", self.frames_of(a, b, c), self.offsets)
+        turned = np.take(self.rotations(vertices), self.place_of, axis=1)
+        return self.at.on(vertices) + np.einsum("npij,pj->npi", turned, self.offsets)
 
 
 def partners(
@@ -236,6 +273,32 @@ def partners(
     return pairs
 
 
+def matched_pieces(part: Mesh, partner: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex of ``part``, its closest point on ``partner`` (corners (V, 3), weights (V, 3)), each of
+    the part's pieces (its sheets, core.parts) on the partner's piece matched to it: one to one, the
+    least mean closest-point distance in all (the Hungarian method). Pieces left without a match, where
+    the two have different counts, take the whole partner. Coincident vertices take one partner point."""
+    from scipy.optimize import linear_sum_assignment
+
+    _, corners, weights = closest_points(partner, part.vertices)
+    own, theirs = sheets(part), sheets(partner)
+    if len(own) < 2 or len(theirs) < 2:
+        return corners, weights
+    surfaces = [sub_mesh(partner, vertices)[0] for vertices in theirs]
+    # found[i][j]: piece i's closest points on piece j (points, corners, weights)
+    found = [[closest_points(surface, part.vertices[piece]) for surface in surfaces] for piece in own]
+
+    def mean_distance(i: int, j: int) -> float:
+        return float(np.linalg.norm(found[i][j][0] - part.vertices[own[i]], axis=1).mean())
+
+    cost = np.array([[mean_distance(i, j) for j in range(len(theirs))] for i in range(len(own))])
+    for i, j in zip(*linear_sum_assignment(cost), strict=True):
+        corners[own[i]] = theirs[j][found[i][j][1]]
+        weights[own[i]] = found[i][j][2]
+    shared = weld_map(part)  # coincident vertices of two sheets (a strip's shared roots) keep together
+    return corners[shared], weights[shared]
+
+
 class FollowedParts:
     """Target parts that take the displacement of their source partner's surface (see the module doc).
 
@@ -244,24 +307,32 @@ class FollowedParts:
     closest points), since the global alignment leaves two people's lashes apart by more than a strand's
     width and a closest point would then pair the wrong places along them (measured: lashes on a blink
     11.6 % of their motion off without the fit, 8.7 % with it; gums, fitted too, went from 4.1 to 5.5 %,
-    so the fit is for attached parts only).
+    so the fit is for attached parts only). A part made of several pieces (ICT's lashes: six cards per
+    strip, stacked 0.01-0.03 cm apart) takes its closest points piece by piece, on the partner's piece
+    matched to it (:func:`matched_pieces`): by closest point alone, 54 % of the lash vertices found
+    their partner on another card than their own, and the cards, moving as other cards do, crossed each
+    other (bench_whole_head: lashes with lashes on a blink 1641 crossing triangles against the
+    reference's 1453; 1446 matched piece by piece).
     """
 
-    def __init__(self, aligned: np.ndarray, source: Mesh, pairs: list[tuple[Part, Part]]):
+    def __init__(self, aligned: Mesh, source: Mesh, pairs: list[tuple[Part, Part]]):
+        """``aligned``: the target mesh in the source's frame."""
         self.vertices = np.concatenate([part.vertices for part, _ in pairs])
         corners, weights = [], []
         for part, partner in pairs:
             surface = sub_mesh(source, partner.vertices)[0]
-            points = aligned[part.vertices]
+            alone = sub_mesh(aligned, part.vertices)[0]
             for _ in range(ATTACHED_FIT_ROUNDS if part.role == "attached" else 0):
-                fit = similarity_transform(points, closest_points(surface, points)[0], scale=True)
-                points = points @ fit[:3, :3].T + fit[:3, 3]
-            _, c, w = closest_points(surface, points)
+                fit = similarity_transform(
+                    alone.vertices, closest_points(surface, alone.vertices)[0], scale=True
+                )
+                alone = alone.with_vertices(alone.vertices @ fit[:3, :3].T + fit[:3, 3])
+            c, w = matched_pieces(alone, surface)
             corners.append(partner.vertices[c])  # back to the source's own vertex numbers
             weights.append(w)
         self.partner = SurfacePoints(np.concatenate(corners), np.concatenate(weights))
         # where the followed vertices lie, less where their partner points lie, in the neutral
-        self.offset = aligned[self.vertices] - self.partner.on(source.vertices[None])[0]
+        self.offset = aligned.vertices[self.vertices] - self.partner.on(source.vertices[None])[0]
 
     def pose(self, source_frames: np.ndarray) -> np.ndarray:
         """(N, P, 3): the followed vertices, moved as their source points move."""
@@ -299,14 +370,17 @@ class RootCorrection:
         nearest_roots = np.concatenate(nearest_roots) if rows else np.zeros(0, dtype=np.int64)
         self.root_rows, self.root_of_row = np.unique(nearest_roots, return_inverse=True)
         self.falloff = np.concatenate(falloff)[None, :, None] if rows else np.zeros((1, 0, 1))
-        at_roots = points[followed[self.root_rows]]
-        self.wrap = SkinWrap(surface, skin_faces, at_roots, at_roots) if len(self.root_rows) else None
+        self.on_skin = None  # the roots' places on the skin, and their offsets from there (within TOUCHING)
+        if len(self.root_rows):
+            at_roots = points[followed[self.root_rows]]
+            snapped, corners, weights = closest_points(skin_of(surface, skin_faces), at_roots)
+            self.on_skin, self.offsets = SurfacePoints(corners, weights), at_roots - snapped
 
     def correct(self, followed: np.ndarray, posed: np.ndarray) -> None:
         """Shift the followed vertices (N, P, 3) in place onto the skin of ``posed`` (N, V, 3)."""
-        if self.wrap is None:
+        if self.on_skin is None:
             return
-        miss = self.wrap.pose(posed) - followed[:, self.root_rows]
+        miss = self.on_skin.on(posed) + self.offsets - followed[:, self.root_rows]
         followed[:, self.rows] += self.falloff * miss[:, self.root_of_row]
 
 
@@ -419,7 +493,7 @@ class PartMotion:
             if len(target_eye) and len(source_eye) >= 3:
                 self.eyes.append((side, target_eye, RigidRegion(source_eye)))
         pairs = partners(parts, aligned, source, source_parts, source_axes.eye_distance)
-        self.followed = FollowedParts(aligned, source, pairs) if pairs else None
+        self.followed = FollowedParts(target.with_vertices(aligned), source, pairs) if pairs else None
         partnered = {id(part) for part, _ in pairs}
         wrapped = [p.vertices for p in parts if p.role == "attached" and id(p) not in partnered]
         self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
@@ -429,7 +503,8 @@ class PartMotion:
         self.wrap = None
         if len(self.attached):
             anchors = attachment_anchors(aligned, touching_skin, wrapped)
-            self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors)
+            radius = WRAP_RADIUS * source_axes.eye_distance
+            self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors, radius)
         self.hidden_skin = None
         self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
         if frame is not None:

@@ -179,6 +179,56 @@ def find_parts(mesh: Mesh, face_names: list[str] | None = None) -> list[Part]:
     return parts
 
 
+def sheets(mesh: Mesh) -> list[np.ndarray]:
+    """A part's sheets (sorted vertex indices each): faces joined by their shared vertices, and across
+    coincident edges where the surface goes on past the edge, as it does over a UV seam split into
+    duplicate vertices; not where a second sheet starts on the edge and lies over the first, as ICT's
+    stacked lash cards do on their shared roots (so a strip of cards is one part but several sheets)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = mesh.n_vertices
+    faces = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    first = mesh.face_vertex_indices[mesh.face_starts][faces]
+    graph = coo_matrix((np.ones(len(faces)), (mesh.face_vertex_indices, first)), shape=(n, n))
+    pieces = connected_components(graph, directed=False)[1]
+    # every face edge: its face, and its two ends as welded (coincident vertices as one)
+    following = np.arange(len(faces)) + 1
+    last = np.r_[mesh.face_starts[1:], len(faces)] - 1
+    following[last] = mesh.face_starts
+    welded = weld_map(mesh)
+    ends = np.sort(
+        welded[np.column_stack([mesh.face_vertex_indices, mesh.face_vertex_indices[following]])], 1
+    )
+    _, edge, uses = np.unique(ends, axis=0, return_inverse=True, return_counts=True)
+    edge = edge.ravel()
+    centres = np.zeros((mesh.n_faces, 3))
+    np.add.at(centres, faces, mesh.vertices[mesh.face_vertex_indices])
+    centres /= mesh.face_vertex_counts[:, None]
+    joined = []
+    for corners in np.split(np.argsort(edge, kind="stable"), np.cumsum(uses)[:-1]):
+        if len(np.unique(pieces[mesh.face_vertex_indices[corners]])) < 2:
+            continue  # one piece already: no coincident edge between pieces
+        middle = mesh.vertices[mesh.face_vertex_indices[corners[0]]]  # an end; the edge's side test
+        ahead = mesh.vertices[mesh.face_vertex_indices[following[corners[0]]]] - middle
+        ahead /= max(float(np.linalg.norm(ahead)), 1e-300)
+        side = centres[faces[corners]] - middle
+        side -= np.outer(side @ ahead, ahead)  # each face's direction away from the edge
+        for i in range(len(corners)):
+            for j in range(i + 1, len(corners)):
+                a, b = pieces[mesh.face_vertex_indices[corners[[i, j]]]]
+                if a != b and side[i] @ side[j] < 0:  # on opposite sides: the surface goes on
+                    joined.append((a, b))
+    count = pieces.max() + 1
+    if joined:
+        pairs = np.array(joined)
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(count, count))
+        pieces = connected_components(graph, directed=False)[1][pieces]
+    used = np.zeros(n, dtype=bool)
+    used[mesh.face_vertex_indices] = True
+    return [np.flatnonzero((pieces == k) & used) for k in np.unique(pieces[used])]
+
+
 @dataclass(frozen=True)
 class FaceAxes:
     """The face's own axes from its feature points: right (towards the subject's left), up, front."""
