@@ -170,7 +170,9 @@ def test_ctrl_c_stops_it_cleanly(workspace):
     line = process.stdout.readline()
     assert "landmark editor for" in line and "http://127.0.0.1:" in line
     process.send_signal(signal.SIGINT)
-    assert process.wait(timeout=10) == 0
+    # the background reader finishes the mesh it is in first (Open3D's first import took over 10 s once, on a
+    # loaded 2-core machine)
+    assert process.wait(timeout=60) == 0
     assert "stopped" in process.stdout.read()
 
 
