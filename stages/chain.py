@@ -61,9 +61,9 @@ class Correspondence:
         """How the target's parts other than its skin move (stages.retarget.character_motion)."""
         aligned = apply_transform(self.to_source, target.vertices)
         frame = None if self.dense else self.frame  # the refined correspondence matches the hidden skin
-        return character_motion(
-            target, aligned, parts, target_landmarks, source, source_parts, source_landmarks, frame
-        )
+        correspondence = (self.reduced_source, self.kept, self.resampled_target)
+        return character_motion(target, aligned, parts, target_landmarks, source, source_parts,
+                                source_landmarks, frame, correspondence)  # fmt: skip
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:
         return apply_transform(np.linalg.inv(self.to_source), points)

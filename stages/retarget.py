@@ -49,6 +49,7 @@ from stages.core.parts import (
     read_named_mesh,
     read_parts,
     sub_mesh,
+    weld_map,
     welded,
 )
 from stages.core.similarity import apply_transform
@@ -212,6 +213,25 @@ def read_alignment(path: Path) -> np.ndarray:
     return np.asarray(json.loads(path.read_text())["matrix"], dtype=np.float64)
 
 
+def partnered_elsewhere(skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin: np.ndarray):
+    """(skin vertices,): which of the target's skin vertices (``skin``: in the source's frame) bind to
+    the resampled target where its faces come from another part of the source than its skin.
+
+    A source with parts shows the cylinder its lashes and the eye meshes on its lids, so they take
+    partners like its skin; the target's lid margins, next to them, then bound to those faces and
+    followed the source's lashes, and VTC folded them (bench_whole_head, a blink: the skin crossed
+    itself on 366 triangles against the reference's 162). They have no partner on the source's skin,
+    like the skin the cylinder cannot see, and are moved as it is. Coincident vertices (a UV seam)
+    count as one."""
+    _, kept, resampled = correspondence
+    corners, _, _ = bind_to_surface(Tents.of(skin_mesh), skin, resampled, Tents.of(resampled))
+    elsewhere = ~np.isin(kept[corners], source_skin).all(1)
+    representative = weld_map(skin_mesh)
+    seam = np.zeros(len(skin), dtype=bool)
+    np.logical_or.at(seam, representative, elsewhere)
+    return seam[representative]
+
+
 def character_motion(
     target: Mesh,
     aligned: np.ndarray,
@@ -221,18 +241,26 @@ def character_motion(
     source_parts: list[Part],
     source_landmarks: Landmarks,
     frame: CylinderFrame | None = None,
+    correspondence=None,
 ) -> PartMotion | None:
     """How a character's parts move by their roles (core.part_motion); None where the target is one skin.
 
     ``aligned``: the target's vertices in the source's frame; ``source_parts``: [] or one skin part for a
     skin-only source; ``frame``: the paper's cylinder, whose hidden skin follows a guide (None with the
-    refined correspondence, which matches it)."""
+    refined correspondence, which matches it); ``correspondence``: (reduced source, kept, resampled
+    target), so that skin partnered on the source's other parts moves as hidden skin does."""
     if len(parts) == 1 and len(parts[0].vertices) == target.n_vertices:
         return None
     axes = FaceAxes.of(target_landmarks)
     bite = bite_of(target, parts, axes, target_landmarks)
     source_parts = source_parts if len(source_parts) > 1 else []
-    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame)
+    elsewhere = None
+    if frame is not None and correspondence is not None and source_parts:
+        skin = np.sort(np.concatenate([p.vertices for p in parts if p.role == "skin"]))
+        source_skin = np.sort(np.concatenate([p.vertices for p in source_parts if p.role == "skin"]))
+        elsewhere = partnered_elsewhere(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin)
+    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
+                      elsewhere)  # fmt: skip
 
 
 def skin_retargeter(
@@ -301,6 +329,7 @@ def main(argv: list[str] | None = None) -> int:
         frames = read_frames(source_neutral, args.source_frames)
         kept = np.load(args.index_map)
         parts = None  # the target is one skin: VTC moves all of it
+        correspondence = (reduced, kept, resampled)
         if args.topology == "target":
             aligned = apply_transform(to_source, target_neutral.vertices)
             frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
@@ -310,9 +339,9 @@ def main(argv: list[str] | None = None) -> int:
                 landmarks = (read_landmarks(args.target_landmarks), read_landmarks(args.source_landmarks))
                 hidden_of = None if args.correspondence == "refined" else frame
                 parts = character_motion(target_neutral, aligned, target_parts, landmarks[0], source_neutral,
-                                         own, landmarks[1], hidden_of)  # fmt: skip
+                                         own, landmarks[1], hidden_of, correspondence)  # fmt: skip
             retarget = skin_retargeter(
-                (reduced, kept, resampled),
+                correspondence,
                 aligned,
                 target_neutral,
                 frame,

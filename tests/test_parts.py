@@ -211,16 +211,15 @@ def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.5) * motion, error / motion
 
 
-def test_lashes_and_eye_meshes_wrapped_to_a_skin_only_lid_cross_no_more_than_the_reference(whole_head):
-    """Wrapped to the skin (a skin-only source), the lashes turn as the lid around their roots turns:
-    the whole head crosses itself no more than the reference does on a blink and a smile (measured
-    7652 and 7656 crossing triangles against 7786 and 7696; one triangle's frame per lash gave 8072 and
-    7780). A source with parts: its lashes' cards each follow their own card (bench_whole_head)."""
+def test_the_whole_head_crosses_itself_no_more_than_the_reference_on_a_blink_and_a_smile(whole_head):
+    """Self-intersecting triangles of the whole head (pymeshlab), against the reference's 7786 and 7696.
+    Measured: a skin-only source 7652 and 7656, its lashes wrapped to the lids and turning as the skin
+    around their roots turns (one triangle's frame per lash gave 8072 and 7780); a source with parts
+    7717 and 7590, each lash card following its own card and the lid margins next to the source's
+    lashes moved as hidden skin (the lids bound to the source's lashes folded: 8096 and 7776)."""
     from stages.evaluation.metrics import self_intersecting
 
-    source, target, _, result, reference = whole_head
-    if source != "skin-only source":
-        pytest.skip("a source with parts still folds the lids on a blink (bench_whole_head, #17)")
+    _, target, _, result, reference = whole_head
     triangles = target.triangles()
     for frame in ("blink", "smile_brows"):
         k = list(EXPRESSIONS).index(frame)

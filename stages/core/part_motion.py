@@ -56,6 +56,8 @@ HIDDEN_FADE = 0.05
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
 WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
+FLAT_PATCH = 0.01  # the posed normal's share in a wrap patch's turn, where the patch says nothing (SkinWrap)
+POLAR_ROUNDS = 6  # Newton rounds for a rotation factor: 6e-15 from SVD's on ICT's lids (4: 1e-5)
 ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
 
 
@@ -188,17 +190,46 @@ def skin_of(mesh: Mesh, skin_faces: np.ndarray) -> Mesh:
     return Mesh(mesh.vertices, counts, np.concatenate(pieces))
 
 
+def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross products of vectors given components first, (3, ...): several times faster than np.cross's
+    components-last on small batches (the wrap deformer's)."""
+    return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+
+def polar_rotations(first: np.ndarray, second: np.ndarray, third: np.ndarray, rounds: int = POLAR_ROUNDS):
+    """The rotation factor of 3 x 3 matrices of positive determinant given by their columns, each (3, ...)
+    (components first), as its three columns: Newton's iteration with determinant scaling (Higham),
+    X <- (g X + (g X)^-T) / 2 with g = |det X|^(-1/3), the inverse written out with cross products. A batch
+    costs a few array operations: numpy's batched SVD took 0.9 ms per frame on ICT's lashes (185
+    places), this 0.15 ms."""
+    for _ in range(rounds):
+        cofactors = cross(second, third), cross(third, first), cross(first, second)
+        det = np.sum(first * cofactors[0], axis=0)
+        scale = np.abs(det) ** (-1.0 / 3.0)
+        inverse, scale = 0.5 / (scale * det), 0.5 * scale
+        first, second, third = (
+            scale * x + inverse * c for x, c in zip((first, second, third), cofactors, strict=True)
+        )
+    return first, second, third
+
+
 class SkinWrap:
     """Points bound to the skin in the neutral, posed on the deformed skin (a wrap deformer).
 
     Each point is bound where its *anchor* meets the skin (its closest skin point) and keeps its offset
-    from there, turned by the rotation of the skin around that place: the best rotation (weighted
-    Procrustes) of the skin vertices within 2 WRAP_RADIUS, Gaussian weights of that width, plus the
-    triangle's own corners. Anchored at a lash's root, a lash's tip turns with its lid instead of
-    sticking to whatever skin is nearest to it. One triangle's frame turned a lash as that triangle
-    alone turns, and neighbouring lashes, bound to triangles that turn apart, crossed (bench_whole_head,
-    skin-only source on a blink: lashes with lashes 1787 crossing triangles against the reference's
-    1453, the whole head 8072 against 7786; with the skin around: 1538 and 7652).
+    from there, turned as the skin around that place turns: the best rotation (weighted Procrustes) of
+    the skin vertices within 2 WRAP_RADIUS, Gaussian weights of that width, the triangle's own corners
+    always among them. Anchored at a lash's root, a lash's tip turns with its lid instead of sticking to
+    whatever skin is nearest to it. One triangle's frame turned a lash as that triangle alone turns, and
+    neighbouring lashes, bound to triangles that turn apart, crossed (bench_whole_head, skin-only source
+    on a blink: lashes with lashes 1787 crossing triangles against the reference's 1453, the whole head
+    8072 against 7786; with the skin around, 1538 and 7652).
+
+    Each patch is taken in its neutral principal frame (its scatter's eigenvectors); per frame, where
+    the weighted covariance sends those three directions makes a matrix whose rotation factor is the
+    turn (:func:`polar_rotations`). A flat patch says nothing along its normal, so that column also gets
+    FLAT_PATCH of the posed patch's normal: it decides a flat patch's turn and changes a curved one's by
+    nothing measurable (the lashes' crossings above within two triangles).
     """
 
     def __init__(
@@ -210,8 +241,7 @@ class SkinWrap:
         skin = skin_of(mesh, skin_faces)
         snapped, corners, weights = closest_points(skin, anchors)
         self.at = SurfacePoints(corners, weights)
-        self.offsets = points - snapped
-        # one rotation per distinct binding place (a lash strip's vertices share their roots')
+        # one turn per distinct binding place (a lash strip's vertices share their roots')
         places, self.place_of = np.unique(snapped, axis=0, return_inverse=True)
         self.place_of = self.place_of.ravel()
         skin_vertices = np.unique(skin.face_vertex_indices)
@@ -226,32 +256,40 @@ class SkinWrap:
         gauss = np.exp(-0.5 * (np.linalg.norm(mesh.vertices[columns] - places[rows], axis=1) / radius) ** 2)
         gauss /= np.bincount(rows, gauss)[rows]
         self.used, columns = np.unique(columns, return_inverse=True)
+        # each patch's principal frame (rows): its weighted scatter's eigenvectors, right-handed
+        spread = mesh.vertices[self.used][columns]
+        spread -= np.stack([np.bincount(rows, gauss * spread[:, a]) for a in range(3)], axis=1)[rows]
+        scatter = np.zeros((len(places), 3, 3))
+        np.add.at(scatter, rows, gauss[:, None, None] * spread[:, :, None] * spread[:, None, :])
+        axes = np.linalg.eigh(scatter)[1][:, :, ::-1].transpose(0, 2, 1)
+        axes[:, 2] = np.cross(axes[:, 0], axes[:, 1])
+        # the covariance applied to each axis, sum w ((x - c) . axis) q, as rows of one sparse matrix
+        along = [gauss * np.einsum("nd,nd->n", spread, axes[rows, k]) for k in range(3)]
         shape = (len(places), len(self.used))
-        weight = sp.csr_matrix((gauss, (rows, columns)), shape=shape)
-        self.centres = weight @ mesh.vertices[self.used]
-        # the weighted covariance of the neutral patch with a posed one, sum w (x - c) q^T, is
-        # moments @ q - c (weight @ q): the moments' three blocks weigh by the neutral's x, y and z
-        neutral = mesh.vertices[self.used]
-        self.moments = sp.vstack([weight, *(weight @ sp.diags(neutral[:, a]) for a in range(3))]).tocsr()
+        self.sends = sp.vstack([sp.csr_matrix((a, (rows, columns)), shape=shape) for a in along]).tocsr()
+        self.offsets = np.einsum("pkd,pd->pk", axes[self.place_of], points - snapped)  # in those frames
 
-    def rotations(self, vertices: np.ndarray) -> np.ndarray:
-        """(N, places, 3, 3): the skin's rotation around each binding place, neutral to each frame."""
-        n, places = len(vertices), len(self.centres)
+    def turns(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per frame (N, V, 3) and place, the skin's turn there: where it takes the place's three neutral
+        axes, each (3, places, N), components first."""
+        n, places = len(vertices), self.sends.shape[0] // 3
         flat = np.take(vertices, self.used, axis=1).transpose(1, 0, 2).reshape(len(self.used), 3 * n)
-        mean, *by_axis = (self.moments @ flat).reshape(4, places, n, 3).transpose(0, 2, 1, 3)
-        covariance = np.stack(by_axis, axis=-2) - self.centres[None, :, :, None] * mean[:, :, None, :]
-        u, _, vt = np.linalg.svd(covariance)
-        turn = np.swapaxes(u @ vt, -1, -2)  # the rotation taking the neutral patch onto the posed one
-        flipped = np.linalg.det(turn) < 0  # a reflection: flip the least certain axis
-        if flipped.any():
-            u[flipped, :, 2] *= -1
-            turn = np.swapaxes(u @ vt, -1, -2)
-        return turn
+        sent = np.ascontiguousarray((self.sends @ flat).reshape(3, places, n, 3).transpose(0, 3, 1, 2))
+        first, second, third = sent  # the covariance's image of each axis, (3, places, N)
+        normal = cross(first, second)
+        size = np.sqrt(np.sqrt((first**2).sum(0) * (second**2).sum(0)))
+        third += normal * (FLAT_PATCH * size / np.maximum(np.sqrt((normal**2).sum(0)), 1e-300))
+        # a patch turned inside out along its normal: the rotation nearest to it keeps the normal's side
+        third *= np.where(np.sum(normal * third, axis=0) < 0, -1.0, 1.0)
+        return polar_rotations(first, second, third)
 
     def pose(self, vertices: np.ndarray) -> np.ndarray:
         """The bound points on the skin of each frame (N, V, 3) -> (N, P, 3)."""
-        turned = np.take(self.rotations(vertices), self.place_of, axis=1)
-        return self.at.on(vertices) + np.einsum("npij,pj->npi", turned, self.offsets)
+        turned = sum(
+            np.take(axis, self.place_of, axis=1) * self.offsets[None, :, k, None]
+            for k, axis in enumerate(self.turns(vertices))
+        )  # (3, P, N)
+        return self.at.on(vertices) + turned.transpose(2, 1, 0)
 
 
 def partners(
@@ -459,11 +497,14 @@ class PartMotion:
         source_parts: list[Part],
         source_landmarks: Landmarks,
         frame: CylinderFrame | None = None,
+        elsewhere: np.ndarray | None = None,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
         ``frame``: the cylinder of the paper's correspondence, whose hidden skin :class:`HiddenSkin`
-        moves (None where every vertex has a partner: the refined correspondence)."""
+        moves (None where every vertex has a partner: the refined correspondence); ``elsewhere``: per
+        skin vertex, whether its partner lies on another part of the source than its skin
+        (stages.retarget.partnered_elsewhere): moved as the hidden skin is."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
@@ -509,6 +550,8 @@ class PartMotion:
         self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
         if frame is not None:
             self.skin_hidden = hidden_vertices(sub_mesh(surface, self.skin)[0], frame)
+            if elsewhere is not None:
+                self.skin_hidden |= elsewhere
             hidden = self.skin[self.skin_hidden]
             source_hidden = source_skin[hidden_vertices(sub_mesh(source, source_skin)[0], frame)]
             if len(hidden):
