@@ -165,14 +165,18 @@ def test_the_ray_under_the_pointer_lands_on_the_surface(server, workspace):
 
 
 def test_ctrl_c_stops_it_cleanly(workspace):
-    process = subprocess.Popen([sys.executable, "-m", "stages.landmark_editor", str(workspace / "in")],
-                               stdout=subprocess.PIPE, text=True)  # fmt: skip
+    # started as from a terminal: a shell's background job (a CI runner's) ignores Ctrl-C, and a child
+    # inherits an ignored signal, so the editor would never see it
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen([sys.executable, "-m", "stages.landmark_editor", str(workspace / "in")],
+                                   stdout=subprocess.PIPE, text=True)  # fmt: skip
+    finally:
+        signal.signal(signal.SIGINT, previous)
     line = process.stdout.readline()
     assert "landmark editor for" in line and "http://127.0.0.1:" in line
     process.send_signal(signal.SIGINT)
-    # the background reader finishes the mesh it is in first (Open3D's first import took over 10 s once, on a
-    # loaded 2-core machine)
-    assert process.wait(timeout=60) == 0
+    assert process.wait(timeout=10) == 0
     assert "stopped" in process.stdout.read()
 
 
