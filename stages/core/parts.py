@@ -205,10 +205,13 @@ def sheets(mesh: Mesh) -> list[np.ndarray]:
     centres = np.zeros((mesh.n_faces, 3))
     np.add.at(centres, faces, mesh.vertices[mesh.face_vertex_indices])
     centres /= mesh.face_vertex_counts[:, None]
+    order = np.argsort(edge, kind="stable")
+    starts = np.r_[0, np.cumsum(uses)[:-1]]
+    piece_of = pieces[mesh.face_vertex_indices[order]]  # each edge use's piece, grouped by edge
+    between = np.minimum.reduceat(piece_of, starts) != np.maximum.reduceat(piece_of, starts)
     joined = []
-    for corners in np.split(np.argsort(edge, kind="stable"), np.cumsum(uses)[:-1]):
-        if len(np.unique(pieces[mesh.face_vertex_indices[corners]])) < 2:
-            continue  # one piece already: no coincident edge between pieces
+    for group in np.flatnonzero(between):  # the coincident edges between two pieces
+        corners = order[starts[group] : starts[group] + uses[group]]
         middle = mesh.vertices[mesh.face_vertex_indices[corners[0]]]  # an end; the edge's side test
         ahead = mesh.vertices[mesh.face_vertex_indices[following[corners[0]]]] - middle
         ahead /= max(float(np.linalg.norm(ahead)), 1e-300)
