@@ -40,7 +40,7 @@ from stages.core.files import write_json_atomically, write_npz_atomically
 from stages.core.frames import output_paths, read_frames
 from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks
 from stages.core.mesh_io import Mesh, MeshError, MeshWriter, frame_suffix, read_mesh
-from stages.core.part_motion import PartMotion, SurfacePoints
+from stages.core.part_motion import PartMotion, SurfacePoints, role_vertices
 from stages.core.parts import (
     FaceAxes,
     Part,
@@ -49,7 +49,6 @@ from stages.core.parts import (
     read_named_mesh,
     read_parts,
     sub_mesh,
-    weld_map,
     welded,
 )
 from stages.core.similarity import apply_transform
@@ -221,15 +220,12 @@ def partnered_elsewhere(skin_mesh: Mesh, skin: np.ndarray, correspondence, sourc
     partners like its skin; the target's lid margins, next to them, then bound to those faces and
     followed the source's lashes, and VTC folded them (bench_whole_head, a blink: the skin crossed
     itself on 366 triangles against the reference's 162). They have no partner on the source's skin,
-    like the skin the cylinder cannot see, and are moved as it is. Coincident vertices (a UV seam)
-    count as one."""
+    like the skin the cylinder cannot see, and are moved as it is. Bound on the skin with its UV seams
+    welded, as the Retargeter binds it, so that a seam's duplicates agree with the welded head."""
     _, kept, resampled = correspondence
-    corners, _, _ = bind_to_surface(Tents.of(skin_mesh), skin, resampled, Tents.of(resampled))
-    elsewhere = ~np.isin(kept[corners], source_skin).all(1)
-    representative = weld_map(skin_mesh)
-    seam = np.zeros(len(skin), dtype=bool)
-    np.logical_or.at(seam, representative, elsewhere)
-    return seam[representative]
+    mesh, keep, unweld = welded(skin_mesh)
+    corners, _, _ = bind_to_surface(Tents.of(mesh), skin[keep], resampled, Tents.of(resampled))
+    return ~np.isin(kept[corners], source_skin).all(1)[unweld]
 
 
 def character_motion(
@@ -256,8 +252,7 @@ def character_motion(
     source_parts = source_parts if len(source_parts) > 1 else []
     elsewhere = None
     if frame is not None and correspondence is not None and source_parts:
-        skin = np.sort(np.concatenate([p.vertices for p in parts if p.role == "skin"]))
-        source_skin = np.sort(np.concatenate([p.vertices for p in source_parts if p.role == "skin"]))
+        skin, source_skin = role_vertices(parts, "skin"), role_vertices(source_parts, "skin")
         elsewhere = partnered_elsewhere(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin)
     return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
                       elsewhere)  # fmt: skip

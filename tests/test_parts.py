@@ -400,6 +400,8 @@ def test_stacked_cards_on_one_root_are_two_sheets_and_a_uv_seam_is_none():
     assert [len(s) for s in sheets(stacked)] == [8, 8]
     beyond = flat_strip(4, 1.0, 0.0, np.array([0.0, -1.0, 0.0]))  # the strip going on past its root
     assert [len(s) for s in sheets(joined(card, beyond))] == [16]
+    folded = flat_strip(4, 1.0, 0.0, np.array([0.0, 0.26, 0.966]))  # folded back 75 degrees past its seam
+    assert [len(s) for s in sheets(joined(card, folded))] == [16]
     assert len(find_parts(stacked)) == 1  # welded, the cards are one part
 
 
@@ -432,6 +434,11 @@ def test_a_wrapped_part_turns_with_the_skin_around_its_root():
     motion = random_rigid(3)
     moved = skin.vertices @ motion[:3, :3].T + motion[:3, 3]
     np.testing.assert_allclose(wrap.pose(moved[None])[0], lash @ motion[:3, :3].T + motion[:3, 3], atol=1e-9)
+    coarse = SkinWrap(skin, np.arange(skin.n_faces), lash, np.repeat(lash[:1], 6, axis=0), radius=1e-4)
+    # a radius far below the triangles' size (a low-poly head): the triangle's corners still decide
+    np.testing.assert_allclose(
+        coarse.pose(moved[None])[0], lash @ motion[:3, :3].T + motion[:3, 3], atol=1e-9
+    )
     wobbled = skin.vertices.copy()
     wobbled[root + 1] += [0.0, 0.0, 0.5]  # a neighbour of the root: its triangles tilt
     tip = wrap.pose(wobbled[None])[0, -1]

@@ -58,6 +58,7 @@ JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from t
 WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
 FLAT_PATCH = 0.01  # the posed normal's share in a wrap patch's turn, where the patch says nothing (SkinWrap)
 POLAR_ROUNDS = 6  # Newton rounds for a rotation factor: 6e-15 from SVD's on ICT's lids (4: 1e-5)
+MATCH_CANDIDATES = 8  # pieces of a partner a piece is matched against: those with the nearest centres
 ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
 
 
@@ -253,7 +254,11 @@ class SkinWrap:
             rows.append(np.full(len(chosen), k))
             columns.append(chosen)
         rows, columns = np.concatenate(rows), np.concatenate(columns)
-        gauss = np.exp(-0.5 * (np.linalg.norm(mesh.vertices[columns] - places[rows], axis=1) / radius) ** 2)
+        # a triangle larger than the radius (a low-poly head) widens its place's weights to its corners,
+        # so that they always count: with weights underflowing to one point, the turn was arbitrary
+        to_corners = np.linalg.norm(mesh.vertices[corners[first]] - places[:, None], axis=2).max(1)
+        width = np.maximum(radius, to_corners)[rows]
+        gauss = np.exp(-0.5 * (np.linalg.norm(mesh.vertices[columns] - places[rows], axis=1) / width) ** 2)
         gauss /= np.bincount(rows, gauss)[rows]
         self.used, columns = np.unique(columns, return_inverse=True)
         # each patch's principal frame (rows): its weighted scatter's eigenvectors, right-handed
@@ -277,11 +282,11 @@ class SkinWrap:
         sent = np.ascontiguousarray((self.sends @ flat).reshape(3, places, n, 3).transpose(0, 3, 1, 2))
         first, second, third = sent  # the covariance's image of each axis, (3, places, N)
         normal = cross(first, second)
-        size = np.sqrt(np.sqrt((first**2).sum(0) * (second**2).sum(0)))
-        third += normal * (FLAT_PATCH * size / np.maximum(np.sqrt((normal**2).sum(0)), 1e-300))
         # a patch turned inside out along its normal: the rotation nearest to it keeps the normal's side
         third *= np.where(np.sum(normal * third, axis=0) < 0, -1.0, 1.0)
-        return polar_rotations(first, second, third)
+        size = np.sqrt(np.sqrt((first**2).sum(0) * (second**2).sum(0)))
+        third += normal * (FLAT_PATCH * size / np.maximum(np.sqrt((normal**2).sum(0)), 1e-300))
+        return polar_rotations(first, second, third)  # each determinant now at least FLAT_PATCH's share
 
     def pose(self, vertices: np.ndarray) -> np.ndarray:
         """The bound points on the skin of each frame (N, V, 3) -> (N, P, 3)."""
@@ -322,17 +327,25 @@ def matched_pieces(part: Mesh, partner: Mesh) -> tuple[np.ndarray, np.ndarray]:
     own, theirs = sheets(part), sheets(partner)
     if len(own) < 2 or len(theirs) < 2:
         return corners, weights
+    from scipy.spatial import cKDTree
+
     surfaces = [sub_mesh(partner, vertices)[0] for vertices in theirs]
-    # found[i][j]: piece i's closest points on piece j (points, corners, weights)
-    found = [[closest_points(surface, part.vertices[piece]) for surface in surfaces] for piece in own]
-
-    def mean_distance(i: int, j: int) -> float:
-        return float(np.linalg.norm(found[i][j][0] - part.vertices[own[i]], axis=1).mean())
-
-    cost = np.array([[mean_distance(i, j) for j in range(len(theirs))] for i in range(len(own))])
+    # each piece against the MATCH_CANDIDATES pieces of the partner with the nearest centres (stacked cards
+    # share theirs), so that a hundred cards against a hundred cost no ten thousand closest-point searches
+    centres = np.array([surface.vertices.mean(0) for surface in surfaces])
+    k = min(MATCH_CANDIDATES, len(theirs))
+    candidates = cKDTree(centres).query([part.vertices[piece].mean(0) for piece in own], k=k)[1]
+    cost = np.full((len(own), len(theirs)), 1e30)  # never chosen where another assignment exists
+    found = {}  # (i, j): piece i's closest points on piece j (points, corners, weights)
+    for i, piece in enumerate(own):
+        for j in np.atleast_1d(candidates[i]):
+            found[i, j] = closest_points(surfaces[j], part.vertices[piece])
+            cost[i, j] = np.linalg.norm(found[i, j][0] - part.vertices[piece], axis=1).mean()
     for i, j in zip(*linear_sum_assignment(cost), strict=True):
-        corners[own[i]] = theirs[j][found[i][j][1]]
-        weights[own[i]] = found[i][j][2]
+        if (i, j) not in found:
+            continue  # no candidate left for it: the whole partner, as above
+        corners[own[i]] = theirs[j][found[i, j][1]]
+        weights[own[i]] = found[i, j][2]
     shared = weld_map(part)  # coincident vertices of two sheets (a strip's shared roots) keep together
     return corners[shared], weights[shared]
 
@@ -381,11 +394,11 @@ class RootCorrection:
     """Followed parts that touch the skin in the neutral keep touching it.
 
     A part's *roots* are its vertices on the skin. Each frame, what a root misses
-    of the skin (its wrapped place) is added to the part's vertices nearest to it,
-    fading to nothing over FALLOFF: the root stays on the lid, the tip keeps the
-    source's motion. Roots are looked up within each part, so that coincident
-    roots of two parts (a lash and the lacrimal fluid on one lid vertex) both land
-    on the skin.
+    of the skin (its closest skin point in the neutral, carried by the skin) is
+    added to the part's vertices nearest to it, fading to nothing over FALLOFF:
+    the root stays on the lid, the tip keeps the source's motion. Roots are looked
+    up within each part, so that coincident roots of two parts (a lash and the
+    lacrimal fluid on one lid vertex) both land on the skin.
     """
 
     def __init__(

@@ -40,6 +40,7 @@ from stages.core.mesh_io import Mesh
 ROLES = ("skin", "eyeball", "upper_teeth", "lower_teeth", "gums", "tongue", "attached")
 WELD_FRACTION = 1e-7  # coincident: closer than this fraction of the mesh's diagonal
 SPHERE_RESIDUAL = 0.05  # an eyeball's vertices lie within this fraction of its radius of a sphere
+STACKED = 0.5  # cosine: two faces on one coincident edge, run the same way, lie over each other (sheets)
 ATTACHED_FRACTION = 0.04  # an attached part's median distance to the skin, in eye distances
 
 
@@ -182,8 +183,10 @@ def find_parts(mesh: Mesh, face_names: list[str] | None = None) -> list[Part]:
 def sheets(mesh: Mesh) -> list[np.ndarray]:
     """A part's sheets (sorted vertex indices each): faces joined by their shared vertices, and across
     coincident edges where the surface goes on past the edge, as it does over a UV seam split into
-    duplicate vertices; not where a second sheet starts on the edge and lies over the first, as ICT's
-    stacked lash cards do on their shared roots (so a strip of cards is one part but several sheets)."""
+    duplicate vertices, at any crease; not where a second sheet starts on the edge, runs it the same way
+    and lies over the first (within 60 degrees), as ICT's stacked lash cards do on their shared roots:
+    a strip of cards is one part but several sheets. Cards whose roots share vertices (welded) are one
+    sheet, and are matched as one piece."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -217,10 +220,15 @@ def sheets(mesh: Mesh) -> list[np.ndarray]:
         ahead /= max(float(np.linalg.norm(ahead)), 1e-300)
         side = centres[faces[corners]] - middle
         side -= np.outer(side @ ahead, ahead)  # each face's direction away from the edge
+        # each face's way along the edge: a surface going on over a seam runs it the other way
+        way = welded[mesh.face_vertex_indices[corners]] < welded[mesh.face_vertex_indices[following[corners]]]
         for i in range(len(corners)):
             for j in range(i + 1, len(corners)):
                 a, b = pieces[mesh.face_vertex_indices[corners[[i, j]]]]
-                if a != b and side[i] @ side[j] < 0:  # on opposite sides: the surface goes on
+                lies_over = way[i] == way[j] and side[i] @ side[j] > STACKED * np.sqrt(
+                    (side[i] @ side[i]) * (side[j] @ side[j])
+                )  # the same way, on the same side: a second sheet laid over the first
+                if a != b and not lies_over:
                     joined.append((a, b))
     count = pieces.max() + 1
     if joined:
