@@ -213,7 +213,7 @@ def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
 
 def test_the_whole_head_crosses_itself_no_more_than_the_reference_on_a_blink_and_a_smile(whole_head):
     """Self-intersecting triangles of the whole head (pymeshlab), against the reference's 7786 and 7696.
-    Measured: a skin-only source 7652 and 7656, its lashes wrapped to the lids and turning as the skin
+    Measured: a skin-only source 7655 and 7658, its lashes wrapped to the lids and turning as the skin
     around their roots turns (one triangle's frame per lash gave 8072 and 7780); a source with parts
     7717 and 7590, each lash card following its own card and the lid margins next to the source's
     lashes moved as hidden skin (the lids bound to the source's lashes folded: 8096 and 7776)."""

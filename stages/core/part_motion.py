@@ -224,7 +224,7 @@ class SkinWrap:
     whatever skin is nearest to it. One triangle's frame turned a lash as that triangle alone turns, and
     neighbouring lashes, bound to triangles that turn apart, crossed (bench_whole_head, skin-only source
     on a blink: lashes with lashes 1787 crossing triangles against the reference's 1453, the whole head
-    8072 against 7786; with the skin around, 1538 and 7652).
+    8072 against 7786; with the skin around, 1537 and 7655).
 
     Each patch is taken in its neutral principal frame (its scatter's eigenvectors); per frame, where
     the weighted covariance sends those three directions makes a matrix whose rotation factor is the
