@@ -430,11 +430,11 @@ def test_a_wrapped_part_turns_with_the_skin_around_its_root():
     skin = quad_grid(12, 10, size=10.0)
     root = 4 * 10 + 4  # an interior vertex
     lash = skin.vertices[root] + np.outer(np.linspace(0.0, 1.0, 6), [0.0, 0.3, 1.0])
-    wrap = SkinWrap(skin, np.arange(skin.n_faces), lash, np.repeat(lash[:1], 6, axis=0), radius=1.5)
+    wrap = SkinWrap(skin, lash, np.repeat(lash[:1], 6, axis=0), radius=1.5)
     motion = random_rigid(3)
     moved = skin.vertices @ motion[:3, :3].T + motion[:3, 3]
     np.testing.assert_allclose(wrap.pose(moved[None])[0], lash @ motion[:3, :3].T + motion[:3, 3], atol=1e-9)
-    coarse = SkinWrap(skin, np.arange(skin.n_faces), lash, np.repeat(lash[:1], 6, axis=0), radius=1e-4)
+    coarse = SkinWrap(skin, lash, np.repeat(lash[:1], 6, axis=0), radius=1e-4)
     # a radius far below the triangles' size (a low-poly head): the triangle's corners still decide
     np.testing.assert_allclose(
         coarse.pose(moved[None])[0], lash @ motion[:3, :3].T + motion[:3, 3], atol=1e-9

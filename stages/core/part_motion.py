@@ -233,20 +233,18 @@ class SkinWrap:
     nothing measurable (the lashes' crossings above within two triangles).
     """
 
-    def __init__(
-        self, mesh: Mesh, skin_faces: np.ndarray, points: np.ndarray, anchors: np.ndarray, radius: float
-    ):
+    def __init__(self, skin: Mesh, points: np.ndarray, anchors: np.ndarray, radius: float):
+        """``skin``: the skin's faces on all of the mesh's vertices (:func:`skin_of`)."""
         import scipy.sparse as sp
         from scipy.spatial import cKDTree
 
-        skin = skin_of(mesh, skin_faces)
         snapped, corners, weights = closest_points(skin, anchors)
         self.at = SurfacePoints(corners, weights)
         # one turn per distinct binding place (a lash strip's vertices share their roots')
         places, self.place_of = np.unique(snapped, axis=0, return_inverse=True)
         self.place_of = self.place_of.ravel()
         skin_vertices = np.unique(skin.face_vertex_indices)
-        around = cKDTree(mesh.vertices[skin_vertices]).query_ball_point(places, 2 * radius)
+        around = cKDTree(skin.vertices[skin_vertices]).query_ball_point(places, 2 * radius)
         first = np.unique(self.place_of, return_index=True)[1]
         rows, columns = [], []
         for k, near in enumerate(around):
@@ -256,13 +254,13 @@ class SkinWrap:
         rows, columns = np.concatenate(rows), np.concatenate(columns)
         # a triangle larger than the radius (a low-poly head) widens its place's weights to its corners,
         # so that they always count: with weights underflowing to one point, the turn was arbitrary
-        to_corners = np.linalg.norm(mesh.vertices[corners[first]] - places[:, None], axis=2).max(1)
+        to_corners = np.linalg.norm(skin.vertices[corners[first]] - places[:, None], axis=2).max(1)
         width = np.maximum(radius, to_corners)[rows]
-        gauss = np.exp(-0.5 * (np.linalg.norm(mesh.vertices[columns] - places[rows], axis=1) / width) ** 2)
+        gauss = np.exp(-0.5 * (np.linalg.norm(skin.vertices[columns] - places[rows], axis=1) / width) ** 2)
         gauss /= np.bincount(rows, gauss)[rows]
         self.used, columns = np.unique(columns, return_inverse=True)
         # each patch's principal frame (rows): its weighted scatter's eigenvectors, right-handed
-        spread = mesh.vertices[self.used][columns]
+        spread = skin.vertices[self.used][columns]
         spread -= np.stack([np.bincount(rows, gauss * spread[:, a]) for a in range(3)], axis=1)[rows]
         scatter = np.zeros((len(places), 3, 3))
         np.add.at(scatter, rows, gauss[:, None, None] * spread[:, :, None] * spread[:, None, :])
@@ -322,13 +320,12 @@ def matched_pieces(part: Mesh, partner: Mesh) -> tuple[np.ndarray, np.ndarray]:
     least mean closest-point distance in all (the Hungarian method). Pieces left without a match, where
     the two have different counts, take the whole partner. Coincident vertices take one partner point."""
     from scipy.optimize import linear_sum_assignment
+    from scipy.spatial import cKDTree
 
     _, corners, weights = closest_points(partner, part.vertices)
     own, theirs = sheets(part), sheets(partner)
     if len(own) < 2 or len(theirs) < 2:
         return corners, weights
-    from scipy.spatial import cKDTree
-
     surfaces = [sub_mesh(partner, vertices)[0] for vertices in theirs]
     # each piece against the MATCH_CANDIDATES pieces of the partner with the nearest centres (stacked cards
     # share theirs), so that a hundred cards against a hundred cost no ten thousand closest-point searches
@@ -401,12 +398,11 @@ class RootCorrection:
     lacrimal fluid on one lid vertex) both land on the skin.
     """
 
-    def __init__(
-        self, surface: Mesh, skin_faces, touching_skin, followed_parts: list[np.ndarray], eye_distance
-    ):
+    def __init__(self, skin: Mesh, touching_skin, followed_parts: list[np.ndarray], eye_distance):
+        """``skin``: the skin's faces on all of the mesh's vertices (:func:`skin_of`)."""
         from scipy.spatial import cKDTree
 
-        points = surface.vertices
+        points = skin.vertices
         rows, nearest_roots, falloff, first = [], [], [], 0  # rows: positions in the followed vertices
         for vertices in followed_parts:
             roots = np.flatnonzero(touching_skin[vertices])
@@ -424,7 +420,7 @@ class RootCorrection:
         self.on_skin = None  # the roots' places on the skin, and their offsets from there (within TOUCHING)
         if len(self.root_rows):
             at_roots = points[followed[self.root_rows]]
-            snapped, corners, weights = closest_points(skin_of(surface, skin_faces), at_roots)
+            snapped, corners, weights = closest_points(skin, at_roots)
             self.on_skin, self.offsets = SurfacePoints(corners, weights), at_roots - snapped
 
     def correct(self, followed: np.ndarray, posed: np.ndarray) -> None:
@@ -553,12 +549,13 @@ class PartMotion:
         self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
         skin_faces = np.flatnonzero(np.isin(target.face_vertex_indices[target.face_starts], self.skin))
         surface = target.with_vertices(aligned)
+        skin_surface = skin_of(surface, skin_faces)  # what wrapped parts and roots bind to
         touching_skin = on_skin(aligned, self.skin)
         self.wrap = None
         if len(self.attached):
             anchors = attachment_anchors(aligned, touching_skin, wrapped)
             radius = WRAP_RADIUS * source_axes.eye_distance
-            self.wrap = SkinWrap(surface, skin_faces, aligned[self.attached], anchors, radius)
+            self.wrap = SkinWrap(skin_surface, aligned[self.attached], anchors, radius)
         self.hidden_skin = None
         self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
         if frame is not None:
@@ -575,7 +572,7 @@ class PartMotion:
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
             eye_distance = source_axes.eye_distance
-            self.roots = RootCorrection(surface, skin_faces, touching_skin, followed_parts, eye_distance)
+            self.roots = RootCorrection(skin_surface, touching_skin, followed_parts, eye_distance)
         self.contacts = contacts(target, aligned, parts, target_axes, source_axes.eye_distance)
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:

@@ -199,9 +199,9 @@ def sheets(mesh: Mesh) -> list[np.ndarray]:
     following = np.arange(len(faces)) + 1
     last = np.r_[mesh.face_starts[1:], len(faces)] - 1
     following[last] = mesh.face_starts
-    welded = weld_map(mesh)
+    representative = weld_map(mesh)
     ends = np.sort(
-        welded[np.column_stack([mesh.face_vertex_indices, mesh.face_vertex_indices[following]])], 1
+        representative[np.column_stack([mesh.face_vertex_indices, mesh.face_vertex_indices[following]])], 1
     )
     _, edge, uses = np.unique(ends, axis=0, return_inverse=True, return_counts=True)
     edge = edge.ravel()
@@ -221,7 +221,10 @@ def sheets(mesh: Mesh) -> list[np.ndarray]:
         side = centres[faces[corners]] - middle
         side -= np.outer(side @ ahead, ahead)  # each face's direction away from the edge
         # each face's way along the edge: a surface going on over a seam runs it the other way
-        way = welded[mesh.face_vertex_indices[corners]] < welded[mesh.face_vertex_indices[following[corners]]]
+        way = (
+            representative[mesh.face_vertex_indices[corners]]
+            < representative[mesh.face_vertex_indices[following[corners]]]
+        )
         for i in range(len(corners)):
             for j in range(i + 1, len(corners)):
                 a, b = pieces[mesh.face_vertex_indices[corners[[i, j]]]]
