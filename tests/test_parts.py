@@ -93,6 +93,7 @@ EXPRESSIONS = {
     "blink": {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0},
     "smile_brows": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0, "browInnerUp_L": 1.0, "browInnerUp_R": 1.0},
 }
+NECK_AND_FACE = np.arange(11248)  # ICT's face region, head and neck: what a skin-only capture holds
 STILL = {  # parts the reference keeps still in a frame
     "jaw_open": ("upper_teeth", "eyeball"),
     "blink": ("upper_teeth", "lower_teeth", "eyeball"),
@@ -236,6 +237,41 @@ def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
     for k, frame in enumerate(EXPRESSIONS):
         assert entering_rigid_parts(target, parts, reference[k]) >= 30, frame  # lips pressed onto teeth
         assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-4 per frame
+
+
+@pytest.mark.parametrize("whole_source", [False, True], ids=["skin-only source", "whole-head source"])
+def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(whole_source):
+    """Skin the cylinder cannot see at the base of the neck (behind the collar's curve) took the jaw's
+    rigid motion, 14 cm below its hinge: on this identity 5.0 cm (a skin-only source) and 7.6 cm (a
+    source with parts) on a jaw open, where the reference keeps it still. Bones now guide only the hidden
+    skin near them; measured after: 0.089 cm with either source."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.chain import correspond
+    from stages.core.parts import sub_mesh
+    from stages.datasets.ict_capture import ACTOR
+    from stages.datasets.ict_facekit import ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    marks = kit.info["idx_to_landmark_verts"]
+    identity = {"identity007": 1.2, "identity002": -1.1, "identity009": -0.6}  # no bench's or test's target
+    target = kit.neutral.with_vertices(kit.vertices(identity=identity))
+    head = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
+    source = head if whole_source else sub_mesh(head, NECK_AND_FACE)[0]  # a 4D capture: face, head, neck
+    source_landmarks, target_landmarks = Landmarks(source.vertices[marks]), Landmarks(target.vertices[marks])
+    chain = correspond(source, source_landmarks, target, target_landmarks)
+    parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
+    own = detect_roles(source, find_parts(source, names), source_landmarks).parts if whole_source else []
+    motion = chain.character_motion(target, parts, target_landmarks, source, own, source_landmarks)
+    frame = kit.vertices(identity=ACTOR, expression={"jawOpen": 1.0})[: source.n_vertices]
+    skin = chain.retargeter(target, frames=1, face_names=names, motion=motion).frames([frame])
+    result = chain.to_target_frame(motion.pose(np.asarray(skin), frame[None])[0])
+    reference = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
+    neck = np.arange(9409, NECK_AND_FACE[-1] + 1)  # ICT's head and neck, behind the face region
+    still = neck[np.linalg.norm(reference[neck] - target.vertices[neck], axis=1) < 0.01]
+    assert len(still) > 1000
+    assert np.linalg.norm(result[still] - target.vertices[still], axis=1).max() <= 0.15
 
 
 def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():

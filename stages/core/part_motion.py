@@ -53,6 +53,9 @@ FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a sour
 # guide fading in over HIDDEN_FADE from the visible skin (eye distances; bench_whole_head measured both).
 HIDDEN_MATCH = 0.1
 HIDDEN_FADE = 0.05
+# Hidden skin within BONE_REACH of a bone (teeth, eyeballs, gums, tongue) takes its motion, fading out by twice
+# that (eye distances: ICT's mouth socket lies within 0.15 of its teeth and gums, its eye sockets within 0.03)
+BONE_REACH = 0.2
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
 WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
@@ -435,11 +438,13 @@ class HiddenSkin:
     """The target's skin that the cylinder cannot see, moved by a guide instead of VTC's guess (module doc).
 
     ``hidden``: those target vertices; ``visible``: the rest of its skin; ``source_hidden``: the source's
-    own hidden skin (may be empty); ``skull_weight``: per hidden vertex, 1 above the bite, 0 below it.
+    own hidden skin (may be empty); ``skull_weight``: per hidden vertex, 1 above the bite, 0 below it;
+    ``bones``: the target's parts that move rigidly with the skull or the jaw (teeth, eyeballs, gums and
+    tongue), whose motion guides only the hidden skin within BONE_REACH of them.
     """
 
     def __init__(
-        self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, eye_distance: float
+        self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, eye_distance: float
     ):
         from scipy.spatial import cKDTree
 
@@ -447,6 +452,14 @@ class HiddenSkin:
         self.skull_weight = skull_weight[None, :, None]
         from_visible = cKDTree(aligned[visible]).query(self.rest)[0]
         self.fade = np.clip(from_visible / (HIDDEN_FADE * eye_distance), 0.0, 1.0)[None, :, None]
+        # The skull's and the jaw's motion is the motion of skin lying on them: the mouth socket around
+        # the teeth, the eye sockets around the eyeballs. Skin hidden far from every bone (the underside
+        # of the chin, the base of the neck behind the collar) keeps VTC's guess from the visible skin
+        # around it: taking the jaw's motion there, 14 cm below the hinge, it flew 6-7 cm on a jaw open.
+        self.on_bone = np.ones((1, len(hidden), 1))
+        if len(bones):
+            reach = cKDTree(aligned[bones]).query(self.rest)[0] / (BONE_REACH * eye_distance)
+            self.on_bone = np.clip(2.0 - reach, 0.0, 1.0)[None, :, None]
         self.follow = np.zeros((1, len(hidden), 1))
         self.partner = None  # the closest points on the source's own hidden skin
         surface = sub_mesh(source, source_hidden)[0]
@@ -462,6 +475,7 @@ class HiddenSkin:
         # blends as a + w (b - a): fewer passes over (N, H, 3) than w b + (1 - w) a
         with_jaw = transform_points(jaw, self.rest)
         guide = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
+        guide = guessed + self.on_bone * (guide - guessed)
         if self.partner is not None:
             followed = self.offset + self.partner.on(source_frames)
             guide += self.follow * (followed - guide)
@@ -566,8 +580,9 @@ class PartMotion:
             source_hidden = source_skin[hidden_vertices(sub_mesh(source, source_skin)[0], frame)]
             if len(hidden):
                 visible = np.setdiff1d(self.skin, hidden)
+                bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
                 self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
-                                              skull_weight(hidden), source_axes.eye_distance)  # fmt: skip
+                                              skull_weight(hidden), bones, source_axes.eye_distance)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
