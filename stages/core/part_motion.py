@@ -53,8 +53,8 @@ FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a sour
 # guide fading in over HIDDEN_FADE from the visible skin (eye distances; bench_whole_head measured both).
 HIDDEN_MATCH = 0.1
 HIDDEN_FADE = 0.05
-# Hidden skin within BONE_REACH of a bone (teeth, eyeballs, gums, tongue) takes its motion, fading out by twice
-# that (eye distances: ICT's mouth socket lies within 0.15 of its teeth and gums, its eye sockets within 0.03)
+# Hidden skin within BONE_REACH of a bone (teeth, eyeballs, gums, tongue) takes its motion, fading out by
+# twice that (eye distances: ICT's mouth socket lies within 0.15 of its teeth and gums, eye sockets 0.03)
 BONE_REACH = 0.2
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
@@ -582,7 +582,8 @@ class PartMotion:
                 visible = np.setdiff1d(self.skin, hidden)
                 bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
                 self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
-                                              skull_weight(hidden), bones, source_axes.eye_distance)  # fmt: skip
+                                              skull_weight(hidden), bones,
+                                              source_axes.eye_distance)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
