@@ -21,7 +21,10 @@ whole head and onto the same person's face region alone, in the same run.
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -46,6 +49,16 @@ from stages.datasets.ict_facekit import (  # noqa: E402
     MOUTH_SOCKET_VERTICES,
     ICTFaceKit,
 )
+from stages.datasets.ict_whole_heads import (  # noqa: E402
+    CAPTURED_SKIN,
+    CAPTURES,
+    FRAMES,
+    WholeHead,
+    whole_head,
+    write_captures,
+    write_targets,
+)
+from stages.datasets.ict_whole_heads import TARGETS as WHOLE_HEADS  # noqa: E402
 from stages.evaluation.metrics import entering_rigid_parts, self_intersecting  # noqa: E402
 from stages.topology import correct_topology  # noqa: E402
 
@@ -158,14 +171,176 @@ def crossings_between(vertices: np.ndarray, triangles: np.ndarray, of_group: np.
     return counts
 
 
+# --- whole heads of a population, through the workflow ----------------------------------------------
+
+STILL_MOTION = 0.01  # cm: a vertex the reference moves less than this is kept still by the actor
+GOALS = {  # figure: (goal, how it is compared), issue #30
+    "still: largest motion": 0.05,
+    "outside the face: largest error": 0.5,
+    "inside the face: largest error over the perfect correspondence's": 0.1,
+    "touching pairs: largest gap": 0.005,
+    "spikes over the source frame's": 10,
+    "flipped faces over the source frame's": 10,
+}
+
+
+def run_workflow(captures: Path, targets: Path, results: Path, workdir: Path) -> float:
+    """``snakemake --cores 2`` over the folders, as a user runs it; its seconds."""
+    command = [sys.executable, "-m", "snakemake", "--cores", "2", "--snakefile", str(ROOT / "Snakefile"),
+               "-d", str(workdir), "--config", "inputs=folders", f"captures_dir={captures}",
+               f"targets_dir={targets}", f"results_dir={results}", "pictures=false"]  # fmt: skip
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(f"the workflow failed:\n{done.stderr[-4000:]}")
+    return time.perf_counter() - start
+
+
+def face_region_of(head: WholeHead) -> np.ndarray:
+    """(V,): the head's vertices on the model's face region (a remeshed skin's: made on it)."""
+    inside = np.arange(head.mesh.n_vertices) < FACE_REGION_VERTICES
+    if head.follows is not None:
+        n_skin = head.follows.matrix.shape[0]
+        made_on = head.follows.used[head.follows.matrix.indices].reshape(n_skin, -1)
+        inside = np.concatenate([(made_on < FACE_REGION_VERTICES).all(1), np.zeros(head.mesh.n_vertices
+                                 - n_skin, dtype=bool)])  # fmt: skip
+    return inside
+
+
+def perfect_worst(kit, names, capture: str, identity, frames: np.ndarray) -> np.ndarray:
+    """Per frame, the largest face-region error of the same transfer with a perfect correspondence."""
+    from stages.core.parts import sub_mesh
+
+    head = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
+    whole = CAPTURES[capture]
+    source = head if whole else sub_mesh(head, CAPTURED_SKIN)[0]
+    target = kit.neutral.with_vertices(kit.vertices(identity=identity))
+    result = Head(kit, names, source, target, whole, len(frames), perfect=True).frames(frames)
+    reference = np.stack([kit.vertices(identity=identity, expression=w) for w in FRAMES.values()])
+    face = np.arange(FACE_REGION_VERTICES)
+    return np.linalg.norm(result[:, face] - reference[:, face], axis=2).max(1)
+
+
+def population(kit, figures: Figures, scratch: Path) -> None:
+    """bench_whole_head over ICT whole heads (stages.datasets.ict_whole_heads), through the workflow."""
+    from stages.core.frames import read_named_points
+    from stages.core.mesh_io import read_mesh
+    from stages.core.parts import read_named_mesh, read_parts
+
+    captures, targets, results = scratch / "captures", scratch / "targets", scratch / "results"
+    write_captures(kit, captures)
+    write_targets(kit, targets)
+    seconds = run_workflow(captures, targets, results, scratch / "workdir")
+    figures.number("population: workflow seconds", round(seconds, 1))
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    per_part = figures.table(
+        "population_parts",
+        "Whole heads of a population through the workflow: per source, target, frame and part role, the mean "
+        f"and largest distance from T + (S' - S), and the largest motion of the vertices the reference moves "
+        f"less than {STILL_MOTION} cm (cm)",
+        ["source", "target", "frame", "role", "mean error", "largest error", "still: largest motion"],
+    )
+    per_frame = figures.table(
+        "population_frames",
+        "Whole heads of a population, per source, target and frame: the largest motion of what the actor "
+        "keeps still, the largest error outside and inside the face region and inside it with a perfect "
+        "correspondence (targets on the model's mesh), the largest gap of vertex pairs that coincide in the "
+        "neutral (cm); spikes and flipped faces of the result and of the source frame (the workflow's "
+        "metrics)",
+        ["source", "target", "frame", "still: largest motion", "outside the face: largest error",
+         "inside the face: largest error", "inside, perfect correspondence", "touching pairs: largest gap",
+         "spikes", "source spikes", "flipped faces", "source flipped faces"],
+    )  # fmt: skip
+    worst: dict[tuple[str, str], dict[str, float]] = {}  # (source, target): figure: worst over frames
+    for capture in CAPTURES:
+        source_frames = np.stack([kit.vertices(identity=ACTOR, expression=w) for w in FRAMES.values()])
+        if not CAPTURES[capture]:
+            source_frames = source_frames[:, CAPTURED_SKIN]
+        for target_name, (identity, remeshing) in WHOLE_HEADS.items():
+            pair = results / capture / target_name
+            head = whole_head(kit, identity, remeshing)
+            neutral, _ = read_named_mesh(targets / target_name / "neutral.obj")
+            parts = read_parts(pair / "parts" / "target.json", neutral.n_vertices)
+            frame_names, result = read_named_points(sorted((pair / "points").glob("*.npz")))
+            assert frame_names == list(FRAMES), frame_names
+            answers = targets / target_name / "reference" / capture
+            reference = np.stack([read_mesh(answers / f"{f}.ply").vertices for f in FRAMES])
+            metrics = {row["frame"]: row for row in json.loads((pair / "metrics.json").read_text())["frames"]}
+            size = np.linalg.norm(np.ptp(neutral.vertices, axis=0))
+            touching = cKDTree(neutral.vertices).query_pairs(1e-7 * size, output_type="ndarray")
+            inside = face_region_of(head)
+            perfect = [None] * len(FRAMES)
+            if remeshing is None:
+                perfect = [
+                    round(float(p), 3) for p in perfect_worst(kit, names, capture, identity, source_frames)
+                ]
+            error = np.linalg.norm(result - reference, axis=2)
+            motion = np.linalg.norm(result - neutral.vertices, axis=2)
+            still = np.linalg.norm(reference - neutral.vertices, axis=2) < STILL_MOTION
+            for k, frame in enumerate(FRAMES):
+                for role in sorted({p.role for p in parts}):
+                    chosen = np.concatenate([p.vertices for p in parts if p.role == role])
+                    kept = chosen[still[k][chosen]]
+                    still_max = round(float(motion[k][kept].max()), 3) if len(kept) else None
+                    errors = error[k][chosen]
+                    per_part.append([capture, target_name, frame, role, round(float(errors.mean()), 4),
+                                     round(float(errors.max()), 3), still_max])  # fmt: skip
+                gap = np.linalg.norm(result[k][touching[:, 0]] - result[k][touching[:, 1]], axis=1)
+                row = metrics[frame]
+                figures_of_frame = {
+                    "still: largest motion": float(motion[k][still[k]].max()),
+                    "outside the face: largest error": float(error[k][~inside].max()),
+                    "inside the face: largest error": float(error[k][inside].max()),
+                    "touching pairs: largest gap": float(gap.max()) if len(gap) else 0.0,
+                    "spikes over the source frame's": row["spikes"] - row["source_spikes"],
+                    "flipped faces over the source frame's": row["flipped_faces"]
+                    - row["source_flipped_faces"],
+                }
+                if perfect[k] is not None:
+                    over = figures_of_frame["inside the face: largest error"] - perfect[k]
+                    figures_of_frame["inside the face: largest error over the perfect correspondence's"] = (
+                        over
+                    )
+                per_frame.append([capture, target_name, frame,
+                                  *(round(figures_of_frame[f], 3) for f in (
+                                      "still: largest motion", "outside the face: largest error",
+                                      "inside the face: largest error")),
+                                  perfect[k], f"{figures_of_frame['touching pairs: largest gap']:.1e}",
+                                  row["spikes"], row["source_spikes"], row["flipped_faces"],
+                                  row["source_flipped_faces"]])  # fmt: skip
+                mine = worst.setdefault((capture, target_name), {})
+                for name, value in figures_of_frame.items():
+                    mine[name] = max(mine.get(name, -np.inf), value)
+    summary = figures.table(
+        "population_summary",
+        "Over the population, per source: each target's worst frame, the median and the worst of those over "
+        "the targets, against the goal (issue #30)",
+        ["source", "figure", "median target", "worst target", "which", "goal", "met on every target"],
+    )
+    for capture in CAPTURES:
+        for name, goal in GOALS.items():
+            values = {t: w[name] for (c, t), w in worst.items() if c == capture and name in w}
+            which = max(values, key=values.get)
+            summary.append([capture, name, round(float(np.median(list(values.values()))), 4),
+                            round(values[which], 4), which, goal, max(values.values()) <= goal])  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
     parser.add_argument("--frames", type=int, default=300, help="frames of the timed performance")
+    parser.add_argument("--population", choices=["yes", "no", "only"], default="yes",
+                        help="the population of whole heads through the workflow (some minutes)")  # fmt: skip
     add_out_argument(parser, "bench_whole_head")
     args = parser.parse_args()
     figures = Figures("bench_whole_head")
     kit = ICTFaceKit(args.ict)
+    if args.population != "no":
+        with tempfile.TemporaryDirectory(prefix="bench_whole_head_") as scratch:
+            population(kit, figures, Path(scratch))
+    if args.population == "only":
+        figures.write(args.out)
+        return
     names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
     target = kit.neutral.with_vertices(kit.vertices(identity=TARGETS["ict_b"]))
     actor = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))

@@ -518,3 +518,45 @@ def test_a_part_follows_the_sources_own_part_and_its_root_keeps_to_the_skin():
     far = along > FALLOFF * axes.eye_distance
     assert far.sum() >= 6
     np.testing.assert_allclose(posed[lash[far]], frame[lash[far]], atol=1e-9)
+
+
+def test_a_remeshed_whole_head_reads_back_as_its_parts_and_follows_the_model(tmp_path):
+    """bench_whole_head's remeshed characters (stages.datasets.ict_whole_heads): the skin on another
+    topology, every other part as the model has it, written as an OBJ with a name per part."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.core.parts import read_named_mesh
+    from stages.datasets.ict_facekit import ICTFaceKit
+    from stages.datasets.ict_whole_heads import SKIN_VERTICES, TARGETS, whole_head, write_named_obj
+
+    kit = ICTFaceKit(ICT)
+    identity, remeshing = TARGETS["head_h_remeshed"]
+    head = whole_head(kit, identity, remeshing)
+    write_named_obj(head.mesh, head.face_names, tmp_path / "neutral.obj")
+    mesh, names = read_named_mesh(tmp_path / "neutral.obj")
+    np.testing.assert_allclose(mesh.vertices, head.mesh.vertices, atol=1e-6)
+    model_parts = find_parts(kit.neutral, obj_face_names(kit.model_dir / "generic_neutral_mesh.obj"))
+    parts = find_parts(mesh, names)
+    assert sorted(p.name for p in parts) == sorted(p.name for p in model_parts)  # 46 pieces, by name
+    skin = next(p for p in parts if p.name == "M_Face")
+    assert len(skin.vertices) != SKIN_VERTICES  # another topology
+    model = kit.vertices(identity=identity)
+    np.testing.assert_allclose(head.of_model(model), head.mesh.vertices, atol=1e-3)  # its rest: itself
+    assert np.array_equal(head.of_model(model)[-100:], model[-100:])  # the lashes as the model's
+
+
+def test_vertices_that_coincide_in_the_neutral_move_as_one_point_led_by_the_rigid_part_then_the_skin():
+    from stages.core.part_motion import Coincident
+
+    rest = np.array(
+        [[0.0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0], [2, 0, 0], [9, 9, 9]]
+    )
+    parts = [Part("face", "skin", np.array([0, 2])), Part("lash", "attached", np.array([1, 3, 5])),
+             Part("eye", "eyeball", np.array([4])), Part("fluid", "attached", np.array([6, 7]))]  # fmt: skip
+    moved = rest[None] + np.random.default_rng(3).normal(size=(2, 8, 3))
+    joined = moved.copy()
+    Coincident(rest, parts).join(joined)
+    np.testing.assert_allclose(joined[:, 1], moved[:, 0])  # the skin leads a lash root
+    np.testing.assert_allclose(joined[:, [2, 3]], moved[:, [4, 4]])  # an eyeball leads the skin
+    np.testing.assert_allclose(joined[:, [5, 6]], moved[:, [5, 6]].mean(1, keepdims=True).repeat(2, 1))
+    np.testing.assert_array_equal(joined[:, [0, 4, 7]], moved[:, [0, 4, 7]])  # leaders and loners stay

@@ -506,6 +506,55 @@ def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxe
     return obstacles
 
 
+class Coincident:
+    """Vertices that lie in one place in the neutral, of one part or of two, move as one point.
+
+    Each part moves by its own rule, so two parts touching at a vertex (a lash's root on the lacrimal
+    fluid, the eye occlusion's rim on the lid) part wherever their rules differ: on a remeshed skin no
+    lash root lies on a skin vertex, the roots are not corrected, and coincident pairs opened 0.067 cm
+    on a blink (bench_whole_head, population). Each group of coincident vertices takes the position of
+    its leaders: a rigid part's vertices where it has them (they must stay rigid), else the skin's (what
+    is seen), else the mean of all.
+    """
+
+    LEAD = {"eyeball": 0, "upper_teeth": 0, "lower_teeth": 0, "skin": 1}  # lower leads; the rest: 2
+
+    def __init__(self, aligned: np.ndarray, parts: list[Part]):
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+
+        size = float(np.linalg.norm(np.ptp(aligned, axis=0)))
+        pairs = cKDTree(aligned).query_pairs(TOUCHING * size, output_type="ndarray")
+        self.members = np.unique(pairs)
+        self.joining = None
+        if len(self.members) == 0:
+            return
+        rank = np.full(len(aligned), 2)
+        for part in parts:
+            rank[part.vertices] = self.LEAD.get(part.role, 2)
+        local = np.searchsorted(self.members, pairs)
+        n = len(self.members)
+        graph = sp.coo_matrix((np.ones(len(local)), (local[:, 0], local[:, 1])), shape=(n, n))
+        _, group = connected_components(graph, directed=False)
+        member_rank = rank[self.members]
+        best = np.full(group.max() + 1, 2)
+        np.minimum.at(best, group, member_rank)
+        leads = member_rank == best[group]
+        in_group = sp.csr_matrix((np.ones(n), (np.arange(n), group)), shape=(n, len(best)))
+        leading = sp.diags(leads.astype(float)) @ in_group
+        joining = (in_group @ leading.T).tocsr()  # each member's row: its group's leaders
+        self.joining = sp.diags(1.0 / np.asarray(joining.sum(1)).ravel()) @ joining
+
+    def join(self, out: np.ndarray) -> None:
+        """Put each group of ``out`` (N, V, 3) where its leaders are, in place."""
+        if self.joining is None:
+            return
+        n = len(out)
+        flat = np.take(out, self.members, axis=1).transpose(1, 0, 2).reshape(len(self.members), 3 * n)
+        out[:, self.members] = (self.joining @ flat).reshape(-1, n, 3).transpose(1, 0, 2)
+
+
 class PartMotion:
     """Moves every part of the target by its role, given the skin's VTC result and the source frames."""
 
@@ -589,6 +638,7 @@ class PartMotion:
             followed_parts = [part.vertices for part, _ in pairs]
             eye_distance = source_axes.eye_distance
             self.roots = RootCorrection(skin_surface, touching_skin, followed_parts, eye_distance)
+        self.coincident = Coincident(aligned, parts)
         self.contacts = contacts(target, aligned, parts, target_axes, source_axes.eye_distance)
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
@@ -625,6 +675,7 @@ class PartMotion:
             out[:, fast_index(self.followed.vertices)] = followed
         if self.wrap is not None:
             out[:, fast_index(self.attached)] = self.wrap.pose(out)
+        self.coincident.join(out)
         changed = None  # last: nothing may move a vertex back in; then the vertices pushed meanwhile
         for _ in range(CONTACT_ROUNDS if self.contacts else 0):
             pushed = np.concatenate(
