@@ -20,7 +20,7 @@ from stages.core.similarity import apply_transform, similarity_transform
 from stages.mesh_image import mesh_image
 from stages.refine import refine_correspondence
 from stages.resample import resample, sample_exact, sample_mesh_image
-from stages.retarget import Retargeter, character_motion, skin_retargeter
+from stages.retarget import Retargeter, character_motion, lips_of, skin_retargeter
 from stages.topology import correct_topology
 
 
@@ -33,6 +33,7 @@ class Correspondence:
     kept: np.ndarray
     resampled_target: Mesh
     dense: bool = False  # every source vertex matched (refined): no harmonic guess for hidden vertices
+    sides: tuple[np.ndarray, np.ndarray] | None = None  # the target's and source's lips (retarget.lips_of)
 
     def retargeter(
         self,
@@ -53,17 +54,18 @@ class Correspondence:
             return Retargeter(reduced, kept, resampled, method=method, frames=frames)
         aligned = apply_transform(self.to_source, target.vertices)
         correspondence = (reduced, kept, resampled)
-        return skin_retargeter(
-            correspondence, aligned, target, self.frame, motion, method, frames, face_names, self.dense
-        )
+        sides = self.sides if self.sides is not None and len(self.sides[0]) == target.n_vertices else None
+        return skin_retargeter(correspondence, aligned, target, self.frame, motion, method, frames,
+                               face_names, self.dense, sides)  # fmt: skip
 
     def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks):
         """How the target's parts other than its skin move (stages.retarget.character_motion)."""
         aligned = apply_transform(self.to_source, target.vertices)
         frame = None if self.dense else self.frame  # the refined correspondence matches the hidden skin
         correspondence = (self.reduced_source, self.kept, self.resampled_target)
+        sides = self.sides if self.sides is not None and len(self.sides[0]) == target.n_vertices else None
         return character_motion(target, aligned, parts, target_landmarks, source, source_parts,
-                                source_landmarks, frame, correspondence)  # fmt: skip
+                                source_landmarks, frame, correspondence, sides)  # fmt: skip
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:
         return apply_transform(np.linalg.inv(self.to_source), points)
@@ -103,4 +105,6 @@ def correspond(
         matched = np.ones(source.n_vertices, dtype=bool)
     reduced, kept = correct_topology(source, matched)
     resampled = reduced.with_vertices(points[kept])
-    return Correspondence(to_source, frame, matched, reduced, kept, resampled, correspondence == "refined")
+    sides = lips_of(target, target_landmarks, source, source_landmarks)
+    dense = correspondence == "refined"
+    return Correspondence(to_source, frame, matched, reduced, kept, resampled, dense, sides)

@@ -46,6 +46,7 @@ from stages.core.parts import (
     Part,
     PartsError,
     bite_of,
+    lip_sides,
     read_named_mesh,
     read_parts,
     sub_mesh,
@@ -65,17 +66,21 @@ METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
 
 
-def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents):
+def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents, sides=None):
     """Bind each target vertex to the surface: (corners (N, 3), weights (N, 3), offsets (N, 3)).
 
     The closest surface point, unless the surface there faces another way than
     the target does (an upper lip next to a lower one, a lid over an eyeball):
     then the nearest surface vertex whose normal agrees, so that parts that
-    move apart stay apart.
+    move apart stay apart. ``sides``: (per point, per surface vertex) the lip
+    each lies on (core.parts.lip_sides): a vertex of one lip binds to no face
+    touching the other lip.
     """
     from scipy.spatial import cKDTree
 
     snapped, corners, weights = closest_points(surface, points)
+    if sides is not None:
+        on_other_lip(points, surface, sides, snapped, corners, weights)
     target_normals = target.vertex_normals(points)
     surface_normals = surface_tents.vertex_normals(surface.vertices)
     at_binding = np.einsum("nk,nkd->nd", weights, surface_normals[corners])
@@ -93,6 +98,24 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
         weights[rows] = [1.0, 0.0, 0.0]
         snapped[rows] = surface.vertices[chosen[has]]
     return corners, weights, points - snapped
+
+
+def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
+    """Rebind, in place, the points of a lip whose closest surface point lies on a face touching the other
+    lip: to their closest point on the faces that do not. Lips that touch in the neutral lie together in
+    space, so a closest point may take the other lip (bench_whole_head: on one target 101 upper-lip
+    vertices bound to the lower lip and went down with the jaw, 3.1 cm off on a jaw open; 0.79 after)."""
+    own, surface_sides = sides
+    triangles = surface.triangles()
+    for side in (1, -1):
+        wrong = np.flatnonzero((own == side) & (surface_sides[corners] == -side).any(1))
+        if len(wrong) == 0:
+            continue
+        allowed = np.unique(triangles[~(surface_sides[triangles] == -side).any(1)])
+        if len(allowed) == 0:
+            continue
+        found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
+        snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
 
 
 class HiddenMotion:
@@ -147,11 +170,14 @@ class Retargeter:
         method: str = "vtc",
         frames: int | None = None,
         face_names: list[str] | None = None,
+        sides: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         """``frames``: how many frames this will map, where known (it picks the sparse solver).
 
         The target's coincident vertices (of one name, ``face_names``) are solved as one:
         a UV seam split into duplicate vertices stays closed, and gives the welded result.
+        ``sides``: the lip of each target vertex and of each source vertex (core.parts.lip_sides),
+        so that one lip binds to that lip alone.
         """
         if not reduced_source.same_topology(resampled_target):
             raise MeshError("the reduced source and the resampled target do not share one topology")
@@ -177,8 +203,10 @@ class Retargeter:
                 self.unweld = unweld
                 aligned_target = aligned_target[keep]
                 hidden = None if hidden is None else hidden[keep]
+                sides = None if sides is None else (sides[0][keep], sides[1])
             target_tents = Tents.of(target_topology)
-            bound = bind_to_surface(target_tents, aligned_target, resampled_target, tents)
+            lips = None if sides is None else (sides[0], sides[1][kept])
+            bound = bind_to_surface(target_tents, aligned_target, resampled_target, tents, lips)
             corners, weights, self.offsets = bound
             self.binding = SurfacePoints(corners, weights)  # a sparse matrix: faster than gathering corners
             self.aligned_target = aligned_target
@@ -212,7 +240,9 @@ def read_alignment(path: Path) -> np.ndarray:
     return np.asarray(json.loads(path.read_text())["matrix"], dtype=np.float64)
 
 
-def partnered_elsewhere(skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin: np.ndarray):
+def partnered_elsewhere(
+    skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin: np.ndarray, sides=None
+):
     """(skin vertices,): which of the target's skin vertices (``skin``: in the source's frame) bind to
     the resampled target where its faces come from another part of the source than its skin.
 
@@ -221,10 +251,12 @@ def partnered_elsewhere(skin_mesh: Mesh, skin: np.ndarray, correspondence, sourc
     followed the source's lashes, and VTC folded them (bench_whole_head, a blink: the skin crossed
     itself on 366 triangles against the reference's 162). They have no partner on the source's skin,
     like the skin the cylinder cannot see, and are moved as it is. Bound on the skin with its UV seams
-    welded, as the Retargeter binds it, so that a seam's duplicates agree with the welded head."""
+    welded, as the Retargeter binds it, so that a seam's duplicates agree with the welded head; ``sides``
+    (the skin's and the source's lips, core.parts.lip_sides) as the Retargeter takes them."""
     _, kept, resampled = correspondence
     mesh, keep, unweld = welded(skin_mesh)
-    corners, _, _ = bind_to_surface(Tents.of(mesh), skin[keep], resampled, Tents.of(resampled))
+    lips = None if sides is None else (sides[0][keep], sides[1][kept])
+    corners, _, _ = bind_to_surface(Tents.of(mesh), skin[keep], resampled, Tents.of(resampled), lips)
     return ~np.isin(kept[corners], source_skin).all(1)[unweld]
 
 
@@ -238,13 +270,15 @@ def character_motion(
     source_landmarks: Landmarks,
     frame: CylinderFrame | None = None,
     correspondence=None,
+    sides=None,
 ) -> PartMotion | None:
     """How a character's parts move by their roles (core.part_motion); None where the target is one skin.
 
     ``aligned``: the target's vertices in the source's frame; ``source_parts``: [] or one skin part for a
     skin-only source; ``frame``: the paper's cylinder, whose hidden skin follows a guide (None with the
     refined correspondence, which matches it); ``correspondence``: (reduced source, kept, resampled
-    target), so that skin partnered on the source's other parts moves as hidden skin does."""
+    target), so that skin partnered on the source's other parts moves as hidden skin does; ``sides``:
+    the target's and the source's lips (:func:`lips_of`)."""
     if len(parts) == 1 and len(parts[0].vertices) == target.n_vertices:
         return None
     axes = FaceAxes.of(target_landmarks)
@@ -253,28 +287,47 @@ def character_motion(
     elsewhere = None
     if frame is not None and correspondence is not None and source_parts:
         skin, source_skin = role_vertices(parts, "skin"), role_vertices(source_parts, "skin")
-        elsewhere = partnered_elsewhere(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin)
+        lips = None if sides is None else (sides[0][skin], sides[1])
+        elsewhere = partnered_elsewhere(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin,
+                                        lips)  # fmt: skip
     return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
                       elsewhere)  # fmt: skip
 
 
+def lips_of(target: Mesh, target_landmarks: Landmarks, source: Mesh, source_landmarks: Landmarks):
+    """(per target vertex, per source vertex): the lip each lies on, 1 upper, -1 lower, 0 neither
+    (core.parts.lip_sides): what keeps one lip bound to the same lip of the other face."""
+    return lip_sides(target, target_landmarks), lip_sides(source, source_landmarks)
+
+
 def skin_retargeter(
-    correspondence, aligned, target, frame, motion, method="vtc", frames=None, face_names=None, dense=False
+    correspondence,
+    aligned,
+    target,
+    frame,
+    motion,
+    method="vtc",
+    frames=None,
+    face_names=None,
+    dense=False,
+    sides=None,
 ):
     """The Retargeter onto the target's skin: all of the target, or a character's skin alone (the
     other parts follow it, ``motion.pose``). ``correspondence``: (reduced source, kept, resampled target).
 
     ``dense``: the correspondence matches every source vertex (stages/refine.py), so the target's
-    vertices that the cylinder cannot see bind to it like any other, with no harmonic guess."""
+    vertices that the cylinder cannot see bind to it like any other, with no harmonic guess. ``sides``:
+    the target's and the source's lips (:func:`lips_of`)."""
     skin_mesh, skin = target, aligned
     if motion is not None:
         skin_mesh, face_names = sub_mesh(target, motion.skin, face_names)
         skin = aligned[motion.skin]
+        sides = None if sides is None else (sides[0][motion.skin], sides[1])
     hidden = None
     if not dense:  # the part motion has found them already where it moves the hidden skin
         known = None if motion is None else motion.skin_hidden
         hidden = known if known is not None else hidden_vertices(skin_mesh.with_vertices(skin), frame)
-    return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names)
+    return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names, sides)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -306,9 +359,15 @@ def main(argv: list[str] | None = None) -> int:
         help="refined: every source vertex is matched (stages/refine.py), hidden target vertices included",
     )  # fmt: skip
     parser.add_argument("--target-parts", type=Path, help="the target's parts and roles (stages/parts.py)")
-    parser.add_argument("--target-landmarks", type=Path, help="the target's landmarks (with --target-parts)")
+    parser.add_argument(
+        "--target-landmarks",
+        type=Path,
+        help="the target's landmarks (with --target-parts; they keep each lip bound to its lip)",
+    )
     parser.add_argument("--source-parts", type=Path, help="the source's parts (with --target-parts)")
-    parser.add_argument("--source-landmarks", type=Path, help="the source's landmarks (with --target-parts)")
+    parser.add_argument(
+        "--source-landmarks", type=Path, help="the source's landmarks (with --target-landmarks)"
+    )
 
     def work(args: argparse.Namespace) -> None:
         source_neutral = read_mesh(args.source_neutral)
@@ -328,13 +387,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.topology == "target":
             aligned = apply_transform(to_source, target_neutral.vertices)
             frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
+            sides = None
+            if args.target_landmarks or args.target_parts:  # one lip binds to the same lip of the other
+                landmarks = (read_landmarks(args.target_landmarks), read_landmarks(args.source_landmarks))
+                sides = lips_of(target_neutral, landmarks[0], source_neutral, landmarks[1])
             if args.target_parts:  # eyes, teeth, lashes...: each part by its role
                 own = read_parts(args.source_parts, source_neutral.n_vertices) if args.source_parts else []
                 target_parts = read_parts(args.target_parts, target_neutral.n_vertices)
-                landmarks = (read_landmarks(args.target_landmarks), read_landmarks(args.source_landmarks))
                 hidden_of = None if args.correspondence == "refined" else frame
                 parts = character_motion(target_neutral, aligned, target_parts, landmarks[0], source_neutral,
-                                         own, landmarks[1], hidden_of, correspondence)  # fmt: skip
+                                         own, landmarks[1], hidden_of, correspondence, sides)  # fmt: skip
             retarget = skin_retargeter(
                 correspondence,
                 aligned,
@@ -345,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
                 len(frames),
                 face_names,
                 dense=args.correspondence == "refined",
+                sides=sides,
             )
         else:
             retarget = Retargeter(reduced, kept, resampled, method=args.method, frames=len(frames))

@@ -202,6 +202,18 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
         assert motion > 0.1 and error <= bound * motion, (frame, error, motion)
 
 
+def test_each_lip_follows_its_own_lip_on_a_jaw_open(whole_head):
+    """The target's lips touch in the neutral, so the closest point of 101 upper-lip vertices lay on the
+    lower lip and they went down with the jaw: 3.13 cm off on a jaw open (the same transfer with a perfect
+    correspondence: 0.98). Bound to their own lip (core.parts.lip_sides), measured: 0.80 cm."""
+    from stages.datasets.ict_facekit import FACE_REGION_VERTICES
+
+    _, target, _, result, reference = whole_head
+    k = list(EXPRESSIONS).index("jaw_open")
+    face = np.arange(FACE_REGION_VERTICES)
+    assert np.linalg.norm(result[k][face] - reference[k][face], axis=1).max() <= 1.0
+
+
 def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     source, target, parts, result, reference = whole_head
     lashes = np.concatenate([p.vertices for p in parts if p.name.startswith("M_EyeLashes")])
@@ -560,3 +572,23 @@ def test_vertices_that_coincide_in_the_neutral_move_as_one_point_led_by_the_rigi
     np.testing.assert_allclose(joined[:, [2, 3]], moved[:, [4, 4]])  # an eyeball leads the skin
     np.testing.assert_allclose(joined[:, [5, 6]], moved[:, [5, 6]].mean(1, keepdims=True).repeat(2, 1))
     np.testing.assert_array_equal(joined[:, [0, 4, 7]], moved[:, [0, 4, 7]])  # leaders and loners stay
+
+
+def test_the_lips_are_told_apart_along_the_skin_where_they_touch():
+    """core.parts.lip_sides: ICT's lips touch in the neutral; their inner margins lie together in space
+    and on opposite sides."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.core.parts import lip_sides
+    from stages.datasets.ict_facekit import ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    face = kit.face_region()
+    landmarks = Landmarks(face.vertices[kit.info["idx_to_landmark_verts"]])
+    sides = lip_sides(face, landmarks)
+    upper, lower = np.flatnonzero(sides == 1), np.flatnonzero(sides == -1)
+    assert len(upper) > 300 and len(lower) > 300
+    distance, nearest = cKDTree(face.vertices[lower]).query(face.vertices[upper])
+    assert distance.min() < 0.05  # where the lips meet, an upper-lip vertex has a lower-lip one beside it
+    marks = kit.info["idx_to_landmark_verts"]
+    assert sides[marks[62]] == 1 and sides[marks[66]] == -1 and sides[marks[30]] == 0  # not the nose tip

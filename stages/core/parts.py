@@ -267,6 +267,47 @@ class FaceAxes:
         return (np.asarray(points) - self.origin) @ self.axes.T / self.eye_distance
 
 
+UPPER_LIP = (50, 51, 52, 61, 62, 63)  # iBUG 68: the upper lip's outer and inner middle points
+LOWER_LIP = (56, 57, 58, 65, 66, 67)  # the lower lip's
+LIP_REACH = 0.15  # eye distances: the lips' sides are told apart this far along the surface from them
+LIP_MARGIN = 0.02  # eye distances: closer than this to both (the mouth's corners), no side
+
+
+def lip_sides(mesh: Mesh, landmarks: Landmarks) -> np.ndarray:
+    """Per vertex: 1 on the upper lip, -1 on the lower lip, 0 elsewhere.
+
+    A lip is the skin nearer, along the surface, to that lip's middle points than to the other's: lips
+    that touch in the neutral lie together in space but apart along the skin, which goes round the
+    mouth's corners or through the mouth. Geodesics over the mesh's edges (Dijkstra), coincident
+    vertices welded so that a UV seam does not cut them; within LIP_REACH of the lips only."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    joined, keep, unweld = welded(mesh)
+    faces = np.repeat(np.arange(joined.n_faces), joined.face_vertex_counts)
+    following = np.arange(len(faces)) + 1  # each corner's next corner around its face
+    last = np.r_[joined.face_starts[1:], len(faces)] - 1
+    following[last] = joined.face_starts
+    tail, head = joined.face_vertex_indices, joined.face_vertex_indices[following]
+    length = np.linalg.norm(joined.vertices[head] - joined.vertices[tail], axis=1)
+    n = joined.n_vertices
+    graph = sp.csr_matrix((length, (tail, head)), shape=(n, n))
+    used = np.unique(joined.face_vertex_indices)
+    nearest = cKDTree(joined.vertices[used])
+    along = [
+        dijkstra(graph, directed=False, indices=used[nearest.query(landmarks.points[list(lip)])[1]],
+                 min_only=True)
+        for lip in (UPPER_LIP, LOWER_LIP)
+    ]  # fmt: skip
+    eye_distance = FaceAxes.of(landmarks).eye_distance
+    sides = np.where(along[0] < along[1], 1, -1)
+    with np.errstate(invalid="ignore"):  # inf - inf off the skin: no side there either
+        undecided = np.abs(along[0] - along[1]) < LIP_MARGIN * eye_distance
+    sides[(np.minimum(*along) > LIP_REACH * eye_distance) | undecided] = 0
+    return sides[unweld]
+
+
 def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Least-squares sphere: centre, radius, and the RMS distance of the points from it."""
     a = np.column_stack([2 * points, np.ones(len(points))])
