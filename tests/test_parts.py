@@ -182,8 +182,9 @@ def test_lower_teeth_follow_the_jaw(whole_head):
     k = list(EXPRESSIONS).index("jaw_open")
     motion = np.linalg.norm(reference[k][lower] - whole_head[1].vertices[lower], axis=1).mean()
     error = np.linalg.norm(result[k][lower] - reference[k][lower], axis=1).mean()
-    # measured: 0.09 cm with the source's own teeth, 0.39 cm from a skin-only source's chin, on 3.08 cm
-    assert motion > 3.0 and error <= (0.1 if source == "whole-head source" else 0.45)
+    # measured: 0.09 cm with the source's own teeth; from a skin-only source's skin by the jaw model
+    # (core.part_motion.JawFromSkin) 0.13 cm, where the chin's own rigid motion left 0.39; on 3.08 cm
+    assert motion > 3.0 and error <= (0.1 if source == "whole-head source" else 0.2), error
 
 
 def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):

@@ -43,6 +43,7 @@ from stages.core.parts import FaceAxes, Part, sheets, sub_mesh, weld_map
 from stages.core.similarity import similarity_transform
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
+JAW_REGIONS = (JAW_LANDMARKS, (56, 57, 58))  # the skin a skin-only source's jaw is read from: chin, lower lip
 REGION_RADIUS = 0.15  # skin within this many eye distances of those points
 TOUCHING = 1e-6  # a part touches the skin where it comes this close, as a fraction of the mesh's size
 GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this height (eye distances)
@@ -116,6 +117,63 @@ class RigidRegion:
             return np.repeat(np.eye(4)[None], len(frames), axis=0)
         points = neutral[self.vertices]
         return np.stack([similarity_transform(points, frame[self.vertices], scale=False) for frame in frames])
+
+
+class JawFromSkin:
+    """The jaw's rigid motion read from a skin-only source's skin: an explicit model of how the skin
+    slides over the jaw, fitted on ICT FaceKit (``stages/core/jaw_model.json``, made by
+    ``workflow/scripts/fit_jaw_model.py``; docs/method.md has its figures).
+
+    The skin does not move rigidly with the bone under it: on ICT's jaw open the chin turns less than
+    the lower teeth, so the chin's own rigid motion left the teeth 0.37-0.40 cm off on nine people. The
+    features are the rigid motions of the skin around the chin and around the lower lip (JAW_REGIONS),
+    each as a rotation vector and the displacement it gives the chin's centre, in the face's own axes
+    and eye distances (core.parts.FaceAxes), so that one model serves any face's size and pose; the
+    jaw's motion, in the same terms, is linear in them. A still skin gives a still jaw."""
+
+    def __init__(self, neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, axes: FaceAxes,
+                 coefficients: np.ndarray | None = None):  # fmt: skip
+        """``coefficients`` (6 per region, 6): the model; by default the fitted one."""
+        import json
+        from importlib import resources
+
+        if coefficients is None:
+            model = json.loads(resources.files("stages.core").joinpath("jaw_model.json").read_text())
+            coefficients = np.asarray(model["coefficients"], dtype=np.float64)
+        self.coefficients = coefficients
+        self.axes = axes
+        self.regions = [skin_region(neutral, skin, landmarks, which, axes) for which in JAW_REGIONS]
+        self.centre = axes.local(neutral[self.regions[0]].mean(0)[None])[0]
+        self.rest = [axes.local(neutral[region]) for region in self.regions]
+
+    def features(self, frames: np.ndarray) -> np.ndarray:
+        """(N, 6 per region): each region's rigid motion from the neutral, as (rotation vector, where it
+        takes the chin's centre less the centre), in the face's axes."""
+        from scipy.spatial.transform import Rotation
+
+        rows = []
+        for frame in frames:
+            row = []
+            for region, rest in zip(self.regions, self.rest, strict=True):
+                fit = similarity_transform(rest, self.axes.local(frame[region]), scale=False)
+                turn = Rotation.from_matrix(fit[:3, :3]).as_rotvec()
+                row += [turn, fit[:3, :3] @ self.centre + fit[:3, 3] - self.centre]
+            rows.append(np.concatenate(row))
+        return np.array(rows)
+
+    def motions(self, neutral: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """(N, 4, 4): the jaw's rigid motion per frame, in the source's frame (``neutral``: unused, as
+        :meth:`RigidRegion.motions` takes it)."""
+        from scipy.spatial.transform import Rotation
+
+        jaw = self.features(frames) @ self.coefficients
+        turn = Rotation.from_rotvec(jaw[:, :3]).as_matrix()  # in the face's axes
+        shift = self.centre + jaw[:, 3:] - turn @ self.centre
+        axes, scale, origin = self.axes.axes, self.axes.eye_distance, self.axes.origin
+        out = np.repeat(np.eye(4)[None], len(frames), axis=0)
+        out[:, :3, :3] = axes.T @ turn @ axes  # back to the source's frame
+        out[:, :3, 3] = origin + scale * shift @ axes - out[:, :3, :3] @ origin
+        return out
 
 
 def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.ndarray:
@@ -587,9 +645,8 @@ class PartMotion:
         self.skull = RigidRegion(role_vertices(source_parts, "upper_teeth"))
         self.jaw = RigidRegion(role_vertices(source_parts, "lower_teeth"))
         source_skin = role_vertices(source_parts, "skin") if source_parts else np.arange(len(source_neutral))
-        if len(self.jaw.vertices) < 3:
-            chin = skin_region(source_neutral, source_skin, source_landmarks, JAW_LANDMARKS, source_axes)
-            self.jaw = RigidRegion(chin)
+        if len(self.jaw.vertices) < 3:  # the skin's slide over the jaw, modelled
+            self.jaw = JawFromSkin(source_neutral, source_skin, source_landmarks, source_axes)
         self.hinge_axis = source_axes.axes[0]  # the jaw opens about the face's right axis
         self.with_skull = role_vertices(parts, "eyeball", "upper_teeth")
         self.with_jaw = role_vertices(parts, "lower_teeth", "tongue")
