@@ -1,10 +1,26 @@
-"""Whole characters: ICT FaceKit's whole head (17 pieces) as the target, each part against T + (S' - S).
+"""Whole characters: ICT FaceKit's whole heads (17 pieces) as targets, each part against T + (S' - S).
 
-    python benchmarks/bench_whole_head.py [--ict ../shared/data/ict-facekit] [--frames 300] [--out FILE]
+    python benchmarks/bench_whole_head.py [--ict ../shared/data/ict-facekit] [--frames 300] \
+        [--population yes|no|only] [--out FILE]
 
-The target is one identity's whole head on the model's own mesh: skin (face,
-head, mouth and eye sockets), eyeballs, teeth, gums and tongue, lacrimal
-fluid, eye blend and occlusion meshes and lashes. The source is another
+First a population, through the workflow a user runs (``snakemake --cores 2
+--config inputs=folders``, pictures off): eight whole heads of identity mixes
+(weights up to 1.2 in magnitude), six on the model's own mesh and two whose
+skin is remeshed (triangles, quads), each driven by one actor with every part
+and by the same actor as skin only (face, head and neck), through six frames
+(rest, jaw open, blink, look left, smile with brows, a mix); the folders are
+``stages.datasets.ict_whole_heads``'s. Per source, target, frame and role: the
+mean and largest error and the largest motion of what the reference keeps
+still (below 0.01 cm); per frame: the largest error outside and inside the
+face region, inside it with a perfect correspondence, the largest gap of
+vertex pairs that coincide in the neutral, and spikes and flipped faces (the
+workflow's metrics) beside the source frame's and the reference's; then each
+figure's median and worst target against issue #30's goals.
+
+Then one identity in detail, in one process. The target is one identity's
+whole head on the model's own mesh: skin (face, head, mouth and eye sockets),
+eyeballs, teeth, gums and tongue, lacrimal fluid, eye blend and occlusion
+meshes and lashes. The source is another
 identity, once as its face region only (a skin-only capture) and once as its
 whole head (a source with parts). Per frame and part role: the mean distance
 from the reference T + (S' - S) and the reference's own motion there, the
@@ -224,8 +240,10 @@ def perfect_worst(kit, names, capture: str, identity, frames: np.ndarray) -> np.
 def population(kit, figures: Figures, scratch: Path) -> None:
     """bench_whole_head over ICT whole heads (stages.datasets.ict_whole_heads), through the workflow."""
     from stages.core.frames import read_named_points
+    from stages.core.landmarks import read_landmarks
     from stages.core.mesh_io import read_mesh
     from stages.core.parts import read_named_mesh, read_parts
+    from stages.evaluation.metrics import SurfaceCheck, Tracker, face_height
 
     captures, targets, results = scratch / "captures", scratch / "targets", scratch / "results"
     write_captures(kit, captures)
@@ -249,7 +267,8 @@ def population(kit, figures: Figures, scratch: Path) -> None:
         "metrics)",
         ["source", "target", "frame", "still: largest motion", "outside the face: largest error",
          "inside the face: largest error", "inside, perfect correspondence", "touching pairs: largest gap",
-         "spikes", "source spikes", "flipped faces", "source flipped faces"],
+         "spikes", "source spikes", "reference spikes", "flipped faces", "source flipped faces",
+         "reference flipped faces"],
     )  # fmt: skip
     worst: dict[tuple[str, str], dict[str, float]] = {}  # (source, target): figure: worst over frames
     for capture in CAPTURES:
@@ -266,6 +285,9 @@ def population(kit, figures: Figures, scratch: Path) -> None:
             answers = targets / target_name / "reference" / capture
             reference = np.stack([read_mesh(answers / f"{f}.ply").vertices for f in FRAMES])
             metrics = {row["frame"]: row for row in json.loads((pair / "metrics.json").read_text())["frames"]}
+            marks = read_landmarks(pair / "landmarks" / "target.json").points
+            tracker = Tracker.on(neutral, marks)
+            check = SurfaceCheck(neutral, face_height(tracker.points(neutral.vertices)))  # as the metrics
             size = np.linalg.norm(np.ptp(neutral.vertices, axis=0))
             touching = cKDTree(neutral.vertices).query_pairs(1e-7 * size, output_type="ndarray")
             inside = face_region_of(head)
@@ -287,6 +309,7 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                                      round(float(errors.max()), 3), still_max])  # fmt: skip
                 gap = np.linalg.norm(result[k][touching[:, 0]] - result[k][touching[:, 1]], axis=1)
                 row = metrics[frame]
+                answer = check(reference[k])
                 figures_of_frame = {
                     "still: largest motion": float(motion[k][still[k]].max()),
                     "outside the face: largest error": float(error[k][~inside].max()),
@@ -306,8 +329,8 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                                       "still: largest motion", "outside the face: largest error",
                                       "inside the face: largest error")),
                                   perfect[k], f"{figures_of_frame['touching pairs: largest gap']:.1e}",
-                                  row["spikes"], row["source_spikes"], row["flipped_faces"],
-                                  row["source_flipped_faces"]])  # fmt: skip
+                                  row["spikes"], row["source_spikes"], answer["spikes"], row["flipped_faces"],
+                                  row["source_flipped_faces"], answer["flipped_faces"]])  # fmt: skip
                 mine = worst.setdefault((capture, target_name), {})
                 for name, value in figures_of_frame.items():
                     mine[name] = max(mine.get(name, -np.inf), value)
