@@ -41,6 +41,7 @@ from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
 from stages.core.parts import FaceAxes, Part, sheets, sub_mesh, weld_map
 from stages.core.similarity import similarity_transform
+from stages.core.vtc import Tents, factorize_spd
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
 JAW_REGIONS = (JAW_LANDMARKS, (56, 57, 58))  # the skin a skin-only source's jaw is read from: chin, lower lip
@@ -57,6 +58,12 @@ HIDDEN_FADE = 0.05
 # Hidden skin within BONE_REACH of a bone (teeth, eyeballs, gums, tongue) takes its motion, fading out by
 # twice that (eye distances: ICT's mouth socket lies within 0.15 of its teeth and gums, eye sockets 0.03)
 BONE_REACH = 0.2
+# How firmly hidden skin keeps to its guide against its neighbours (HiddenSkin), against a vertex's 4-6
+# neighbours: the source's own hidden skin, and a bone (which the skin does not follow as one piece);
+# bench_whole_head tried 0.1-10 for each
+FOLLOW_STIFFNESS = 1.0
+BONE_STIFFNESS = 0.1
+GUIDE_FLOOR = 1e-6  # and to VTC's guess where no guide is: what keeps a piece hidden all round solvable
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
 WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
@@ -498,27 +505,42 @@ class HiddenSkin:
     ``hidden``: those target vertices; ``visible``: the rest of its skin; ``source_hidden``: the source's
     own hidden skin (may be empty); ``skull_weight``: per hidden vertex, 1 above the bite, 0 below it;
     ``bones``: the target's parts that move rigidly with the skull or the jaw (teeth, eyeballs, gums and
-    tongue), whose motion guides only the hidden skin within BONE_REACH of them.
+    tongue), whose motion guides only the hidden skin within BONE_REACH of them; ``edges``: the target
+    mesh's edges (core.vtc.Tents ``tail``, ``head``).
+
+    The hidden skin's displacement is the smoothest one (uniform graph Laplacian) that starts from the
+    visible skin's around it and keeps to its guide as firmly as the guide is trusted: one sparse system,
+    factored once, every frame a right-hand side. A guide blended in vertex by vertex instead creased the
+    skin where guided and unguided vertices met (a ragged fold under the chin on a jaw open). The source's
+    own hidden skin is a close guide, kept to FOLLOW_STIFFNESS times more firmly inwards from the visible
+    skin, wholly where deepest (an eye socket between the lid and the eyeball); a bone is a rough one (the
+    skin does not move with it as one piece), kept to BONE_STIFFNESS as it fades in. bench_whole_head on
+    two heads, against the blend: skin-only source, spikes on a jaw open 289 and 300 -> 209 and 194,
+    flipped faces on a smile 372 and 310 -> 348 and 280, the mouth socket 48 % and 46 % -> 40 % and 41 %
+    of its motion off; a source with parts, spikes 85 and 117 -> 71 and 77; the face region's worst
+    vertex on a jaw open 0.80 and 1.00 -> 0.72 and 0.80 cm with either source.
     """
 
     def __init__(
-        self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, eye_distance: float
-    ):
+        self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
+        eye_distance: float,
+    ):  # fmt: skip
+        import scipy.sparse as sp
         from scipy.spatial import cKDTree
 
         self.vertices, self.rest = hidden, aligned[hidden]
         self.skull_weight = skull_weight[None, :, None]
         from_visible = cKDTree(aligned[visible]).query(self.rest)[0]
-        self.fade = np.clip(from_visible / (HIDDEN_FADE * eye_distance), 0.0, 1.0)[None, :, None]
+        fade = np.clip(from_visible / (HIDDEN_FADE * eye_distance), 0.0, 1.0)
         # The skull's and the jaw's motion is the motion of skin lying on them: the mouth socket around
         # the teeth, the eye sockets around the eyeballs. Skin hidden far from every bone (the underside
         # of the chin, the base of the neck behind the collar) keeps VTC's guess from the visible skin
         # around it: taking the jaw's motion there, 14 cm below the hinge, it flew 6-7 cm on a jaw open.
-        self.on_bone = np.ones((1, len(hidden), 1))
+        on_bone = np.ones(len(hidden))
         if len(bones):
             reach = cKDTree(aligned[bones]).query(self.rest)[0] / (BONE_REACH * eye_distance)
-            self.on_bone = np.clip(2.0 - reach, 0.0, 1.0)[None, :, None]
-        self.follow = np.zeros((1, len(hidden), 1))
+            on_bone = np.clip(2.0 - reach, 0.0, 1.0)
+        follow = np.zeros(len(hidden))
         self.partner = None  # the closest points on the source's own hidden skin
         surface = sub_mesh(source, source_hidden)[0]
         if surface.n_faces:
@@ -526,18 +548,42 @@ class HiddenSkin:
             self.partner = SurfacePoints(source_hidden[corners], weights)
             self.offset = self.rest - snapped
             reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
-            self.follow = np.clip(1.5 - reach, 0.0, 1.0)[None, :, None]
+            follow = np.clip(1.5 - reach, 0.0, 1.0)
+        self.follow = follow[None, :, None]
+        # the guide: the source's own hidden skin where near, else the bones; trusted as much as either
+        deep = fade / np.maximum(1.0 - fade, 1e-3)  # firmer inwards: fully the guide where deepest
+        firm = FOLLOW_STIFFNESS * deep * follow + BONE_STIFFNESS * fade * (1.0 - follow) * on_bone
+        self.stiffness = firm + GUIDE_FLOOR  # the floor: VTC's guess, barely
+        self.pull = firm[:, None]
+        trust = follow + (1.0 - follow) * on_bone
+        self.guide_rigid = np.where(trust > 0, (1.0 - follow) * on_bone / np.maximum(trust, 1e-300), 0.0)
+        n = len(aligned)
+        adjacency = sp.csr_matrix((np.ones(len(edges[0])), edges), shape=(n, n))
+        adjacency = ((adjacency + adjacency.T) > 0).astype(np.float64).tocsr()
+        inner = adjacency[hidden]
+        self.around = np.setdiff1d(inner.indices, hidden)  # the visible vertices next to hidden ones
+        self.coupling = inner[:, self.around].tocsr()
+        self.aligned_around = aligned[self.around]
+        degree = np.asarray(inner.sum(1)).ravel()
+        system = sp.diags(degree + self.stiffness) - inner[:, hidden]
+        self._solve = factorize_spd(system.tocsc())
 
-    def pose(self, guessed: np.ndarray, skull: np.ndarray, jaw: np.ndarray, source_frames: np.ndarray):
-        """(N, H, 3): the hidden vertices, from VTC's guess ``guessed`` (N, H, 3) and the rigid motions."""
+    def pose(self, posed: np.ndarray, guessed: np.ndarray, skull, jaw, source_frames: np.ndarray):
+        """(N, H, 3): the hidden vertices, from the frames' skin so far ``posed`` (N, V, 3; the visible skin
+        VTC's), VTC's guess ``guessed`` (N, H, 3) and the rigid motions."""
         # blends as a + w (b - a): fewer passes over (N, H, 3) than w b + (1 - w) a
         with_jaw = transform_points(jaw, self.rest)
-        guide = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
-        guide = guessed + self.on_bone * (guide - guessed)
+        rigid = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
+        guide = rigid
         if self.partner is not None:
             followed = self.offset + self.partner.on(source_frames)
-            guide += self.follow * (followed - guide)
-        return guessed + self.fade * (guide - guessed)
+            guide = followed + self.guide_rigid[None, :, None] * (rigid - followed)
+        n = len(posed)
+        shift = (guide - self.rest) * self.pull + GUIDE_FLOOR * (guessed - self.rest)
+        around = np.take(posed, self.around, axis=1) - self.aligned_around
+        rhs = shift.transpose(1, 0, 2).reshape(len(self.rest), 3 * n)
+        rhs += self.coupling @ around.transpose(1, 0, 2).reshape(len(self.around), 3 * n)
+        return self.rest + self._solve(rhs).reshape(-1, n, 3).transpose(1, 0, 2)
 
 
 def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxes, eye_distance: float):
@@ -687,8 +733,10 @@ class PartMotion:
             if len(hidden):
                 visible = np.setdiff1d(self.skin, hidden)
                 bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
+                tents = Tents.of(target)
+                edges = tents.tail, tents.head
                 self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
-                                              skull_weight(hidden), bones,
+                                              skull_weight(hidden), bones, edges,
                                               source_axes.eye_distance)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
@@ -706,7 +754,8 @@ class PartMotion:
         jaw = without_closing(skull, self.jaw.motions(self.source_neutral, source_frames), self.hinge_axis)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
-            out[:, hidden] = self.hidden_skin.pose(np.take(out, hidden, axis=1), skull, jaw, source_frames)
+            guessed = np.take(out, hidden, axis=1)
+            out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames)
         with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
         out[:, with_skull] = transform_points(skull, self.aligned[with_skull])
         out[:, with_jaw] = transform_points(jaw, self.aligned[with_jaw])
