@@ -324,7 +324,9 @@ def skin_retargeter(
         skin = aligned[motion.skin]
         sides = None if sides is None else (sides[0][motion.skin], sides[1])
     hidden = None
-    if not dense:  # the part motion has found them already where it moves the hidden skin
+    # VTC's harmonic guess for the skin the cylinder cannot see, unless a character's part motion moves it
+    # (core.part_motion.HiddenSkin solves its own extension from the visible skin: one solve per frame less)
+    if not dense and (motion is None or motion.hidden_skin is None):
         known = None if motion is None else motion.skin_hidden
         hidden = known if known is not None else hidden_vertices(skin_mesh.with_vertices(skin), frame)
     return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names, sides)
