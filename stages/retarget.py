@@ -240,6 +240,37 @@ def read_alignment(path: Path) -> np.ndarray:
     return np.asarray(json.loads(path.read_text())["matrix"], dtype=np.float64)
 
 
+def read_jaw(path: Path, frames: list[str]) -> np.ndarray:
+    """(N, 4, 4): a capture's ``jaw.json``, its lower jaw's rigid motion from the neutral to each of
+    ``frames`` (README), ``{"frames": {"<frame>": [[r, r, r, t], [r, r, r, t], [r, r, r, t], [0, 0, 0, 1]]}}``
+    in the capture's own frame and units, applied to points as columns."""
+    try:
+        given = json.loads(path.read_text())["frames"]
+        missing = [name for name in frames if name not in given]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{path}: not a jaw file ({error}); see the README's jaw.json") from None
+    if missing:
+        more = " ..." if len(missing) > 5 else ""
+        raise ValueError(f"{path}: no jaw motion for {', '.join(missing[:5])}{more}")
+    try:
+        matrices = np.array([np.asarray(given[name], dtype=np.float64) for name in frames])
+    except (ValueError, TypeError):
+        matrices = np.zeros(0)
+    if matrices.shape[1:] != (4, 4) or not np.isfinite(matrices).all():
+        raise ValueError(f"{path}: each frame's jaw motion must be a 4 x 4 matrix of numbers")
+    rotations = matrices[:, :3, :3]
+    off = np.abs(rotations @ rotations.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))
+    rigid = (
+        (off <= 1e-3)
+        & (np.linalg.det(rotations) > 0)
+        & (np.abs(matrices[:, 3] - [0, 0, 0, 1]) <= 1e-9).all(1)
+    )
+    if not rigid.all():
+        bad = ", ".join(name for name, ok in zip(frames, rigid, strict=True) if not ok)
+        raise ValueError(f"{path}: the jaw motion of {bad} is not a rigid motion")
+    return matrices
+
+
 def partnered_elsewhere(
     skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin: np.ndarray, sides=None
 ):
@@ -370,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--source-landmarks", type=Path, help="the source's landmarks (with --target-landmarks)"
     )
+    parser.add_argument(
+        "--source-jaw", type=Path, help="the capture's jaw.json: its jaw's motion per frame (README)"
+    )
 
     def work(args: argparse.Namespace) -> None:
         source_neutral = read_mesh(args.source_neutral)
@@ -418,12 +452,16 @@ def main(argv: list[str] | None = None) -> int:
         args.out_dir.mkdir(parents=True, exist_ok=True)
         results, seconds = [], []
         size = frames_per_solve(max(resampled.n_vertices, template.n_vertices))
+        jaw = None
+        if args.source_jaw and parts is not None:  # the capture gives its jaw: the target's follows it
+            jaw = read_jaw(args.source_jaw, [p.stem for p in args.source_frames])
         for first in range(0, len(frames), size):
             batch = frames[first : first + size]
             start = time.perf_counter()
             solved = retarget.frames(batch)
             if parts is not None:
-                solved = parts.pose(np.asarray(solved), np.stack(batch))
+                given = None if jaw is None else jaw[first : first + size]
+                solved = parts.pose(np.asarray(solved), np.stack(batch), given)
             moved = [apply_transform(to_target, m) for m in solved]
             # each frame's share of its batch's solve and carry-back, not the file I/O
             seconds += [(time.perf_counter() - start) / len(batch)] * len(batch)

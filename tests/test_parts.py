@@ -593,3 +593,54 @@ def test_the_lips_are_told_apart_along_the_skin_where_they_touch():
     assert distance.min() < 0.05  # where the lips meet, an upper-lip vertex has a lower-lip one beside it
     marks = kit.info["idx_to_landmark_verts"]
     assert sides[marks[62]] == 1 and sides[marks[66]] == -1 and sides[marks[30]] == 0  # not the nose tip
+
+
+def test_a_jaw_the_capture_gives_moves_the_lower_teeth_as_given():
+    """A capture's jaw.json (stages/retarget.py read_jaw): the target's lower teeth take its motion as it
+    is, where a skin-only source's would be read from its skin."""
+    from scipy.spatial.transform import Rotation
+
+    from stages.core.part_motion import PartMotion
+    from stages.core.parts import FaceAxes
+    from stages.datasets.demo import actor
+
+    face = actor()
+    landmarks = face.landmarks()
+    tooth = uv_sphere(8, 5, radius=0.3)
+    below_lips = landmarks.points[57] - [0.0, 0.4, 1.0]
+    mesh = Mesh(
+        np.concatenate([face.mesh.vertices, tooth.vertices + below_lips]),
+        np.concatenate([face.mesh.face_vertex_counts, tooth.face_vertex_counts]),
+        np.concatenate([face.mesh.face_vertex_indices, tooth.face_vertex_indices + face.mesh.n_vertices]),
+    )
+    skin, teeth = np.arange(face.mesh.n_vertices), np.arange(face.mesh.n_vertices, mesh.n_vertices)
+    parts = [Part("face", "skin", skin), Part("tooth", "lower_teeth", teeth)]
+    motion = PartMotion(mesh, mesh.vertices, parts, FaceAxes.of(landmarks), 0.0, face.mesh, [], landmarks)
+    jaw = np.eye(4)
+    jaw[:3, :3] = Rotation.from_euler("x", 12.0, degrees=True).as_matrix()
+    jaw[:3, 3] = [0.0, -0.3, 0.1]
+    posed = motion.pose(mesh.vertices[skin][None], face.mesh.vertices[None], jaw[None])[0]
+    np.testing.assert_allclose(posed[teeth], mesh.vertices[teeth] @ jaw[:3, :3].T + jaw[:3, 3], atol=1e-12)
+
+
+def test_a_bad_jaw_file_is_named_with_what_is_wrong(tmp_path):
+    from stages.retarget import read_jaw
+
+    path = tmp_path / "jaw.json"
+    scaled = np.diag([1.5, 1.5, 1.5, 1.0])  # a scaling is no rigid motion
+
+    def frames(**given):
+        return json.dumps({"frames": {name: np.asarray(m).tolist() for name, m in given.items()}})
+
+    for document, message in (
+        ("{", "not a jaw file"),
+        (frames(f0=np.eye(4)), "no jaw motion for f1"),
+        (frames(f0=np.eye(2), f1=np.eye(2)), "4 x 4 matrix"),
+        (frames(f0=np.eye(4), f1=scaled), "the jaw motion of f1 is not a rigid motion"),
+    ):
+        path.write_text(document)
+        with pytest.raises(ValueError, match=message) as raised:
+            read_jaw(path, ["f0", "f1"])
+        assert str(path) in str(raised.value)
+    path.write_text(frames(f0=np.eye(4), f1=np.eye(4)))
+    assert read_jaw(path, ["f1", "f0"]).shape == (2, 4, 4)

@@ -746,12 +746,17 @@ class PartMotion:
         self.coincident = Coincident(aligned, parts)
         self.contacts = contacts(target, aligned, parts, target_axes, source_axes.eye_distance)
 
-    def pose(self, skin_result: np.ndarray, source_frames: np.ndarray) -> np.ndarray:
-        """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3)."""
+    def pose(self, skin_result: np.ndarray, source_frames: np.ndarray, jaw: np.ndarray | None = None):
+        """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3).
+
+        ``jaw`` (N, 4, 4): the source's jaw motion where the capture gives it (its ``jaw.json``), taken as
+        it is; else the source's lower teeth's, or its skin's through the jaw model."""
         out = np.repeat(self.aligned[None], len(skin_result), axis=0)
         out[:, fast_index(self.skin)] = skin_result
         skull = self.skull.motions(self.source_neutral, source_frames)
-        jaw = without_closing(skull, self.jaw.motions(self.source_neutral, source_frames), self.hinge_axis)
+        if jaw is None:
+            jaw = self.jaw.motions(self.source_neutral, source_frames)
+            jaw = without_closing(skull, jaw, self.hinge_axis)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             guessed = np.take(out, hidden, axis=1)

@@ -179,6 +179,16 @@ def landmarks_beside(path):
     return path.with_name("landmarks.json")
 
 
+def given_jaw(w):
+    """A capture's jaw.json beside its neutral when there is one: its jaw's motion per frame (README)."""
+    return INPUTS.exists_or_built([source_neutral(w).parent / "jaw.json"])
+
+
+def jaw_option(w, input):
+    """The transfer's --source-jaw where the capture gives its jaw."""
+    return f"--source-jaw {shlex.quote(str(input.jaw))}" if input.jaw else ""
+
+
 def given_landmarks(path):
     """The landmarks.json beside a neutral as an input when there is one (else they are detected)."""
     return INPUTS.exists_or_built([landmarks_beside(path)])

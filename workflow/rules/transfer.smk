@@ -19,6 +19,7 @@ rule transfer:
         target_landmarks=rules.target_landmarks.output.landmarks,
         source_parts=rules.source_parts.output[0],
         source_landmarks=rules.source_landmarks.output.landmarks,
+        jaw=given_jaw,
     output:
         frames=directory(method_file("chunks/{chunk}{suffix}")),
         points=method_file("points/{chunk}{suffix}.npz"),
@@ -33,6 +34,7 @@ rule transfer:
         topology=config["output_topology"],
         method=lambda w: METHOD_OF_DIR[w.method_dir],
         correspondence=config["correspondence"],
+        jaw=jaw_option,
     resources:
         # from the inputs' sizes (stages/core/job_resources.py)
         mem_mb=lambda w: mesh_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))["mem_mb"],
@@ -47,7 +49,8 @@ rule transfer:
         " --points-out {output.points:q} --timing-out {output.timing:q} --method {params.method}"
         " --correspondence {params.correspondence}"
         " --target-parts {input.target_parts:q} --target-landmarks {input.target_landmarks:q}"
-        " --source-parts {input.source_parts:q} --source-landmarks {input.source_landmarks:q} 2> {log:q}"
+        " --source-parts {input.source_parts:q} --source-landmarks {input.source_landmarks:q} {params.jaw}"
+        " 2> {log:q}"
 
 
 rule analogy2d:
