@@ -140,7 +140,7 @@ def same_numbers(source, source_landmarks, target, target_landmarks) -> Correspo
 
 def front_hits(vertices: np.ndarray, triangles: np.ndarray, rays: np.ndarray):
     """Per ray, the triangle it meets first (-1 for none) and how far along (inf), by Open3D's ray casting."""
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     scene = ray_casting_scene(Mesh(vertices, np.full(len(triangles), 3), triangles.ravel()))
     cast = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))

@@ -190,7 +190,7 @@ class Face:
 
     def cast(self, origin, direction) -> list[float] | None:
         """Where a ray from the page first meets the surface, or None."""
-        import open3d as o3d
+        from stages.core.open3d_lite import o3d
 
         ray = np.concatenate([origin, direction]).astype(np.float32)[None]
         hit = self.scene.cast_rays(o3d.core.Tensor(ray))["t_hit"].numpy()[0]
@@ -199,7 +199,7 @@ class Face:
         return (np.asarray(origin) + float(hit) * np.asarray(direction)).tolist()
 
     def closest(self, point) -> list[float]:
-        import open3d as o3d
+        from stages.core.open3d_lite import o3d
 
         query = o3d.core.Tensor(np.asarray(point, dtype=np.float32)[None])
         return self.scene.compute_closest_points(query)["points"].numpy()[0].astype(float).tolist()

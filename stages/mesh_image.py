@@ -40,7 +40,7 @@ from stages.core.mesh_io import Mesh, MeshError, read_mesh
 
 def render_radius(unrolled: Mesh, extent: ImageExtent) -> np.ndarray:
     """Outermost r at every pixel centre by an orthographic depth pass; NaN where uncovered."""
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     rendering = o3d.visualization.rendering
     r_min = float(unrolled.vertices[:, 2].min())

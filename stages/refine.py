@@ -77,7 +77,7 @@ class TargetSurface:
     """The aligned target for closest-point queries (Open3D), and which of its triangles touch its border."""
 
     def __init__(self, mesh: Mesh):
-        import open3d as o3d
+        from stages.core.open3d_lite import o3d
 
         self.o3d = o3d
         triangles = mesh.triangles()

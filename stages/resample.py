@@ -100,7 +100,7 @@ def sample_mesh_image(
 
 def sample_exact(target_unrolled: Mesh, target_points: np.ndarray, sv: np.ndarray):
     """xyz where a ray down the r axis at (s, v) meets the target's unrolled mesh."""
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     scene = ray_casting_scene(target_unrolled)
     triangles = target_unrolled.triangles()

@@ -99,3 +99,24 @@ def test_the_check_catches_each_kind_of_violation(tmp_path):
         "stages.evaluation.metrics (evaluation) imports stages.datasets.demo (datasets)",
         "stages.resample (stage) imports stages.align (stage)",
     ]
+
+
+def test_open3d_comes_without_its_web_visualizer():
+    """Every job that casts a ray imports Open3D; through stages.core.open3d_lite it does not load Plotly
+    and Dash with it (0.31 s of the import), and nothing imports Open3D another way."""
+    import subprocess
+    import sys
+
+    check = "import sys; from stages.core.open3d_lite import o3d; o3d.t.geometry.RaycastingScene(); "
+    check += "print(sorted(m for m in ('plotly', 'dash') if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, cwd=STAGES.parent)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    direct = []
+    for path in sorted(STAGES.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "open3d" for a in node.names):
+                direct.append(path.name)
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "open3d":
+                direct.append(path.name)
+    assert direct == ["open3d_lite.py"]

@@ -290,10 +290,9 @@ def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(whole_source):
 def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():
     """core/contacts.py on a closed sphere moving rigidly: a patch pressed into it ends on its surface,
     a vertex inside it in the neutral (the model's design) and a patch out of reach stay as posed."""
-    import open3d as o3d
-
     from stages.core.contacts import RigidObstacle
     from stages.core.landmarks import ray_casting_scene
+    from stages.core.open3d_lite import o3d
 
     sphere = uv_sphere(24, 15, radius=5.0)
     x, y = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5))

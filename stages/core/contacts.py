@@ -90,7 +90,7 @@ def is_closed(surface: Mesh) -> bool:
 
 def crossing_count(scene, points: np.ndarray) -> np.ndarray:
     """Per point, how many times a ray from it along PROBE crosses the scene's surfaces."""
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     rays = np.empty((len(points), 6), dtype=np.float32)
     rays[:, :3], rays[:, 3:] = points, PROBE

@@ -117,7 +117,7 @@ def hidden_vertices(mesh: Mesh, frame: CylinderFrame) -> np.ndarray:
     (u, v)); such a source vertex has no partner through the mesh image, so
     it is unmatched rather than matched to the wrong surface.
     """
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     flat = cylindrical_mesh(mesh, frame)
     scene = ray_casting_scene(flat)

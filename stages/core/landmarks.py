@@ -173,7 +173,7 @@ def write_landmarks(landmarks: Landmarks, path: str | Path) -> None:
 
 def ray_casting_scene(mesh: Mesh):
     """An Open3D ray-casting scene of the mesh's triangles (float32, as Open3D works)."""
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
@@ -184,7 +184,7 @@ def ray_casting_scene(mesh: Mesh):
 
 def closest_on(scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per point, the scene's closest triangle and the barycentric coordinates of the closest point."""
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     answer = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, dtype=np.float32)))
     triangle = answer["primitive_ids"].numpy().astype(np.int64)

@@ -44,8 +44,9 @@ def lift_onto_surface(mesh: Mesh, origins: np.ndarray, front: np.ndarray, span: 
     A ray through a hole (an eye or mouth opening) takes the front-most vertex
     nearest to it in the picture plane instead.
     """
-    import open3d as o3d
     from scipy.spatial import cKDTree
+
+    from stages.core.open3d_lite import o3d
 
     scene = ray_casting_scene(mesh)
     start = origins + 3 * span * front

@@ -28,7 +28,7 @@ def render_front(
     ``light`` is a sun direction (the light travels along it) instead of the default lighting;
     ``colours`` are per-vertex RGB in [0, 1] (a heat map).
     """
-    import open3d as o3d
+    from stages.core.open3d_lite import o3d
 
     rendering = o3d.visualization.rendering
     right = np.cross(up, front)

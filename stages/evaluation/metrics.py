@@ -180,9 +180,8 @@ def entering_rigid_parts(neutral: Mesh, parts, vertices: np.ndarray) -> int:
     """How many vertices of the deformable parts (skin, gums, attached) lie inside an eyeball or a tooth
     (closed parts, core.parts roles) at ``vertices`` but not in the neutral: Open3D's occupancy, a vote of
     three rays (not the collision pass's own test)."""
-    import open3d as o3d
-
     from stages.core.landmarks import ray_casting_scene
+    from stages.core.open3d_lite import o3d
     from stages.core.parts import sub_mesh
 
     deformable = np.concatenate([p.vertices for p in parts if p.role in ("skin", "gums", "attached")])
