@@ -44,7 +44,6 @@ from stages.core.similarity import similarity_transform
 from stages.core.vtc import Tents, factorize_spd
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
-JAW_REGIONS = (JAW_LANDMARKS, (56, 57, 58))  # the skin a skin-only source's jaw is read from: chin, lower lip
 REGION_RADIUS = 0.15  # skin within this many eye distances of those points
 TOUCHING = 1e-6  # a part touches the skin where it comes this close, as a fraction of the mesh's size
 GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this height (eye distances)
@@ -133,23 +132,23 @@ class JawFromSkin:
 
     The skin does not move rigidly with the bone under it: on ICT's jaw open the chin turns less than
     the lower teeth, so the chin's own rigid motion left the teeth 0.37-0.40 cm off on nine people. The
-    features are the rigid motions of the skin around the chin and around the lower lip (JAW_REGIONS),
+    features are the rigid motions of the skin around the chin and around the model's other regions,
     each as a rotation vector and the displacement it gives the chin's centre, in the face's own axes
     and eye distances (core.parts.FaceAxes), so that one model serves any face's size and pose; the
     jaw's motion, in the same terms, is linear in them. A still skin gives a still jaw."""
 
     def __init__(self, neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, axes: FaceAxes,
-                 coefficients: np.ndarray | None = None):  # fmt: skip
-        """``coefficients`` (6 per region, 6): the model; by default the fitted one."""
+                 model: dict | None = None):  # fmt: skip
+        """``model``: ``regions`` (iBUG 68 points, the chin's first) and ``coefficients`` (6 per region,
+        6); by default the fitted one."""
         import json
         from importlib import resources
 
-        if coefficients is None:
+        if model is None:
             model = json.loads(resources.files("stages.core").joinpath("jaw_model.json").read_text())
-            coefficients = np.asarray(model["coefficients"], dtype=np.float64)
-        self.coefficients = coefficients
+        self.coefficients = np.asarray(model["coefficients"], dtype=np.float64)
         self.axes = axes
-        self.regions = [skin_region(neutral, skin, landmarks, which, axes) for which in JAW_REGIONS]
+        self.regions = [skin_region(neutral, skin, landmarks, which, axes) for which in model["regions"]]
         self.centre = axes.local(neutral[self.regions[0]].mean(0)[None])[0]
         self.rest = [axes.local(neutral[region]) for region in self.regions]
 

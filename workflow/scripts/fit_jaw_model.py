@@ -3,17 +3,22 @@
     python workflow/scripts/fit_jaw_model.py [--ict ../shared/data/ict-facekit]
 
 ICT FaceKit's expressions move the skin and the lower teeth together, for any
-identity. For twelve identity mixes (weights up to 1.2 in magnitude, seed 0)
-and 22 expressions that open, close, shift or hold the jaw (jaw open at four
+identity. For twelve identity mixes (weights up to 1.2 in magnitude, seed 0),
+22 listed expressions that open, close, shift or hold the jaw (jaw open at four
 weights, left, right, forward, with the lips closed, with a smile, a smile
-alone, a pucker, a funnel, ...), the features are the rigid motions of the
-skin around the chin and the lower lip, and the answer the lower teeth's rigid
-motion, all in the face's own axes (core.part_motion.JawFromSkin). The model
-is their least-squares linear map. It is scored on nine other faces (the ICT
-capture's actor and eight mixes, seed 1): the mean distance of the lower
-teeth, moved by the model's motion, from where the expression puts them,
-beside the chin's own rigid motion (what a skin-only source's jaw followed
-before). The figures go into the file beside the coefficients.
+alone, a pucker, a funnel, ...) and 60 random mixes of one to four of the
+model's 53 expressions each, the features are the rigid motions of the skin
+around the chin and around other landmarks (CANDIDATES), and the answer the
+lower teeth's rigid motion, all in the face's own axes
+(core.part_motion.JawFromSkin). A model is their least-squares linear map.
+Each candidate is scored on nine other faces (the ICT capture's actor and
+eight mixes, seed 1), the listed expressions and 60 other random mixes each:
+the mean distance of the lower teeth, moved by the model's motion, from where
+the expression puts them, beside the chin's own rigid motion (what a
+skin-only source's jaw followed before). The candidate whose worst random mix
+is least is kept; the figures go into the file beside its coefficients. (The
+listed expressions alone fitted a model that a one-sided smile with the jaw
+half open threw 4.4 cm off.)
 """
 
 from __future__ import annotations
@@ -29,13 +34,19 @@ sys.path.insert(0, str(ROOT))
 
 from stages.core.files import write_json_atomically  # noqa: E402
 from stages.core.landmarks import Landmarks  # noqa: E402
-from stages.core.part_motion import JAW_REGIONS, JawFromSkin  # noqa: E402
+from stages.core.part_motion import JAW_LANDMARKS, JawFromSkin  # noqa: E402
 from stages.core.parts import FaceAxes  # noqa: E402
 from stages.datasets.ict_capture import ACTOR  # noqa: E402
 from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
 
 SKIN = np.arange(11248)  # the face region, head and neck: what a skin-only capture holds
 LOWER_TEETH = np.arange(19247, 21451)
+RANDOM_MIXES = 60  # per face, besides the listed expressions
+CANDIDATES = {  # the skin read, the chin's always first (iBUG 68 points each region lies around)
+    "chin": [JAW_LANDMARKS],
+    "chin, lower lip": [JAW_LANDMARKS, (56, 57, 58)],
+    "chin, jaw line": [JAW_LANDMARKS, (4, 5, 6), (10, 11, 12)],
+}
 EXPRESSIONS = (
     [{"jawOpen": w} for w in (0.25, 0.5, 0.75, 1.0)]
     + [{name: w} for name in ("jawLeft", "jawRight", "jawForward") for w in (0.5, 1.0)]
@@ -56,6 +67,17 @@ EXPRESSIONS = (
 )
 
 
+def expression_mixes(kit: ICTFaceKit, count: int, seed: int) -> list[dict[str, float]]:
+    """Random mixes of one to four of the model's expressions, weights up to 1: faces a capture makes."""
+    rng = np.random.default_rng(seed)
+    names = kit.expression_names
+    mixes = []
+    for _ in range(count):
+        chosen = rng.choice(len(names), rng.integers(1, 5), replace=False)
+        mixes.append({names[k]: round(float(rng.uniform(0.2, 1.0)), 3) for k in chosen})
+    return mixes
+
+
 def identity_mixes(count: int, seed: int) -> list[dict[str, float]]:
     rng = np.random.default_rng(seed)
     mixes = []
@@ -65,12 +87,13 @@ def identity_mixes(count: int, seed: int) -> list[dict[str, float]]:
     return mixes
 
 
-def samples(kit: ICTFaceKit, identity: dict[str, float]):
-    """(features (E, 12), the lower teeth's motion (E, 6), the face's reader, neutral, expressions)."""
+def samples(kit: ICTFaceKit, identity: dict[str, float], expressions, regions):
+    """(features (E, 6 per region), the lower teeth's motion (E, 6), the jaw reader, neutral, frames)."""
     neutral = kit.vertices(identity=identity)
     landmarks = Landmarks(neutral[kit.info["idx_to_landmark_verts"]])
-    jaw = JawFromSkin(neutral, SKIN, landmarks, FaceAxes.of(landmarks), coefficients=np.zeros((12, 6)))
-    frames = np.stack([kit.vertices(identity=identity, expression=w) for w in EXPRESSIONS])
+    unfitted = {"regions": regions, "coefficients": np.zeros((6 * len(regions), 6))}
+    jaw = JawFromSkin(neutral, SKIN, landmarks, FaceAxes.of(landmarks), unfitted)
+    frames = np.stack([kit.vertices(identity=identity, expression=w) for w in expressions])
     teeth = JawFromSkin.__new__(JawFromSkin)  # the same terms, for the teeth's own rigid motion
     teeth.axes, teeth.centre = jaw.axes, jaw.centre
     teeth.regions, teeth.rest = [LOWER_TEETH], [jaw.axes.local(neutral[LOWER_TEETH])]
@@ -86,50 +109,74 @@ def teeth_error(jaw: JawFromSkin, neutral: np.ndarray, frames: np.ndarray, coeff
     return np.linalg.norm(moved - frames[:, LOWER_TEETH], axis=2).mean(1)
 
 
+def fit(kit: ICTFaceKit, training, regions) -> np.ndarray:
+    features, answers = [], []
+    for k, identity in enumerate(training):
+        expressions = EXPRESSIONS + expression_mixes(kit, RANDOM_MIXES, seed=k)
+        f, y, *_ = samples(kit, identity, expressions, regions)
+        features.append(f)
+        answers.append(y)
+    return np.linalg.lstsq(np.concatenate(features), np.concatenate(answers), rcond=None)[0]
+
+
+def scores(kit: ICTFaceKit, held_out: dict, regions, coefficients) -> list[dict]:
+    chin_alone = np.zeros_like(coefficients)
+    chin_alone[:6] = np.eye(6)  # the chin's own rigid motion, as before the model
+    jaw_open = EXPRESSIONS.index({"jawOpen": 1.0})
+    rows = []
+    for k, (name, identity) in enumerate(held_out.items()):
+        expressions = EXPRESSIONS + expression_mixes(kit, RANDOM_MIXES, seed=100 + k)
+        _, _, jaw, neutral, frames = samples(kit, identity, expressions, regions)
+        model, chin = (teeth_error(jaw, neutral, frames, c) for c in (coefficients, chin_alone))
+        figures = {
+            "jaw open: model": model[jaw_open],
+            "jaw open: chin's rigid motion": chin[jaw_open],
+            "listed expressions, worst: model": model[: len(EXPRESSIONS)].max(),
+            "listed expressions, worst: chin's rigid motion": chin[: len(EXPRESSIONS)].max(),
+            "random mixes, mean: model": model[len(EXPRESSIONS) :].mean(),
+            "random mixes, worst: model": model[len(EXPRESSIONS) :].max(),
+            "random mixes, worst: chin's rigid motion": chin[len(EXPRESSIONS) :].max(),
+        }
+        rows.append(
+            {"face": name, "identity": identity} | {k: round(float(v), 4) for k, v in figures.items()}
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
     args = parser.parse_args()
     kit = ICTFaceKit(args.ict)
     training = identity_mixes(12, seed=0)
-    features, answers = [], []
-    for identity in training:
-        f, y, *_ = samples(kit, identity)
-        features.append(f)
-        answers.append(y)
-    coefficients = np.linalg.lstsq(np.concatenate(features), np.concatenate(answers), rcond=None)[0]
-    chin_alone = np.zeros((12, 6))
-    chin_alone[:6] = np.eye(6)  # the chin's own rigid motion, as before the model
     held_out = {"the ICT capture's actor": ACTOR} | {
         f"mix {k + 1}": m for k, m in enumerate(identity_mixes(8, 1))
     }
-    scores = []
-    jaw_open = EXPRESSIONS.index({"jawOpen": 1.0})
-    for name, identity in held_out.items():
-        _, _, jaw, neutral, frames = samples(kit, identity)
-        model, chin = (teeth_error(jaw, neutral, frames, c) for c in (coefficients, chin_alone))
-        figures = {
-            "jaw open: model": model[jaw_open],
-            "jaw open: chin's rigid motion": chin[jaw_open],
-            "every expression, mean: model": model.mean(),
-            "every expression, worst: model": model.max(),
-            "every expression, worst: chin's rigid motion": chin.max(),
-        }
-        scores.append(
-            {"face": name, "identity": identity} | {k: round(float(v), 4) for k, v in figures.items()}
-        )
-        print(scores[-1])
+    found = {}
+    for label, regions in CANDIDATES.items():
+        coefficients = fit(kit, training, regions)
+        rows = scores(kit, held_out, regions, coefficients)
+        worst = max(r["random mixes, worst: model"] for r in rows)
+        found[label] = (worst, regions, coefficients, rows)
+        print(label, "worst over random mixes", worst, "jaw open", [r["jaw open: model"] for r in rows])
+    label = min(found, key=lambda k: found[k][0])
+    _, regions, coefficients, rows = found[label]
     write_json_atomically(
         ROOT / "stages" / "core" / "jaw_model.json",
         {
             "what": "the lower jaw's rigid motion from the skin's (core.part_motion.JawFromSkin): answer = "
             "features @ coefficients, both as (rotation vector, displacement of the chin's centre) in the "
-            "face's axes and eye distances; features: the skin around the chin, then the lower lip",
-            "regions (iBUG 68)": [list(r) for r in JAW_REGIONS],
+            "face's axes and eye distances; features: the skin around each region, the chin's first",
             "made by": "python workflow/scripts/fit_jaw_model.py (ICT FaceKit, MIT licence)",
+            "regions": [list(r) for r in regions],
+            "chosen of": {
+                k: {"regions": [list(r) for r in v[1]], "random mixes, worst (cm)": v[0]}
+                for k, v in found.items()
+            },  # fmt: skip
             "training identities": training,
             "expressions": EXPRESSIONS,
-            "held-out lower teeth error (cm)": scores,
+            f"and per identity {RANDOM_MIXES} random mixes of one to four expressions": "seeds 0-11",
+            "held-out lower teeth error (cm)": rows,
             "coefficients": coefficients.round(10).tolist(),
         },
     )
