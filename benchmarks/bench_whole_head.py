@@ -1,7 +1,6 @@
 """Whole characters: ICT FaceKit's whole heads (17 pieces) as targets, each part against T + (S' - S).
 
-    python benchmarks/bench_whole_head.py [--ict ../shared/data/ict-facekit] [--frames 300] \
-        [--population yes|no|only] [--out FILE]
+    python benchmarks/bench_whole_head.py [--ict DIR] [--frames 300] [--population yes|no|only] [--out FILE]
 
 First a population, through the workflow a user runs (``snakemake --cores 2
 --config inputs=folders``, pictures off): eight whole heads of identity mixes
@@ -250,6 +249,12 @@ def population(kit, figures: Figures, scratch: Path) -> None:
     write_targets(kit, targets)
     seconds = run_workflow(captures, targets, results, scratch / "workdir")
     figures.number("population: workflow seconds", round(seconds, 1))
+    summary = figures.table(
+        "population_summary",
+        "Over the population, per source: each target's worst frame, the median and the worst of those over "
+        "the targets, against the goal (issue #30)",
+        ["source", "figure", "median target", "worst target", "which", "goal", "met on every target"],
+    )
     names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
     per_part = figures.table(
         "population_parts",
@@ -334,12 +339,6 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                 mine = worst.setdefault((capture, target_name), {})
                 for name, value in figures_of_frame.items():
                     mine[name] = max(mine.get(name, -np.inf), value)
-    summary = figures.table(
-        "population_summary",
-        "Over the population, per source: each target's worst frame, the median and the worst of those over "
-        "the targets, against the goal (issue #30)",
-        ["source", "figure", "median target", "worst target", "which", "goal", "met on every target"],
-    )
     for capture in CAPTURES:
         for name, goal in GOALS.items():
             values = {t: w[name] for (c, t), w in worst.items() if c == capture and name in w}
