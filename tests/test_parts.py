@@ -206,7 +206,7 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
 def test_each_lip_follows_its_own_lip_on_a_jaw_open(whole_head):
     """The target's lips touch in the neutral, so the closest point of 101 upper-lip vertices lay on the
     lower lip and they went down with the jaw: 3.13 cm off on a jaw open (the same transfer with a perfect
-    correspondence: 0.98). Bound to their own lip (core.parts.lip_sides), measured: 0.80 cm."""
+    correspondence: 0.98). Bound to their own lip (core.parts.lip_sides), measured: 0.72 cm."""
     from stages.datasets.ict_facekit import FACE_REGION_VERTICES
 
     _, target, _, result, reference = whole_head
