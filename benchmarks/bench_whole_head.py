@@ -189,13 +189,16 @@ def crossings_between(vertices: np.ndarray, triangles: np.ndarray, of_group: np.
 # --- whole heads of a population, through the workflow ----------------------------------------------
 
 STILL_MOTION = 0.01  # cm: a vertex the reference moves less than this is kept still by the actor
-GOALS = {  # figure: (goal, how it is compared), issue #30
+GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the source frame's, since a
+    # skin-only source's frame has no gums or eye meshes, where the reference itself spikes and flips
     "still: largest motion": 0.05,
     "outside the face: largest error": 0.5,
     "inside the face: largest error over the perfect correspondence's": 0.1,
     "touching pairs: largest gap": 0.005,
     "spikes over the source frame's": 10,
     "flipped faces over the source frame's": 10,
+    "spikes over the reference's": 10,
+    "flipped faces over the reference's": 10,
 }
 
 
@@ -323,6 +326,8 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     "spikes over the source frame's": row["spikes"] - row["source_spikes"],
                     "flipped faces over the source frame's": row["flipped_faces"]
                     - row["source_flipped_faces"],
+                    "spikes over the reference's": row["spikes"] - answer["spikes"],
+                    "flipped faces over the reference's": row["flipped_faces"] - answer["flipped_faces"],
                 }
                 if perfect[k] is not None:
                     over = figures_of_frame["inside the face: largest error"] - perfect[k]
