@@ -385,6 +385,16 @@ def test_a_head_split_at_its_uv_seams_gives_the_welded_heads_result():
     assert np.abs(results[1][duplicates] - results[0][originals]).max() <= 1e-6  # the seams stay closed
 
 
+def face_with(face: Mesh, piece: Mesh, at: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """A face and another piece moved to ``at``, as one mesh; the face's vertices and the piece's."""
+    mesh = Mesh(
+        np.concatenate([face.vertices, piece.vertices + at]),
+        np.concatenate([face.face_vertex_counts, piece.face_vertex_counts]),
+        np.concatenate([face.face_vertex_indices, piece.face_vertex_indices + face.n_vertices]),
+    )
+    return mesh, np.arange(face.n_vertices), np.arange(face.n_vertices, mesh.n_vertices)
+
+
 def test_the_targets_eyeballs_turn_as_the_sources_turn():
     """Gaze: a source eyeball turned within a still skull turns the target's eyeball the same way,
     about its own centre (ICT FaceKit's expressions never turn its eyeballs, so synthetic faces)."""
@@ -397,14 +407,8 @@ def test_the_targets_eyeballs_turn_as_the_sources_turn():
 
     face = actor()
     landmarks = face.landmarks()
-    eye = uv_sphere(16, 9, radius=0.7)
     centre = landmarks.points[42:48].mean(0) - [0.0, 0.0, 1.2]
-    mesh = Mesh(
-        np.concatenate([face.mesh.vertices, eye.vertices + centre]),
-        np.concatenate([face.mesh.face_vertex_counts, eye.face_vertex_counts]),
-        np.concatenate([face.mesh.face_vertex_indices, eye.face_vertex_indices + face.mesh.n_vertices]),
-    )
-    skin, ball = np.arange(face.mesh.n_vertices), np.arange(face.mesh.n_vertices, mesh.n_vertices)
+    mesh, skin, ball = face_with(face.mesh, uv_sphere(16, 9, radius=0.7), centre)
     parts = [Part("face", "skin", skin), Part("eye_left", "eyeball", ball)]
     turn = Rotation.from_euler("xy", [12.0, -20.0], degrees=True).as_matrix()
     frame = mesh.vertices.copy()
@@ -605,14 +609,8 @@ def test_a_jaw_the_capture_gives_moves_the_lower_teeth_as_given():
 
     face = actor()
     landmarks = face.landmarks()
-    tooth = uv_sphere(8, 5, radius=0.3)
     below_lips = landmarks.points[57] - [0.0, 0.4, 1.0]
-    mesh = Mesh(
-        np.concatenate([face.mesh.vertices, tooth.vertices + below_lips]),
-        np.concatenate([face.mesh.face_vertex_counts, tooth.face_vertex_counts]),
-        np.concatenate([face.mesh.face_vertex_indices, tooth.face_vertex_indices + face.mesh.n_vertices]),
-    )
-    skin, teeth = np.arange(face.mesh.n_vertices), np.arange(face.mesh.n_vertices, mesh.n_vertices)
+    mesh, skin, teeth = face_with(face.mesh, uv_sphere(8, 5, radius=0.3), below_lips)
     parts = [Part("face", "skin", skin), Part("tooth", "lower_teeth", teeth)]
     motion = PartMotion(mesh, mesh.vertices, parts, FaceAxes.of(landmarks), 0.0, face.mesh, [], landmarks)
     jaw = np.eye(4)
