@@ -54,18 +54,22 @@ class Correspondence:
             return Retargeter(reduced, kept, resampled, method=method, frames=frames)
         aligned = apply_transform(self.to_source, target.vertices)
         correspondence = (reduced, kept, resampled)
-        sides = self.sides if self.sides is not None and len(self.sides[0]) == target.n_vertices else None
         return skin_retargeter(correspondence, aligned, target, self.frame, motion, method, frames,
-                               face_names, self.dense, sides)  # fmt: skip
+                               face_names, self.dense, self.sides_of(target))  # fmt: skip
 
     def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks):
         """How the target's parts other than its skin move (stages.retarget.character_motion)."""
         aligned = apply_transform(self.to_source, target.vertices)
         frame = None if self.dense else self.frame  # the refined correspondence matches the hidden skin
         correspondence = (self.reduced_source, self.kept, self.resampled_target)
-        sides = self.sides if self.sides is not None and len(self.sides[0]) == target.n_vertices else None
         return character_motion(target, aligned, parts, target_landmarks, source, source_parts,
-                                source_landmarks, frame, correspondence, sides)  # fmt: skip
+                                source_landmarks, frame, correspondence, self.sides_of(target))  # fmt: skip
+
+    def sides_of(self, target: Mesh):
+        """The lips' sides (``sides``) where ``target`` is the mesh they were found on, else None."""
+        if self.sides is None or len(self.sides[0]) != target.n_vertices:
+            return None
+        return self.sides
 
     def to_target_frame(self, points: np.ndarray) -> np.ndarray:
         return apply_transform(np.linalg.inv(self.to_source), points)

@@ -424,7 +424,9 @@ def main(argv: list[str] | None = None) -> int:
             aligned = apply_transform(to_source, target_neutral.vertices)
             frame = CylinderFrame.from_json(json.loads(args.frame.read_text()))
             sides = None
-            if args.target_landmarks or args.target_parts:  # one lip binds to the same lip of the other
+            if args.target_parts and not (args.target_landmarks and args.source_landmarks):
+                raise ValueError("--target-parts needs --target-landmarks and --source-landmarks")
+            if args.target_landmarks and args.source_landmarks:  # one lip binds to the same lip of the other
                 landmarks = (read_landmarks(args.target_landmarks), read_landmarks(args.source_landmarks))
                 sides = lips_of(target_neutral, landmarks[0], source_neutral, landmarks[1])
             if args.target_parts:  # eyes, teeth, lashes...: each part by its role

@@ -125,6 +125,17 @@ class RigidRegion:
         return np.stack([similarity_transform(points, frame[self.vertices], scale=False) for frame in frames])
 
 
+def motion_terms(axes: FaceAxes, centre: np.ndarray, rest: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """(6,): the rigid motion taking ``rest`` (in the face's axes) to ``moved`` (in the source's frame), as
+    its rotation vector and where it takes ``centre`` less ``centre``, in the face's axes (JawFromSkin)."""
+    from scipy.spatial.transform import Rotation
+
+    fit = similarity_transform(rest, axes.local(moved), scale=False)
+    return np.concatenate(
+        [Rotation.from_matrix(fit[:3, :3]).as_rotvec(), fit[:3, :3] @ centre + fit[:3, 3] - centre]
+    )
+
+
 class JawFromSkin:
     """The jaw's rigid motion read from a skin-only source's skin: an explicit model of how the skin
     slides over the jaw, fitted on ICT FaceKit (``stages/core/jaw_model.json``, made by
@@ -155,15 +166,10 @@ class JawFromSkin:
     def features(self, frames: np.ndarray) -> np.ndarray:
         """(N, 6 per region): each region's rigid motion from the neutral, as (rotation vector, where it
         takes the chin's centre less the centre), in the face's axes."""
-        from scipy.spatial.transform import Rotation
-
         rows = []
         for frame in frames:
-            row = []
-            for region, rest in zip(self.regions, self.rest, strict=True):
-                fit = similarity_transform(rest, self.axes.local(frame[region]), scale=False)
-                turn = Rotation.from_matrix(fit[:3, :3]).as_rotvec()
-                row += [turn, fit[:3, :3] @ self.centre + fit[:3, 3] - self.centre]
+            row = [motion_terms(self.axes, self.centre, rest, frame[region])
+                   for region, rest in zip(self.regions, self.rest, strict=True)]  # fmt: skip
             rows.append(np.concatenate(row))
         return np.array(rows)
 
@@ -552,7 +558,6 @@ class HiddenSkin:
         # the guide: the source's own hidden skin where near, else the bones; trusted as much as either
         deep = fade / np.maximum(1.0 - fade, 1e-3)  # firmer inwards: fully the guide where deepest
         firm = FOLLOW_STIFFNESS * deep * follow + BONE_STIFFNESS * fade * (1.0 - follow) * on_bone
-        self.stiffness = firm + GUIDE_FLOOR  # the floor: VTC's guess, barely
         self.pull = firm[:, None]
         trust = follow + (1.0 - follow) * on_bone
         self.guide_rigid = np.where(trust > 0, (1.0 - follow) * on_bone / np.maximum(trust, 1e-300), 0.0)
@@ -564,7 +569,7 @@ class HiddenSkin:
         self.coupling = inner[:, self.around].tocsr()
         self.aligned_around = aligned[self.around]
         degree = np.asarray(inner.sum(1)).ravel()
-        system = sp.diags(degree + self.stiffness) - inner[:, hidden]
+        system = sp.diags(degree + firm + GUIDE_FLOOR) - inner[:, hidden]  # the floor: VTC's guess, barely
         self._solve = factorize_spd(system.tocsc())
 
     def pose(self, posed: np.ndarray, guessed: np.ndarray, skull, jaw, source_frames: np.ndarray):

@@ -284,12 +284,11 @@ def lip_sides(mesh: Mesh, landmarks: Landmarks) -> np.ndarray:
     from scipy.sparse.csgraph import dijkstra
     from scipy.spatial import cKDTree
 
-    joined, keep, unweld = welded(mesh)
-    faces = np.repeat(np.arange(joined.n_faces), joined.face_vertex_counts)
-    following = np.arange(len(faces)) + 1  # each corner's next corner around its face
-    last = np.r_[joined.face_starts[1:], len(faces)] - 1
-    following[last] = joined.face_starts
-    tail, head = joined.face_vertex_indices, joined.face_vertex_indices[following]
+    from stages.core.vtc import Tents
+
+    joined, _, unweld = welded(mesh)
+    edges = Tents.of(joined)
+    tail, head = edges.tail, edges.head
     length = np.linalg.norm(joined.vertices[head] - joined.vertices[tail], axis=1)
     n = joined.n_vertices
     graph = sp.csr_matrix((length, (tail, head)), shape=(n, n))

@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from stages.core.files import write_json_atomically  # noqa: E402
 from stages.core.landmarks import Landmarks  # noqa: E402
-from stages.core.part_motion import JAW_LANDMARKS, JawFromSkin  # noqa: E402
+from stages.core.part_motion import JAW_LANDMARKS, JawFromSkin, motion_terms  # noqa: E402
 from stages.core.parts import FaceAxes  # noqa: E402
 from stages.datasets.ict_capture import ACTOR  # noqa: E402
 from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
@@ -94,10 +94,9 @@ def samples(kit: ICTFaceKit, identity: dict[str, float], expressions, regions):
     unfitted = {"regions": regions, "coefficients": np.zeros((6 * len(regions), 6))}
     jaw = JawFromSkin(neutral, SKIN, landmarks, FaceAxes.of(landmarks), unfitted)
     frames = np.stack([kit.vertices(identity=identity, expression=w) for w in expressions])
-    teeth = JawFromSkin.__new__(JawFromSkin)  # the same terms, for the teeth's own rigid motion
-    teeth.axes, teeth.centre = jaw.axes, jaw.centre
-    teeth.regions, teeth.rest = [LOWER_TEETH], [jaw.axes.local(neutral[LOWER_TEETH])]
-    return jaw.features(frames), teeth.features(frames), jaw, neutral, frames
+    rest = jaw.axes.local(neutral[LOWER_TEETH])  # the teeth's own rigid motion, in the same terms
+    teeth = np.array([motion_terms(jaw.axes, jaw.centre, rest, frame[LOWER_TEETH]) for frame in frames])
+    return jaw.features(frames), teeth, jaw, neutral, frames
 
 
 def teeth_error(jaw: JawFromSkin, neutral: np.ndarray, frames: np.ndarray, coefficients) -> np.ndarray:
