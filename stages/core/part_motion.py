@@ -32,6 +32,7 @@ Everything here is in the source's frame (the target aligned onto the source).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -47,6 +48,9 @@ JAW_LANDMARKS = (7, 8, 9)  # the chin
 REGION_RADIUS = 0.15  # skin within this many eye distances of those points
 TOUCHING = 1e-6  # a part touches the skin where it comes this close, as a fraction of the mesh's size
 GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this height (eye distances)
+# and over this depth behind the teeth (skull_shares): ICT's own step there spiked as GUM_BAND does (a
+# skin-only source, three heads: 0.05 gave 12-22 spikes more than none, 0.2 gave 4-12 fewer)
+THROAT_BAND = 0.2
 MATCH_RADIUS = 0.25  # a source part partners a target part whose centre is this close (eye distances)
 FALLOFF = 0.05  # a root's correction fades out this far along its part, a third of a lash (eye distances)
 FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a source partner where found
@@ -69,7 +73,9 @@ WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (
 FLAT_PATCH = 0.01  # the posed normal's share in a wrap patch's turn, where the patch says nothing (SkinWrap)
 POLAR_ROUNDS = 6  # Newton rounds for a rotation factor: 6e-15 from SVD's on ICT's lids (4: 1e-5)
 MATCH_CANDIDATES = 8  # pieces of a partner a piece is matched against: those with the nearest centres
-ATTACHED_FIT_ROUNDS = 20  # ICP rounds fitting an attached part onto its source partner (FollowedParts)
+FIT_ROUNDS = 20  # ICP rounds fitting a followed part onto its source partner (fitted_onto)
+BENDING_STIFFNESS = (50.0, 20.0, 10.0, 5.0)  # and then its bending, stiff to supple (fitted_onto)
+BENDING_ROUNDS = 3
 
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -136,6 +142,31 @@ def motion_terms(axes: FaceAxes, centre: np.ndarray, rest: np.ndarray, moved: np
     )
 
 
+@cache
+def jaw_model() -> dict:
+    """stages/core/jaw_model.json: the fitted jaw model (:class:`JawFromSkin`) and throat depth."""
+    import json
+    from importlib import resources
+
+    return json.loads(resources.files("stages.core").joinpath("jaw_model.json").read_text())
+
+
+def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np.ndarray:
+    """Per point (in the face's axes, core.parts.FaceAxes), how much it moves with the skull, 1, rather
+    than with the jaw, 0: above the bite (blended over GUM_BAND), and behind the teeth farther than the
+    throat depth of jaw_model.json (over THROAT_BAND). ICT's jaw open keeps still what lies behind the last
+    teeth at any height (its tongue's root, the mouth socket's back wall), which by height alone went
+    down with the jaw (workflow/scripts/fit_jaw_model.py fits the depth). A skin-only source on a jaw
+    open, three heads: the gums 13.5-19.8 % of their motion off -> 11.1-16.9 %, the mouth socket 40-42 %
+    -> 36-38 %, its skin the reference keeps still moving up to 0.37-0.44 cm -> 0.17-0.21 cm.
+    ``teeth_back``: the depth of the teeth's back (None: no teeth, by height alone)."""
+    shares = np.clip((local[:, 1] - bite) / GUM_BAND + 0.5, 0, 1)
+    if teeth_back is None:
+        return shares
+    behind = teeth_back - local[:, 2] - jaw_model()["throat"]["behind the teeth"]
+    return np.maximum(shares, np.clip(behind / THROAT_BAND + 0.5, 0, 1))
+
+
 class JawFromSkin:
     """The jaw's rigid motion read from a skin-only source's skin: an explicit model of how the skin
     slides over the jaw, fitted on ICT FaceKit (``stages/core/jaw_model.json``, made by
@@ -152,11 +183,7 @@ class JawFromSkin:
                  model: dict | None = None):  # fmt: skip
         """``model``: ``regions`` (iBUG 68 points, the chin's first) and ``coefficients`` (6 per region,
         6); by default the fitted one."""
-        import json
-        from importlib import resources
-
-        if model is None:
-            model = json.loads(resources.files("stages.core").joinpath("jaw_model.json").read_text())
+        model = jaw_model() if model is None else model
         self.coefficients = np.asarray(model["coefficients"], dtype=np.float64)
         self.axes = axes
         self.regions = [skin_region(neutral, skin, landmarks, which, axes) for which in model["regions"]]
@@ -420,15 +447,45 @@ def matched_pieces(part: Mesh, partner: Mesh) -> tuple[np.ndarray, np.ndarray]:
     return corners[shared], weights[shared]
 
 
+def fitted_onto(part: Mesh, partner: Mesh, bending: bool) -> Mesh:
+    """``part`` moved onto ``partner`` for a closest-point match: by ICP (a similarity, FIT_ROUNDS rounds
+    of closest points), then, where ``bending``, by a non-rigid ICP whose steps are smoothed over the part
+    (its step solves (I + s L) d = closest - x, L the graph Laplacian, for each stiffness s of
+    BENDING_STIFFNESS in turn, BENDING_ROUNDS each).
+
+    Why the bending: ICT's jaw open moves the front of its gums and tongue with the jaw and keeps the back
+    still, with a step between neighbouring vertices; a target vertex beside it whose closest point fell
+    on the other side moved up to 1.87 cm where the reference keeps it still (bench_whole_head, head_e, a
+    source with parts). The similarity alone: 0.38 cm; with the bending: 0.17 (and 0.30 -> 0.08, 0.72 ->
+    0.09 cm on head_b and head_g). A lash card is not bent: a closest-point step would fold it."""
+    for _ in range(FIT_ROUNDS):
+        fit = similarity_transform(part.vertices, closest_points(partner, part.vertices)[0], scale=True)
+        part = part.with_vertices(part.vertices @ fit[:3, :3].T + fit[:3, 3])
+    if not bending:
+        return part
+    import scipy.sparse as sp
+
+    tents = Tents.of(part)
+    n = part.n_vertices
+    adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
+    adjacency = ((adjacency + adjacency.T) > 0).astype(np.float64)
+    laplacian = sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency
+    for stiffness in BENDING_STIFFNESS:
+        solve = factorize_spd((sp.identity(n) + stiffness * laplacian).tocsc(), solves=BENDING_ROUNDS)
+        for _ in range(BENDING_ROUNDS):
+            step = closest_points(partner, part.vertices)[0] - part.vertices
+            part = part.with_vertices(part.vertices + solve(step))
+    return part
+
+
 class FollowedParts:
     """Target parts that take the displacement of their source partner's surface (see the module doc).
 
-    Each vertex's partner point is its closest point on the partner. An attached part (a lash strip, the
-    lacrimal fluid) is first fitted onto its partner by ICP (a similarity, ATTACHED_FIT_ROUNDS rounds of
-    closest points), since the global alignment leaves two people's lashes apart by more than a strand's
-    width and a closest point would then pair the wrong places along them (measured: lashes on a blink
-    11.6 % of their motion off without the fit, 8.7 % with it; gums, fitted too, went from 4.1 to 5.5 %,
-    so the fit is for attached parts only). A part made of several pieces (ICT's lashes: six cards per
+    Each vertex's partner point is its closest point on the partner, once the part is fitted onto its
+    partner (:func:`fitted_onto`): the global alignment leaves two people's lashes apart by more than a
+    strand's width, and their gums by 0.2-0.5 cm, and a closest point would then pair the wrong places
+    (measured: lashes on a blink 11.6 % of their motion off without the fit, 8.7 % with it). A part made
+    of several pieces (ICT's lashes: six cards per
     strip, stacked 0.01-0.03 cm apart) takes its closest points piece by piece, on the partner's piece
     matched to it (:func:`matched_pieces`): by closest point alone, 54 % of the lash vertices found
     their partner on another card than their own, and the cards, moving as other cards do, crossed each
@@ -443,11 +500,7 @@ class FollowedParts:
         for part, partner in pairs:
             surface = sub_mesh(source, partner.vertices)[0]
             alone = sub_mesh(aligned, part.vertices)[0]
-            for _ in range(ATTACHED_FIT_ROUNDS if part.role == "attached" else 0):
-                fit = similarity_transform(
-                    alone.vertices, closest_points(surface, alone.vertices)[0], scale=True
-                )
-                alone = alone.with_vertices(alone.vertices @ fit[:3, :3].T + fit[:3, 3])
+            alone = fitted_onto(alone, surface, bending=part.role != "attached")
             c, w = matched_pieces(alone, surface)
             corners.append(partner.vertices[c])  # back to the source's own vertex numbers
             weights.append(w)
@@ -702,8 +755,11 @@ class PartMotion:
         self.with_jaw = role_vertices(parts, "lower_teeth", "tongue")
         self.gums = role_vertices(parts, "gums")
 
-        def skull_weight(vertices):  # 1: with the skull, 0: with the jaw, across a band at the bite
-            return np.clip((target_axes.local(target.vertices[vertices])[:, 1] - bite) / GUM_BAND + 0.5, 0, 1)
+        teeth = role_vertices(parts, "upper_teeth", "lower_teeth")
+        teeth_back = target_axes.local(target.vertices[teeth])[:, 2].min() if len(teeth) else None
+
+        def skull_weight(vertices):  # 1: with the skull, 0: with the jaw
+            return skull_shares(target_axes.local(target.vertices[vertices]), bite, teeth_back)
 
         self.gum_weight = skull_weight(self.gums)
         self.eyes = []  # (side, target eyeball, source eyeball) per side where both have one: gaze

@@ -1,4 +1,4 @@
-"""Fit the model of how the skin slides over the jaw (stages/core/jaw_model.json): run once, by hand.
+"""Fit how the skin slides over the jaw, and the throat's depth (stages/core/jaw_model.json): by hand.
 
     python workflow/scripts/fit_jaw_model.py [--ict ../shared/data/ict-facekit]
 
@@ -19,6 +19,11 @@ skin-only source's jaw followed before). The candidate whose worst random mix
 is least is kept; the figures go into the file beside its coefficients. (The
 listed expressions alone fitted a model that a one-sided smile with the jaw
 half open threw 4.4 cm off.)
+
+The throat: on ICT's jaw open, gums below the bite stop moving with the jaw
+some way behind the last teeth (the tongue's root); per training identity, the
+depth behind the teeth that best splits those gums by their share of the
+skull's motion (throat_depths), and its median (core.part_motion.skull_shares).
 """
 
 from __future__ import annotations
@@ -34,13 +39,16 @@ sys.path.insert(0, str(ROOT))
 
 from stages.core.files import write_json_atomically  # noqa: E402
 from stages.core.landmarks import Landmarks  # noqa: E402
-from stages.core.part_motion import JAW_LANDMARKS, JawFromSkin, motion_terms  # noqa: E402
+from stages.core.part_motion import GUM_BAND, JAW_LANDMARKS, JawFromSkin, motion_terms  # noqa: E402
 from stages.core.parts import FaceAxes  # noqa: E402
+from stages.core.similarity import similarity_transform  # noqa: E402
 from stages.datasets.ict_capture import ACTOR  # noqa: E402
 from stages.datasets.ict_facekit import ICTFaceKit  # noqa: E402
 
 SKIN = np.arange(11248)  # the face region, head and neck: what a skin-only capture holds
 LOWER_TEETH = np.arange(19247, 21451)
+TEETH = np.arange(17039, 21451)
+GUMS = np.arange(14062, 17039)  # the gums and tongue
 RANDOM_MIXES = 60  # per face, besides the listed expressions
 CANDIDATES = {  # the skin read, the chin's always first (iBUG 68 points each region lies around)
     "chin": [JAW_LANDMARKS],
@@ -142,6 +150,39 @@ def scores(kit: ICTFaceKit, held_out: dict, regions, coefficients) -> list[dict]
     return rows
 
 
+def throat_depths(kit: ICTFaceKit, training) -> list[float]:
+    """Per identity, how far behind its teeth (eye distances) ICT's gums below the bite stop moving with
+    the jaw on a jaw open (core.part_motion.skull_shares): each gum vertex's share of the skull's motion
+    against the jaw's (the lower teeth's rigid motion), the least squares share in [0, 1]; the depth
+    that best splits those below the bite with a share over a half from those under it."""
+    from stages.core.mesh_io import Mesh
+    from stages.core.parts import detect_roles, find_parts, obj_face_names
+    from stages.retarget import bite_of
+
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    depths = []
+    for identity in training:
+        neutral = kit.vertices(identity=identity)
+        landmarks = Landmarks(neutral[kit.info["idx_to_landmark_verts"]])
+        axes = FaceAxes.of(landmarks)
+        mesh = Mesh(neutral, kit.neutral.face_vertex_counts, kit.neutral.face_vertex_indices)
+        bite = bite_of(mesh, detect_roles(mesh, find_parts(mesh, names), landmarks).parts, axes, landmarks)
+        opened = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
+        jaw = similarity_transform(neutral[LOWER_TEETH], opened[LOWER_TEETH], scale=False)
+        rest, moved = neutral[GUMS], opened[GUMS]
+        with_jaw = rest @ jaw[:3, :3].T + jaw[:3, 3]
+        away = rest - with_jaw
+        share = ((moved - with_jaw) * away).sum(1) / np.maximum((away * away).sum(1), 1e-12)
+        local = axes.local(rest)
+        below = local[:, 1] < bite - GUM_BAND
+        behind = axes.local(neutral[TEETH])[:, 2].min() - local[below, 2]
+        still = share[below] > 0.5
+        candidates = np.sort(behind)
+        wrong = [((behind > d) != still).sum() for d in candidates]
+        depths.append(round(float(candidates[int(np.argmin(wrong))]), 4))
+    return depths
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
@@ -158,6 +199,8 @@ def main() -> None:
         worst = max(r["random mixes, worst: model"] for r in rows)
         found[label] = (worst, regions, coefficients, rows)
         print(label, "worst over random mixes", worst, "jaw open", [r["jaw open: model"] for r in rows])
+    throat = throat_depths(kit, training)
+    print("throat depths", throat)
     label = min(found, key=lambda k: found[k][0])
     _, regions, coefficients, rows = found[label]
     write_json_atomically(
@@ -177,6 +220,13 @@ def main() -> None:
             f"and per identity {RANDOM_MIXES} random mixes of one to four expressions": "seeds 0-11",
             "held-out lower teeth error (cm)": rows,
             "coefficients": coefficients.round(10).tolist(),
+            "throat": {
+                "what": "how far behind the teeth (eye distances) the gums and the skin hidden below the "
+                "bite move with the skull (core.part_motion.skull_shares): the median over the training "
+                "identities of where ICT's jaw open stops moving its gums",
+                "behind the teeth": float(np.median(throat)),
+                "per training identity": throat,
+            },
         },
     )
 
