@@ -43,7 +43,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import Delaunay
 
 from stages.core.cli import run_stage
 from stages.core.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
@@ -88,6 +87,8 @@ def pull_contour_inwards(points: np.ndarray) -> np.ndarray:
 
 def backward_map(to_points: np.ndarray, from_points: np.ndarray, width: int, height: int) -> np.ndarray:
     """For each output pixel, where to read: piecewise affine over Delaunay triangles of ``to_points``."""
+    from scipy.spatial import Delaunay
+
     triangulation = Delaunay(to_points)
     ys, xs = np.mgrid[0:height, 0:width]
     pixels = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)

@@ -45,10 +45,9 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.spatial import cKDTree
 
 from stages.core.cli import run_stage
 from stages.core.files import write_json_atomically, write_npz_atomically
@@ -56,6 +55,9 @@ from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene, r
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 from stages.core.similarity import apply_transform, similarity_transform
 from stages.core.vtc import Tents, factorize_spd
+
+if TYPE_CHECKING:  # scipy.sparse and scipy.spatial: imported where they work, not for --help
+    import scipy.sparse as sp
 
 STIFFNESS = (30.0, 10.0, 3.0, 1.0, 0.3)  # α per round set, falling (relative to the data weights of 1)
 ROUNDS = 2  # closest-point updates per stiffness
@@ -102,6 +104,8 @@ class TargetSurface:
 
 
 def graph_laplacian(tents: Tents, n: int) -> sp.csr_matrix:
+    import scipy.sparse as sp
+
     adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
     adjacency = ((adjacency + adjacency.T) > 0).astype(np.float64)
     return (sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency).tocsr()
@@ -119,6 +123,9 @@ def refine_correspondence(
     source: Mesh, source_landmarks: Landmarks, target: Mesh, target_landmarks: Landmarks
 ) -> Refinement:
     """Every source vertex's partner on the target (both in the aligned frame: the target onto the source)."""
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
     start = time.perf_counter()
     n = source.n_vertices
     tents = Tents.of(source)

@@ -37,7 +37,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import Delaunay
 
 from stages.core.cli import run_stage
 from stages.core.cylinder import CylinderFrame, hidden_vertices, unrolled
@@ -70,6 +69,8 @@ def sample_locations(
     corners = bounding_corners(source_sv)
     nodes_source = np.concatenate([source_features_sv, corners])
     nodes_target = np.concatenate([target_features_sv, corners])
+    from scipy.spatial import Delaunay
+
     triangulation = Delaunay(nodes_source)
     simplex = triangulation.find_simplex(source_sv)
     if (simplex < 0).any():

@@ -31,8 +31,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import solve_triangular
-from scipy.optimize import lsq_linear
 
 from stages.core.cli import run_stage
 from stages.core.files import write_json_atomically
@@ -74,6 +72,9 @@ class ShapeBasis:
 
     def weights(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(weights (F, K) in [0, 1], explained (F,)) for frames (F, V, 3)."""
+        from scipy.linalg import solve_triangular
+        from scipy.optimize import lsq_linear
+
         k = len(self.offsets)
         basis = self.offsets.reshape(k, -1)
         motion = (np.asarray(frames, dtype=np.float64) - self.neutral).reshape(len(frames), -1)

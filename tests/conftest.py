@@ -1,4 +1,4 @@
-"""Shared fixtures: small meshes the tests make, and the real faces in ../shared/data."""
+"""Shared fixtures: the real faces in ../shared/data, and the demo's finished run."""
 
 from __future__ import annotations
 
@@ -17,3 +17,17 @@ def ict() -> ICTFaceKit:
     if not (ICT_DIR / "FaceXModel" / "generic_neutral_mesh.obj").is_file():
         pytest.skip(f"ICT FaceKit data not found at {ICT_DIR} (see ../shared/data/README.md)")
     return ICTFaceKit(ICT_DIR)
+
+
+@pytest.fixture(scope="session")
+def finished_run(tmp_path_factory) -> Path:
+    """The demo's whole workflow, run once for the session (some 100 s): test_workflow reads its results
+    and plans edits on it (restoring every input it edits), test_reruns compares a killed run with it."""
+    from tests.workflow_runs import DEMO_CONFIG, snakemake, write_demo_inputs
+
+    workdir = tmp_path_factory.mktemp("workflow")
+    write_demo_inputs(workdir)
+    run = snakemake(workdir, config=DEMO_CONFIG)
+    assert run.returncode == 0, run.stderr[-3000:]
+    (workdir / "run.log").write_text(run.stdout)  # what the run said at its end (onsuccess)
+    return workdir

@@ -92,7 +92,7 @@ def test_spaces_non_ascii_names_stray_files_and_duplicate_faces_just_work(tmp_pa
     result = run(tmp_path, captures="in/my captures", pair="{capture: acteur café, target: broad}")
     assert result.returncode == 0, result.stderr[-2000:]
     pair = tmp_path / "results" / "acteur café" / "broad"
-    assert sorted(f.name for f in (pair / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
+    assert sorted(f.name for f in (pair / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
     assert (pair / "animation.usdc").is_file()
     assert read_mesh(pair / "frames" / "f0001.obj").n_faces == n_faces  # no face lost
 
@@ -314,9 +314,9 @@ def test_grayscale_16_bit_alpha_and_cmyk_photos_just_work(tmp_path, demo_photos,
     result = run(tmp_path, pair=PHOTO_PAIR)
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
     frames = tmp_path / "results" / "actor_photos" / "broad_photo" / "frames"
-    assert sorted(f.name for f in frames.iterdir()) == ["p0000.png", "p0001.png"]
+    assert sorted(f.name for f in frames.glob("[!.]*")) == ["p0000.png", "p0001.png"]
     expected, target_info = read_image(target)
-    for frame in frames.iterdir():
+    for frame in frames.glob("[!.]*"):
         image, info = read_image(frame)  # the target photo's size, bit depth, channels and alpha
         assert image.shape == expected.shape
         assert (info.format, info.channels) == (target_info.format, target_info.channels)

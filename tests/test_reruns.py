@@ -1,4 +1,4 @@
-"""Runs to trust: two clean runs agree bit for bit; a run killed hard finishes on rerun, identically."""
+"""Runs to trust: a run killed hard finishes on rerun, and agrees bit for bit with a clean run."""
 
 from __future__ import annotations
 
@@ -11,20 +11,16 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.datasets.demo import write_demo
+from tests.workflow_runs import DEMO_CONFIG, N_FRAMES, write_demo_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", "frames_per_job=3"]
 
 
 def command(workdir: Path) -> list[str]:
+    """The finished run's command (conftest.py), quiet."""
     snakefile = str(ROOT / "Snakefile")
     return [sys.executable, "-m", "snakemake", "-s", snakefile, "-d", str(workdir), "--cores", "2",
-            "--quiet", "all", "--config", *CONFIG]  # fmt: skip
-
-
-def make_inputs(workdir: Path, frames: int) -> None:
-    write_demo(workdir / "in", n_frames=frames)
+            "--quiet", "all", "--config", *DEMO_CONFIG]  # fmt: skip
 
 
 def result_files(workdir: Path) -> dict[str, bytes]:
@@ -46,39 +42,32 @@ def result_files(workdir: Path) -> dict[str, bytes]:
     return files
 
 
-def test_two_clean_runs_give_identical_results(tmp_path):
-    runs = []
-    for name in ("first", "second"):
-        workdir = tmp_path / name
-        make_inputs(workdir, frames=6)
-        subprocess.run(command(workdir), check=True, capture_output=True)
-        runs.append(result_files(workdir))
-    assert runs[0].keys() == runs[1].keys() and len(runs[0]) > 30
-    different = [name for name in runs[0] if runs[0][name] != runs[1][name]]
-    assert different == []
-
-
-def test_a_run_killed_hard_finishes_on_rerun_and_matches_a_clean_run(tmp_path):
-    clean, killed = tmp_path / "clean", tmp_path / "killed"
-    for workdir in (clean, killed):
-        make_inputs(workdir, frames=24)
-    subprocess.run(command(clean), check=True, capture_output=True)
-    # start, wait until some frames exist, then SIGKILL the whole process group mid-run
+def test_a_run_killed_hard_finishes_on_rerun_and_matches_a_clean_run_bit_for_bit(finished_run, tmp_path):
+    """A run killed hard mid-run and run again gives the same bytes in every result file as the
+    session's clean run of the same inputs (conftest.py): the rerun finishes the interrupted work, and
+    every stage is deterministic (the two runs share no process; most of the killed run's files come
+    from its rerun, the rest from before the kill). It stands for two clean runs compared, which cost
+    a test of their own 95 s."""
+    killed = tmp_path / "killed"
+    write_demo_inputs(killed)
+    # start, wait until a job has made its frames, then SIGKILL the whole process group mid-run
     process = subprocess.Popen(command(killed), start_new_session=True, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)  # fmt: skip
     deadline = time.monotonic() + 120
-    frames = killed / "results" / "actor" / "broad" / "frames"
+    pair = killed / "results" / "actor" / "broad"
     while time.monotonic() < deadline and process.poll() is None:
-        if frames.is_dir() and len(list(frames.glob("*.obj"))) >= 3:
+        if len(list(pair.glob("chunks/*/*.obj"))) >= 2:  # a job's frames, before the pair's are gathered
             break
         time.sleep(0.2)
     assert process.poll() is None, "the run ended before it could be interrupted"
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
-    assert not (killed / "results" / "actor" / "broad" / "animation.usdc").exists()
+    assert not (pair / "animation.usdc").exists()
     rerun = subprocess.run(command(killed), capture_output=True, text=True)  # the same command
     assert rerun.returncode == 0, rerun.stderr[-2000:]
-    assert result_files(killed) == result_files(clean)
+    made, expected = result_files(killed), result_files(finished_run)
+    assert made.keys() == expected.keys() and len(made) > 30
+    assert [name for name in made if made[name] != expected[name]] == []
     # no temporary file is left behind by the interrupted writers
     assert not [p for p in (killed / "results").rglob(".*tmp*")]
-    np.testing.assert_equal(len(list(frames.glob("*.obj"))), 24)
+    np.testing.assert_equal(len(list((pair / "frames").glob("*.obj"))), N_FRAMES)

@@ -170,3 +170,26 @@ def test_obj_frames_that_repeat_the_first_frames_faces_read_fast_and_the_same(tm
     paths[2].write_text("\n".join(text[:first_v] + text[first_v + 1 :]) + "\n")
     with pytest.raises(ValueError, match="topology|vertex that does not exist"):
         transfer_stage.read_frames(source, paths)
+
+
+def test_a_pairs_frames_are_gathered_as_links_made_anew_each_time(tmp_path):
+    """stages.collect_frames: every job's files in one folder, hard links where the file system allows;
+    made anew, so that a frame taken out of a job leaves the folder; a name two jobs made is refused."""
+    from stages.collect_frames import collect_frames
+
+    jobs = [tmp_path / "chunks" / name for name in ("chunk_000", "chunk_001")]
+    for k, job in enumerate(jobs):
+        job.mkdir(parents=True)
+        for frame in (2 * k, 2 * k + 1):
+            (job / f"f{frame:04d}.obj").write_text(f"frame {frame}\n")
+        (job / ".snakemake_timestamp").write_text("")  # Snakemake's own, not a frame
+    out = tmp_path / "frames"
+    assert collect_frames(jobs, out) == 4
+    assert sorted(p.name for p in out.iterdir()) == [f"f{k:04d}.obj" for k in range(4)]
+    assert (out / "f0003.obj").read_text() == "frame 3\n"
+    assert (out / "f0003.obj").stat().st_ino == (jobs[1] / "f0003.obj").stat().st_ino
+    (jobs[1] / "f0003.obj").unlink()
+    assert collect_frames(jobs, out) == 3 and not (out / "f0003.obj").exists()
+    (jobs[1] / "f0000.obj").write_text("again\n")
+    with pytest.raises(ValueError, match="another job already made f0000.obj"):
+        collect_frames(jobs, out)

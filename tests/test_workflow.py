@@ -15,17 +15,12 @@ import pytest
 
 from stages.core.image_io import read_image
 from stages.core.mesh_io import read_mesh, write_mesh
-from stages.datasets.demo import DEMO_SHAPES, write_demo, write_demo_photos
+from stages.datasets.demo import DEMO_SHAPES, write_demo
+from tests.workflow_runs import DEMO_CONFIG, FRAMES_PER_JOB, N_FRAMES
 from tests.workflow_runs import snakemake as run_workflow
 
-N_FRAMES, FRAMES_PER_JOB = 6, 2
 PICTURED = ["f0001", "f0003", "f0004"]  # picture_frames auto: a quarter, half, three quarters in
-CONFIG = [
-    "inputs=folders",
-    "captures_dir=in/captures",
-    "targets_dir=in/targets",
-    f"frames_per_job={FRAMES_PER_JOB}",
-]
+CONFIG = DEMO_CONFIG
 
 
 def snakemake(workdir: Path, *args: str, config: list[str] = CONFIG) -> subprocess.CompletedProcess:
@@ -38,35 +33,32 @@ def dry_run(workdir: Path, config: list[str] = CONFIG) -> str:
     return run.stdout + run.stderr
 
 
+class Plan:
+    """What one dry run plans: the job count per rule (``counts``, empty when nothing is to be done)
+    and each job's wildcards per rule (``jobs``). One dry run costs some 3 s: a test plans once."""
+
+    def __init__(self, workdir: Path, config: list[str] = CONFIG):
+        text = dry_run(workdir, config)
+        self.counts, self.jobs = {}, {}
+        if "Nothing to be done" in text:
+            return
+        table = text.split("Job stats:")[1].split("total")[0]
+        self.counts = {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
+        for block in re.split(r"\n\s*(?:local)?rule ", text)[1:]:
+            name, _, body = block.partition(":")
+            wildcards = re.search(r"^\s*wildcards: (.*)$", body, re.M)
+            if wildcards:
+                found = dict(item.split("=", 1) for item in wildcards[1].split(", "))
+                self.jobs.setdefault(name, []).append(found)
+
+    def of(self, rule: str) -> list[dict[str, str]]:
+        """The wildcards of every job of ``rule``."""
+        return self.jobs.get(rule, [])
+
+
 def planned_jobs(workdir: Path) -> dict[str, int]:
     """Rule -> job count that a dry run plans (empty when nothing is to be done)."""
-    text = dry_run(workdir)
-    if "Nothing to be done" in text:
-        return {}
-    table = text.split("Job stats:")[1].split("total")[0]
-    return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
-
-
-def planned(workdir: Path, rule: str, config: list[str] = CONFIG) -> list[dict[str, str]]:
-    """The wildcards of every job of ``rule`` that a dry run plans."""
-    found = []
-    for block in re.split(r"\n\s*(?:local)?rule ", dry_run(workdir, config))[1:]:
-        name, _, body = block.partition(":")
-        wildcards = re.search(r"^\s*wildcards: (.*)$", body, re.M)
-        if name == rule and wildcards:
-            found.append(dict(item.split("=", 1) for item in wildcards[1].split(", ")))
-    return found
-
-
-@pytest.fixture(scope="module")
-def finished_run(tmp_path_factory):
-    workdir = tmp_path_factory.mktemp("workflow")
-    write_demo(workdir / "in", n_frames=N_FRAMES)
-    write_demo_photos(workdir / "in" / "captures", workdir / "in" / "targets", n_frames=3)
-    run = snakemake(workdir)
-    assert run.returncode == 0, run.stderr[-3000:]
-    (workdir / "run.log").write_text(run.stdout)  # what the run said at its end (onsuccess)
-    return workdir
+    return Plan(workdir).counts
 
 
 def test_a_finished_run_says_what_it_made_and_how_to_open_it(finished_run):
@@ -94,7 +86,7 @@ def test_results_and_every_intermediate_are_on_disk(finished_run):
         parts = json.loads((pair / "parts" / "target.json").read_text())["parts"]
         assert [p["role"] for p in parts] == ["skin"]  # the demo's people are one skin each
         target_mesh = read_mesh(finished_run / "in" / "targets" / target / f"neutral{suffix}")
-        frames = sorted((pair / "frames").iterdir())
+        frames = sorted((pair / "frames").glob("[!.]*"))
         assert [f.name for f in frames] == [f"f{k:04d}{suffix}" for k in range(N_FRAMES)]
         for frame in frames:
             assert read_mesh(frame).same_topology(target_mesh)  # the target's own mesh
@@ -103,7 +95,7 @@ def test_results_and_every_intermediate_are_on_disk(finished_run):
 def test_photos_pair_with_photos_and_results_have_the_targets_size(finished_run):
     pair = finished_run / "results" / "actor_photos" / "broad_photo"
     target, _ = read_image(finished_run / "in" / "targets" / "broad_photo" / "neutral.png")
-    frames = sorted((pair / "frames").iterdir())
+    frames = sorted((pair / "frames").glob("[!.]*"))
     assert [f.name for f in frames] == ["p0000.png", "p0001.png", "p0002.png"]
     for frame in frames:
         assert read_image(frame)[0].shape == target.shape
@@ -158,7 +150,7 @@ def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_p
     assert run.returncode == 0, run.stderr[-3000:]
     pair = tmp_path / "results" / "actor" / "broad"
     for folder in (pair, pair / "deformation_transfer", pair / "expression_cloning"):
-        assert sorted(p.name for p in (folder / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
+        assert sorted(p.name for p in (folder / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
         assert (folder / "animation.usdc").is_file() and (folder / "pictures" / "f0001_front.png").is_file()
         assert json.loads((folder / "metrics.json").read_text())["method"] in folder.name + "vtc"
         import cv2
@@ -192,21 +184,22 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
     try:
         write_mesh(mesh.with_vertices(mesh.vertices * 1.001), frame)
         # f0003 is in the second job of two frames (chunk_001): that chunk is checked again and
-        # solved again per target, its two frames relinked, then each target's USD ...
-        expected = {"check_frames": 1, "transfer": 2, "frame": 4, "usd_export": 2, "all": 1}
+        # solved again per target, each target's frames gathered again (one job per pair, not per
+        # frame), then each target's USD ...
+        expected = {"check_frames": 1, "transfer": 2, "frames": 2, "usd_export": 2, "all": 1}
         # ... and the figures (only that chunk is scored again, then joined), the pictures of the
         # sequence (f0003 is pictured), the sheet of that frame, the table
         expected |= {"metrics_chunk": 2, "metrics": 2, "pictures": 2, "sheet": 2, "evaluation": 1}
         # ... and the capture's weights over its shapes (once), each target's rig and its correction;
         # the shapes themselves are not transferred again
         expected |= {"shape_weights": 1, "rig": 2, "rig_residual": 2}
-        assert planned_jobs(finished_run) == expected
-        assert {(j["target"], j["chunk"]) for j in planned(finished_run, "transfer")} == {
+        plan = Plan(finished_run)
+        assert plan.counts == expected
+        assert {(j["target"], j["chunk"]) for j in plan.of("transfer")} == {
             ("broad", "chunk_001"),
             ("narrow", "chunk_001"),
         }
-        assert sorted(j["frame"] for j in planned(finished_run, "frame")) == ["f0002"] * 2 + ["f0003"] * 2
-        assert {j["frame"] for j in planned(finished_run, "sheet")} == {"f0003"}
+        assert {j["frame"] for j in plan.of("sheet")} == {"f0003"}
     finally:
         frame.write_bytes(original)
     assert planned_jobs(finished_run) == {}
@@ -219,13 +212,14 @@ def test_editing_one_shape_reruns_the_shape_set_and_the_rigs_not_the_frames(fini
     try:
         write_mesh(mesh.with_vertices(mesh.vertices * 1.001), shape)
         # the shape set is checked again and transferred per target (one job each, all four shapes
-        # as right-hand sides of the pair's factored system), relinked, the weights solved again,
+        # as right-hand sides of the pair's factored system), gathered, the weights solved again,
         # each target's rig, correction and shape scores remade, and the table
-        expected = {"check_frames": 1, "transfer": 2, "shape": 2 * len(DEMO_SHAPES), "shape_weights": 1}
+        expected = {"check_frames": 1, "transfer": 2, "shapes": 2, "shape_weights": 1}
         expected |= {"rig": 2, "rig_residual": 2, "metrics_chunk": 2, "shape_set_metrics": 2}
         expected |= {"evaluation": 1, "all": 1}
-        assert planned_jobs(finished_run) == expected
-        assert {j["chunk"] for j in planned(finished_run, "transfer")} == {"shapes"}
+        plan = Plan(finished_run)
+        assert plan.counts == expected
+        assert {j["chunk"] for j in plan.of("transfer")} == {"shapes"}
     finally:
         shape.write_bytes(original)
     assert planned_jobs(finished_run) == {}
@@ -236,7 +230,7 @@ def test_a_capture_with_shapes_gets_a_rig_played_by_its_weights(finished_run):
 
     pair = finished_run / "results" / "actor" / "broad"
     names = sorted(DEMO_SHAPES)
-    assert sorted(p.name for p in (pair / "shapes").iterdir()) == [f"{n}.obj" for n in names]
+    assert sorted(p.name for p in (pair / "shapes").glob("[!.]*")) == [f"{n}.obj" for n in names]
     target = read_mesh(finished_run / "in" / "targets" / "broad" / "neutral.obj")
     shapes = np.stack([read_mesh(pair / "shapes" / f"{n}.obj").vertices for n in names])
     assert all(read_mesh(pair / "shapes" / f"{n}.obj").same_topology(target) for n in names)
@@ -270,7 +264,9 @@ def test_a_shape_set_alone_gets_a_rig_with_the_configured_names(tmp_path):
     assert not (pair / "rig_residual.usdc").exists()  # no frames, nothing to correct
     text = (pair / "rig.usda").read_text()
     assert 'blendShapes = ["blink", "brow_raise", "jawOpen", "smile"]' in text
-    assert sorted(p.name for p in (pair / "shapes").iterdir()) == [f"{n}.ply" for n in sorted(DEMO_SHAPES)]
+    assert sorted(p.name for p in (pair / "shapes").glob("[!.]*")) == [
+        f"{n}.ply" for n in sorted(DEMO_SHAPES)
+    ]
     rows = (tmp_path / "results" / "evaluation.md").read_text().splitlines()[2:]
     assert [r.split(" | ")[:4] for r in rows] == [["| actor", "narrow", "vtc", "shapes"]]
 
@@ -284,15 +280,16 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
         expected = {"target_landmarks": 1, "target_landmark_picture": 1, "target_parts": 1, "align": 1,
                     "cylindrical_target": 1, "mesh_image": 1, "resample": 1, "topology": 1, "usd_export": 1,
                     "all": 1}  # fmt: skip
-        expected |= {"transfer": chunks, "frame": N_FRAMES, "metrics_chunk": chunks, "metrics": 1}
+        expected |= {"transfer": chunks, "frames": 1, "metrics_chunk": chunks, "metrics": 1}
         expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
-        # the pair's shape set: transferred again (one more job), relinked, its rig and scores
+        # the pair's shape set: transferred again (one more job), gathered, its rig and scores
         expected["transfer"] += 1
         expected["metrics_chunk"] += 1
-        expected |= {"shape": len(DEMO_SHAPES), "rig": 1, "rig_residual": 1, "shape_set_metrics": 1}
-        assert planned_jobs(finished_run) == expected
+        expected |= {"shapes": 1, "rig": 1, "rig_residual": 1, "shape_set_metrics": 1}
+        plan = Plan(finished_run)
+        assert plan.counts == expected
         assert all(job["target"] == "broad" for rule in expected if rule not in ("all", "evaluation")
-                   for job in planned(finished_run, rule))  # fmt: skip
+                   for job in plan.of(rule))  # fmt: skip
     finally:
         landmarks.write_text(original)
 
@@ -303,11 +300,10 @@ def test_editing_a_photo_frames_landmarks_reruns_its_check_and_its_chunk(finishe
     try:
         landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
         # p0002 is in the second chunk of two photos: its check and its job, then the figures
-        assert [j["chunk"] for j in planned(finished_run, "check_frames")] == ["chunk_001"]
-        assert [(j["capture"], j["chunk"]) for j in planned(finished_run, "analogy2d")] == [
-            ("actor_photos", "chunk_001")
-        ]
-        assert "transfer" not in planned_jobs(finished_run)
+        plan = Plan(finished_run)
+        assert [j["chunk"] for j in plan.of("check_frames")] == ["chunk_001"]
+        assert [(j["capture"], j["chunk"]) for j in plan.of("analogy2d")] == [("actor_photos", "chunk_001")]
+        assert "transfer" not in plan.counts
     finally:
         landmarks.write_text(original)
     assert planned_jobs(finished_run) == {}
@@ -329,7 +325,7 @@ def test_captures_whose_names_differ_only_in_punctuation_each_get_their_results(
     assert run.returncode == 0, run.stderr[-3000:]
     for name in ("a-b", "a_b"):
         pair = tmp_path / "results" / name / "broad"
-        assert sorted(p.name for p in (pair / "frames").iterdir()) == ["f0000.obj", "f0001.obj"]
+        assert sorted(p.name for p in (pair / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
         assert (pair / "animation.usdc").is_file()
 
 
@@ -465,7 +461,7 @@ def test_the_refined_correspondence_matches_every_source_vertex(tmp_path):
     assert read_image(pair / "refinement_slide.png")[0].std() > 0.02  # the picture of the residual slide
     with np.load(pair / "correspondence_refined.npz") as refined:
         assert refined["matched"].all() and np.isfinite(refined["target_points"]).all()
-    frames = sorted((pair / "frames").iterdir())
+    frames = sorted((pair / "frames").glob("[!.]*"))
     assert [f.name for f in frames] == ["f0000.ply", "f0001.ply"]
 
 

@@ -22,7 +22,6 @@ meshes sharing a topology), aligned; ``transfer(frame)`` maps one source frame.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from stages.core.mesh_io import Mesh
 from stages.core.vtc import DegenerateMeshError, Tents, check_finite, factorize_spd, project_off
@@ -44,6 +43,8 @@ class DeformationTransfer:
     neutral's triangle frames inverted once, as VTC's SourceNeutral is."""
 
     def __init__(self, source_neutral: np.ndarray, target_neutral: Mesh, tents: Tents | None = None):
+        import scipy.sparse as sp
+
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
         check_finite(self.neutral, "target neutral")
         self.triangles = target_neutral.triangles()

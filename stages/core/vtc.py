@@ -43,12 +43,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from stages.core.mesh_io import Mesh
+
+if TYPE_CHECKING:  # scipy.sparse costs a stage 0.25 s to start: imported where a system is built
+    import scipy.sparse as sp
 
 # Smallest eigenvalue of w w^T relative to the largest below which a vertex's
 # tent cannot define a transform (its ring and normal span less than 3D).
@@ -90,6 +92,9 @@ class Tents:
 
     @classmethod
     def of(cls, mesh: Mesh) -> Tents:
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+
         counts = mesh.face_vertex_counts
         idx = mesh.face_vertex_indices.astype(np.int64)
         n_v = mesh.n_vertices
@@ -141,6 +146,8 @@ class Tents:
     @cached_property
     def _part_sum(self) -> sp.csr_matrix:
         """(P, V) ones: adds the active vertices' values into their part, in vertex order."""
+        import scipy.sparse as sp
+
         active = np.flatnonzero(self.active)
         return sp.csr_matrix(
             (np.ones(len(active)), (self.part[active], active)), shape=(self.n_parts, len(self.valence))
@@ -154,6 +161,8 @@ class Tents:
     def _polygons(self) -> dict:
         """Corner vertices of the triangles (T, 3) and quads (Q, 4), with their face indices;
         the other polygons' corners, each with its polygon's first vertex, and their face sum."""
+        import scipy.sparse as sp
+
         counts = np.bincount(self.corner_face, minlength=self.face_count)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         groups = {}
@@ -177,6 +186,8 @@ class Tents:
         Built directly in CSR form so that a polygon repeating a vertex adds twice,
         one entry per corner, as a per-corner sum would.
         """
+        import scipy.sparse as sp
+
         n_v = len(self.valence)
         order = np.argsort(self.corner_vertex, kind="stable")
         indptr = np.concatenate([[0], np.cumsum(np.bincount(self.corner_vertex, minlength=n_v))])
@@ -316,6 +327,8 @@ class SourceNeutral:
     """The source neutral's tents, inverted once; :meth:`transforms` gives Eq. 2 per frame."""
 
     def __init__(self, tents: Tents, vertices: np.ndarray):
+        import scipy.sparse as sp
+
         self.tents = tents
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self._ring_rows, self._tip_rows = tent_inverse(tents, self.vertices, "source neutral")
@@ -395,6 +408,8 @@ class VTCSolver:
         has no free translation. ``solves``: how many frames the factor will
         serve, where known (it picks the sparse solver, see :func:`factorize_spd`).
         """
+        import scipy.sparse as sp
+
         self.tents = tents if tents is not None else Tents.of(target_neutral)
         self.neutral = np.asarray(target_neutral.vertices, dtype=np.float64)
         self.n_vertices = n_v = len(self.neutral)
@@ -443,6 +458,8 @@ class VTCSolver:
 
     def _assemble(self, ring_rows: np.ndarray, tip_rows: np.ndarray) -> sp.csr_matrix:
         """R (3V, V): each tent's ring coefficients, projected orthogonally to its tip's."""
+        import scipy.sparse as sp
+
         tents = self.tents
         projected = project_off(ring_rows, tip_rows[tents.tail])
         at_vertex = -(tents.ring_sum @ projected)  # the vertex's own coefficient: minus its ring's sum

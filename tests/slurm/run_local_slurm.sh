@@ -1,45 +1,72 @@
 #!/usr/bin/env bash
 # The workflow on a real SLURM: a single-node cluster on this machine, the
-# shipped profile (workflow/profiles/slurm), results compared with a local
-# run, and each job's peak memory (SLURM accounting) against what its rule
-# declares. Every daemon it starts is stopped on exit.
+# shipped profile (workflow/profiles/slurm), the demo's pair run there and
+# locally with identical results, and each job's peak memory (SLURM
+# accounting) against what its rule declares. It refuses to run beside
+# daemons or a SLURM configuration of this machine's, and on exit stops every
+# daemon it started by the id it recorded, and removes every file it wrote.
 #
 #   bash tests/slurm/run_local_slurm.sh          (as root, on Debian; installs slurm-wlm, munge,
 #                                                 slurmdbd, mariadb-server and the executor plugin)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+
+for daemon in slurmctld slurmd slurmdbd munged mysqld mariadbd; do
+  if pgrep -x "$daemon" >/dev/null 2>&1; then
+    echo "refusing to run: $daemon is already running here (this check starts its own)" >&2
+    exit 3
+  fi
+done
+for f in /etc/slurm/slurm.conf /etc/slurm/slurmdbd.conf; do
+  if [ -e "$f" ]; then
+    echo "refusing to run: $f exists (this check writes its own there, and removes it afterwards)" >&2
+    exit 3
+  fi
+done
+
 WORK=$(mktemp -d /tmp/slurm-check.XXXXXX)
-# Job steps find the configuration only at the default place: put ours there for the
-# duration of the check, and give back whatever was there before.
+# Job steps find the configuration only at the default place: ours is there for the check alone.
 export SLURM_CONF=/etc/slurm/slurm.conf
-mkdir -p /etc/slurm
-for f in slurm.conf slurmdbd.conf; do [ -e "/etc/slurm/$f" ] && mv "/etc/slurm/$f" "$WORK/$f.before"; done
-started=()
+wrote=()     # the files this check wrote outside $WORK
+pidfiles=()  # each daemon this check started, by the pid file it wrote
 
 stop_all() {
-  scontrol shutdown >/dev/null 2>&1 || true
-  rm -f /etc/slurm/slurm.conf /etc/slurm/slurmdbd.conf
-  for f in slurm.conf slurmdbd.conf; do [ -e "$WORK/$f.before" ] && mv "$WORK/$f.before" "/etc/slurm/$f"; done
-  for pidfile in "$WORK"/slurmdbd.pid; do [ -f "$pidfile" ] && kill "$(cat "$pidfile")" 2>/dev/null || true; done
-  for pid in "${started[@]}"; do kill "$pid" 2>/dev/null || true; done
-  mysqladmin -u root shutdown >/dev/null 2>&1 || true
-  pkill -x munged >/dev/null 2>&1 || true
+  # in the reverse order of starting, each by its recorded id; never by name
+  local k pid
+  for (( k=${#pidfiles[@]}-1; k>=0; k-- )); do
+    [ -s "${pidfiles[k]}" ] || continue
+    pid=$(cat "${pidfiles[k]}")
+    kill "$pid" 2>/dev/null || true
+    for _ in $(seq 60); do kill -0 "$pid" 2>/dev/null || break; sleep 0.5; done
+  done
+  for f in "${wrote[@]}"; do rm -f "$f"; done
 }
 trap stop_all EXIT
 
-if ! command -v slurmctld >/dev/null || ! command -v mysqld_safe >/dev/null; then
+if ! command -v slurmctld >/dev/null || ! command -v mariadb-install-db >/dev/null; then
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq slurm-wlm slurmdbd munge mariadb-server >/dev/null
 fi
 python3 -m pip install --quiet snakemake-executor-plugin-slurm
 
-mkdir -p "$WORK"/{state,spool,log} /run/munge /run/mysqld
-chown munge:munge /run/munge && chown mysql:mysql /run/mysqld
-su -s /bin/sh munge -c /usr/sbin/munged
+# The demo's own pair: its mesh capture onto its first mesh target (stages/datasets/sample_demo.py).
+read -r CAPTURE TARGET < <(cd "$ROOT" && python3 -c \
+  "from stages.datasets import sample_demo as d; print(d.CAPTURE, next(iter(d.TARGETS)))")
+echo "pair: $CAPTURE onto $TARGET"
+
+mkdir -p "$WORK"/{state,spool,log,munge,mysql} /etc/slurm
+chmod 755 "$WORK"  # munge and mysql reach their folders through it
+chown munge:munge "$WORK/munge" && chown mysql:mysql "$WORK/mysql" && chmod 700 "$WORK/munge"
+# munged with its socket, key check and pid file in $WORK; SLURM is told where the socket is
+su -s /bin/sh munge -c "/usr/sbin/munged --socket=$WORK/munge/munge.socket \
+  --pid-file=$WORK/munge/munged.pid --seed-file=$WORK/munge/munged.seed --log-file=$WORK/munge/munged.log"
+pidfiles+=("$WORK/munge/munged.pid")
+wrote+=("$SLURM_CONF")
 cat >"$SLURM_CONF" <<EOF
 ClusterName=local
 SlurmctldHost=localhost
 SlurmUser=root
 AuthType=auth/munge
+AuthInfo=socket=$WORK/munge/munge.socket
 StateSaveLocation=$WORK/state
 SlurmdSpoolDir=$WORK/spool
 SlurmctldPidFile=$WORK/slurmctld.pid
@@ -59,41 +86,52 @@ AccountingStorageHost=localhost
 NodeName=localhost NodeHostname=localhost CPUs=$(nproc) RealMemory=$(( $(free -m | awk '/Mem:/ {print $2}') - 2000 )) State=UNKNOWN
 PartitionName=debug Nodes=localhost Default=YES MaxTime=INFINITE State=UP
 EOF
+wrote+=(/etc/slurm/slurmdbd.conf)
 cat >/etc/slurm/slurmdbd.conf <<EOF
 AuthType=auth/munge
+AuthInfo=socket=$WORK/munge/munge.socket
 DbdHost=localhost
 SlurmUser=root
 LogFile=$WORK/log/slurmdbd.log
 PidFile=$WORK/slurmdbd.pid
 StorageType=accounting_storage/mysql
-StorageHost=localhost
+StorageHost=127.0.0.1
+StoragePort=3306
 StorageUser=slurm_check
 StoragePass=slurm-check
 StorageLoc=slurm_check_db
 EOF
 chmod 600 /etc/slurm/slurmdbd.conf
 
-mysqld_safe --user=mysql >"$WORK/log/mysql.log" 2>&1 &
-started+=($!)
-for _ in $(seq 30); do mysqladmin -u root status >/dev/null 2>&1 && break; sleep 1; done
-mysql -u root -e "DROP DATABASE IF EXISTS slurm_check_db; CREATE DATABASE slurm_check_db; CREATE OR REPLACE USER 'slurm_check'@'localhost' IDENTIFIED BY 'slurm-check'; GRANT ALL ON slurm_check_db.* TO 'slurm_check'@'localhost'; FLUSH PRIVILEGES;"
+# MariaDB on a data folder and socket of its own: no database of this machine's is touched
+DB_SOCKET=$WORK/mysql/mysqld.sock
+mariadb-install-db --user=mysql --datadir="$WORK/mysql/data" --auth-root-authentication-method=socket \
+  >"$WORK/log/mysql-install.log" 2>&1
+mysqld --user=mysql --datadir="$WORK/mysql/data" --socket="$DB_SOCKET" --pid-file="$WORK/mysql/mysqld.pid" \
+  --port=3306 --bind-address=127.0.0.1 >"$WORK/log/mysql.log" 2>&1 &
+pidfiles+=("$WORK/mysql/mysqld.pid")
+for _ in $(seq 60); do mysqladmin --socket="$DB_SOCKET" -u root status >/dev/null 2>&1 && break; sleep 1; done
+mysql --socket="$DB_SOCKET" -u root -e "CREATE DATABASE slurm_check_db; CREATE USER 'slurm_check'@'127.0.0.1' IDENTIFIED BY 'slurm-check'; CREATE USER 'slurm_check'@'localhost' IDENTIFIED BY 'slurm-check'; GRANT ALL ON slurm_check_db.* TO 'slurm_check'@'127.0.0.1'; GRANT ALL ON slurm_check_db.* TO 'slurm_check'@'localhost'; FLUSH PRIVILEGES;"
 wait_for() {  # wait_for SECONDS DESCRIPTION COMMAND...: poll until the command succeeds, else fail
   local seconds=$1 what=$2; shift 2
   for _ in $(seq "$seconds"); do "$@" >/dev/null 2>&1 && return 0; sleep 1; done
   echo "$what did not come up; see $WORK/log" >&2; exit 1
 }
 slurmdbd
+pidfiles+=("$WORK/slurmdbd.pid")
 wait_for 60 slurmdbd sacctmgr -n list cluster
 sacctmgr -i add cluster local >/dev/null 2>&1 || true
 slurmctld
+pidfiles+=("$WORK/slurmctld.pid")
 wait_for 60 slurmctld scontrol ping
 slurmd -N localhost
+pidfiles+=("$WORK/slurmd.pid")
 wait_for 60 "the compute node" bash -c "sinfo -h -o %T | grep -q idle"
 echo "cluster up: $(sinfo -h -o '%P %D %T')"
 
-# A demo pair (actor onto broad), on SLURM and locally, in two working directories.
+# The demo pair, on SLURM and locally, in two working directories.
 run() {
-  snakemake -s "$ROOT/Snakefile" -d "$1" "${@:2}" --config 'pairs=[{capture: actor, target: broad}]'
+  snakemake -s "$ROOT/Snakefile" -d "$1" "${@:2}" --config "pairs=[{capture: $CAPTURE, target: $TARGET}]"
 }
 # A one-node cluster answers at once: poll it every 2 s (real clusters keep the gentler defaults).
 run "$WORK/cluster" --profile "$ROOT/workflow/profiles/slurm" --slurm-no-account --jobs 4 \

@@ -244,14 +244,29 @@ def capture_checks(w):
 # -- the transfer rules' inputs (transfer.smk) ----------------------------------------------
 
 
-def job_folder(w):
-    """The folder of the job that made this frame (chunks/{chunk}...)."""
-    job = rules.analogy2d if is_photo(TARGETS[w.target]) else rules.transfer
-    return at(str(job.output.frames), **dict(w.items()), chunk=chunk_of(w.capture, w.frame))
+def job_folder(pair, chunk):
+    """The folder of a pair's job (chunks/{chunk}...), where it wrote its frames; ``pair``: the
+    wildcards (capture, target, method_dir)."""
+    photo = is_photo(TARGETS[pair["target"]])
+    job = rules.analogy2d if photo else rules.transfer
+    suffix = "" if photo else result_suffix(pair["target"])
+    return at(str(job.output.frames), **(dict(pair) | {"suffix": suffix, "chunk": chunk}))
+
+
+def pair_job_folders(w):
+    """Every job folder of a pair and method's frames, in time order."""
+    return [job_folder(dict(w.items()), chunk) for chunk in chunks(w.capture)]
 
 
 def shapes_job_folder(w):
-    return at(str(rules.transfer.output.frames), **dict(w.items()), chunk=SHAPES_CHUNK)
+    return job_folder(dict(w.items()), SHAPES_CHUNK)
+
+
+def made_frame(pair, frame):
+    """(the job folder, the file in it) of one result frame: the folder is what a rule takes as input
+    (a file inside another job's folder cannot be), the file what its command reads."""
+    folder = job_folder(pair, chunk_of(pair["capture"], frame))
+    return folder, folder / f"{frame}{result_suffix(pair['target'])}"
 
 
 
@@ -323,8 +338,7 @@ def metrics_inputs(w):
     return {
         "target": TARGETS[w.target],
         "target_landmarks": at(rules.analogy2d.output.landmarks, **dict(w.items()), chunk=first_chunk),
-        "results": [at(rules.frame.output[0], **dict(w.items()), frame=f.stem, suffix=".png")
-                    for f in CAPTURES[w.capture][1]],
+        "jobs": pair_job_folders(w),
         "references": refs,
         "reference_landmarks": INPUTS.exists_or_built([r.with_suffix(".landmarks.json") for r in refs]),
     }
@@ -334,7 +348,8 @@ def metrics_arguments(w, input):
     if "scored" in input.keys():
         return shlex.join(["--merge", *input.scored])
     arguments = ["--photos", "--target-neutral", input.target, "--target-landmarks", input.target_landmarks]
-    return shlex.join(arguments + ["--results", *input.results, "--references", *input.references])
+    results = [str(made_frame(dict(w.items()), f.stem)[1]) for f in CAPTURES[w.capture][1]]
+    return shlex.join(arguments + ["--results", *results, "--references", *input.references])
 
 
 def pictured_points(w):
@@ -355,13 +370,20 @@ def sheet_inputs(w):
     methods = pair_methods(w.capture, w.target)
     suffix = result_suffix(w.target)
     source_frame = next(f for f in frame_files(w.capture, CAPTURES[w.capture][1]) if f.stem == w.frame)
-    results = [at(rules.frame.output[0], **dict(w.items()), method_dir=method_dir(m), suffix=suffix) for m in methods]
-    pictured = [CAPTURES[w.capture][0], source_frame, TARGETS[w.target], *results]
+    jobs = [made_frame(dict(w.items()) | {"method_dir": method_dir(m)}, w.frame)[0] for m in methods]
+    pictured = [CAPTURES[w.capture][0], source_frame, TARGETS[w.target]]
     if is_photo(TARGETS[w.target]):
-        return {"pictured": pictured, "landmarks": []}
+        return {"pictured": pictured, "jobs": jobs, "landmarks": []}
     source_marks = at(rules.source_landmarks.output.landmarks, **dict(w.items()))
     target_marks = at(rules.target_landmarks.output.landmarks, **dict(w.items()))
-    return {"pictured": pictured, "landmarks": [source_marks, source_marks] + [target_marks] * (1 + len(methods))}
+    landmarks = [source_marks, source_marks] + [target_marks] * (1 + len(methods))
+    return {"pictured": pictured, "jobs": jobs, "landmarks": landmarks}
+
+
+def sheet_results(w):
+    """Each method's result of the pictured frame, in its job's folder (sheet_inputs)."""
+    pair = dict(w.items())
+    return [made_frame(pair | {"method_dir": method_dir(m)}, w.frame)[1] for m in pair_methods(w.capture, w.target)]
 
 
 def evaluated_metrics():
@@ -392,10 +414,10 @@ def all_results():
         three_d = not is_photo(TARGETS[target])
         for method in pair_methods(capture, target):
             pair = dict(capture=capture, target=target, method_dir=method_dir(method))
-            suffix = result_suffix(target)
-            files += [at(rules.frame.output[0], **pair, frame=n, suffix=suffix) for n in names]
+            if names:
+                files.append(at(rules.frames.output[0], **pair))
             if capture in SHAPES:
-                files += rig_results(capture, pair, suffix)
+                files += rig_results(capture, pair)
             if not names:  # a shape set alone: no animation to export, score or picture
                 continue
             if three_d:
@@ -419,9 +441,9 @@ def all_results():
     return files
 
 
-def rig_results(capture, pair, suffix):
-    """A shape set's results on a pair: each shape, the rig, and with frames the rig's correction."""
-    files = [at(rules.shape.output[0], **pair, frame=f.stem, suffix=suffix) for f in SHAPES[capture]]
+def rig_results(capture, pair):
+    """A shape set's results on a pair: its shapes' folder, the rig, and with frames the rig's correction."""
+    files = [at(rules.shapes.output[0], **pair)]
     files.append(at(rules.rig.output[0], **pair))
     if config["rig_usda"]:
         files.append(at(rules.rig_usda.output[0], **pair))
@@ -438,7 +460,10 @@ def run_summary():
     lines = ["", "Made:"]
     by_folder = {}
     for path in made:
-        parent = path.parent if path.parent.name in ("frames", "shapes", "sheets") else path
+        if path.name in ("frames", "shapes"):  # a folder of results
+            by_folder[path] = [p for p in path.iterdir() if not p.name.startswith(".")]  # not Snakemake's stamp
+            continue
+        parent = path.parent if path.parent.name == "sheets" else path
         by_folder.setdefault(parent, []).append(path)
     usd = [p for p in by_folder if p.suffix == ".usdc"]
     for folder, paths in by_folder.items():
@@ -469,8 +494,8 @@ localrules:
     cylindrical_source,
     cylindrical_target,
     topology,
-    frame,
-    shape,
+    frames,
+    shapes,
 
 
 wildcard_constraints:

@@ -136,13 +136,14 @@ rule sheet:
         CONDA_ENV
     params:
         names=lambda w: ["source neutral", f"source {w.frame}", "target", *pair_methods(w.capture, w.target)],
+        results=sheet_results,
         kind=lambda w: "--photos" if is_photo(TARGETS[w.target]) else "--meshes",
         landmarks=lambda w: "" if is_photo(TARGETS[w.target]) else "--landmarks",
     resources:
         mem_mb=2000,
         runtime=10,
     shell:
-        "python -m stages.evaluation.pictures sheet --labels {params.names:q} {params.kind} {input.pictured:q}"
+        "python -m stages.evaluation.pictures sheet --labels {params.names:q} {params.kind} {input.pictured:q} {params.results:q}"
         " {params.landmarks} {input.landmarks:q} --out {output:q} > {log:q} 2>&1"
 
 

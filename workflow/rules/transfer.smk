@@ -1,7 +1,7 @@
 # The frames of a pair, in jobs of `frames_per_job` ({chunk}): a 3D job factors the pair's
 # VTC system once and solves its frames (paper Sect. IV); a 2D job maps its photos (Sect. VI).
-# A job writes its frames into chunks/{chunk}/ (a rule's outputs cannot depend on the chunk),
-# and `frame` links each one to frames/{frame}{suffix}, where users and later rules find it.
+# A job writes its frames into chunks/{chunk}/ (a rule's outputs cannot depend on the chunk), and
+# `frames` links them all into frames/, where users find them; later rules read chunks/ themselves.
 
 
 rule transfer:
@@ -85,26 +85,27 @@ rule analogy2d:
         " 2> {log:q}"
 
 
-rule frame:
-    """One result frame: a hard link to (or, across file systems, a copy of) its job's file."""
+rule frames:
+    """A pair's result frames, in one folder: hard links to (or, across file systems, copies of) the
+    files its jobs made. One cheap job per pair and method, whatever the count of frames: a job per
+    frame was 12,000 Snakemake jobs at 10 captures of 300 frames onto 4 targets. Later rules read the
+    jobs' own folders, so that an edited frame reruns what its chunk feeds and nothing else."""
     input:
-        job_folder,
+        pair_job_folders,
     output:
-        method_file("frames/{frame}{suffix}"),
+        directory(method_file("frames")),
     conda:
         CONDA_ENV
     log:
-        method_file("logs/frame_{frame}{suffix}.log"),
-    params:
-        made=lambda w, input: f"{input[0]}/{w.frame}{w.suffix}",
+        method_file("logs/frames.log"),
     shell:
-        "(ln -f {params.made:q} {output:q} || cp -f {params.made:q} {output:q}) 2> {log:q}"
+        "python -m stages.collect_frames --out {output:q} {input:q} 2> {log:q}"
 
 
-use rule frame as shape with:
+use rule frames as shapes with:
     input:
         shapes_job_folder,
     output:
-        method_file("shapes/{frame}{suffix}"),
+        directory(method_file("shapes")),
     log:
-        method_file("logs/shape_{frame}{suffix}.log"),
+        method_file("logs/shapes.log"),
