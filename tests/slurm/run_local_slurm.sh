@@ -53,12 +53,13 @@ read -r CAPTURE TARGET < <(cd "$ROOT" && python3 -c \
   "from stages.datasets import sample_demo as d; print(d.CAPTURE, next(iter(d.TARGETS)))")
 echo "pair: $CAPTURE onto $TARGET"
 
-mkdir -p "$WORK"/{state,spool,log,munge,mysql} /etc/slurm
+mkdir -p "$WORK"/{state,spool,log,munge,mysql} /etc/slurm /run/munge
 chmod 755 "$WORK"  # munge and mysql reach their folders through it
-chown munge:munge "$WORK/munge" && chown mysql:mysql "$WORK/mysql" && chmod 700 "$WORK/munge"
-# munged with its socket, key check and pid file in $WORK; SLURM is told where the socket is
-su -s /bin/sh munge -c "/usr/sbin/munged --socket=$WORK/munge/munge.socket \
-  --pid-file=$WORK/munge/munged.pid --seed-file=$WORK/munge/munged.seed --log-file=$WORK/munge/munged.log"
+chown munge:munge "$WORK/munge" /run/munge && chown mysql:mysql "$WORK/mysql" && chmod 755 "$WORK/munge"
+# munged on its default socket (SLURM's clients look there alone; no other munged runs here), its
+# pid, seed and log in $WORK
+su -s /bin/sh munge -c "/usr/sbin/munged --pid-file=$WORK/munge/munged.pid \
+  --seed-file=$WORK/munge/munged.seed --log-file=$WORK/munge/munged.log"
 pidfiles+=("$WORK/munge/munged.pid")
 wrote+=("$SLURM_CONF")
 cat >"$SLURM_CONF" <<EOF
@@ -66,7 +67,6 @@ ClusterName=local
 SlurmctldHost=localhost
 SlurmUser=root
 AuthType=auth/munge
-AuthInfo=socket=$WORK/munge/munge.socket
 StateSaveLocation=$WORK/state
 SlurmdSpoolDir=$WORK/spool
 SlurmctldPidFile=$WORK/slurmctld.pid
@@ -89,7 +89,6 @@ EOF
 wrote+=(/etc/slurm/slurmdbd.conf)
 cat >/etc/slurm/slurmdbd.conf <<EOF
 AuthType=auth/munge
-AuthInfo=socket=$WORK/munge/munge.socket
 DbdHost=localhost
 SlurmUser=root
 LogFile=$WORK/log/slurmdbd.log
@@ -114,12 +113,13 @@ for _ in $(seq 60); do mysqladmin --socket="$DB_SOCKET" -u root status >/dev/nul
 mysql --socket="$DB_SOCKET" -u root -e "CREATE DATABASE slurm_check_db; CREATE USER 'slurm_check'@'127.0.0.1' IDENTIFIED BY 'slurm-check'; CREATE USER 'slurm_check'@'localhost' IDENTIFIED BY 'slurm-check'; GRANT ALL ON slurm_check_db.* TO 'slurm_check'@'127.0.0.1'; GRANT ALL ON slurm_check_db.* TO 'slurm_check'@'localhost'; FLUSH PRIVILEGES;"
 wait_for() {  # wait_for SECONDS DESCRIPTION COMMAND...: poll until the command succeeds, else fail
   local seconds=$1 what=$2; shift 2
-  for _ in $(seq "$seconds"); do "$@" >/dev/null 2>&1 && return 0; sleep 1; done
-  echo "$what did not come up; see $WORK/log" >&2; exit 1
+  for _ in $(seq "$seconds"); do "$@" >"$WORK/log/wait.log" 2>&1 && return 0; sleep 1; done
+  echo "$what did not come up; see $WORK/log. The last try ($*) said:" >&2
+  cat "$WORK/log/wait.log" >&2; exit 1
 }
 slurmdbd
 pidfiles+=("$WORK/slurmdbd.pid")
-wait_for 60 slurmdbd sacctmgr -n list cluster
+wait_for 20 slurmdbd sacctmgr -n list cluster
 sacctmgr -i add cluster local >/dev/null 2>&1 || true
 slurmctld
 pidfiles+=("$WORK/slurmctld.pid")
@@ -134,7 +134,9 @@ run() {
   snakemake -s "$ROOT/Snakefile" -d "$1" "${@:2}" --config "pairs=[{capture: $CAPTURE, target: $TARGET}]"
 }
 # A one-node cluster answers at once: poll it every 2 s (real clusters keep the gentler defaults).
-run "$WORK/cluster" --profile "$ROOT/workflow/profiles/slurm" --slurm-no-account --jobs 4 \
+# --cores: the node's own, so that a group of frame jobs asks for no more CPUs than it has (stacked in
+# series beyond; a real cluster's nodes hold the profile's groups of four)
+run "$WORK/cluster" --profile "$ROOT/workflow/profiles/slurm" --slurm-no-account --jobs 4 --cores "$(nproc)" \
   --slurm-init-seconds-before-status-checks 2 --seconds-between-status-checks 2
 run "$WORK/local" --cores 2
 
