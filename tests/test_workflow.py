@@ -313,6 +313,7 @@ def test_captures_whose_names_differ_only_in_punctuation_each_get_their_results(
     """Rule names are fixed; folder names live in wildcards: a-b and a_b are two captures."""
     write_demo(tmp_path / "in", n_frames=2)
     actor = tmp_path / "in" / "captures" / "actor"
+    shutil.rmtree(actor / "shapes")  # frames are what is named here: no rigs to make
     for name in ("a-b", "a_b"):
         shutil.copytree(actor, actor.with_name(name))
     shutil.rmtree(actor)
