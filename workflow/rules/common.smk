@@ -263,10 +263,9 @@ def shapes_job_folder(w):
 
 
 def made_frame(pair, frame):
-    """(the job folder, the file in it) of one result frame: the folder is what a rule takes as input
-    (a file inside another job's folder cannot be), the file what its command reads."""
-    folder = job_folder(pair, chunk_of(pair["capture"], frame))
-    return folder, folder / f"{frame}{result_suffix(pair['target'])}"
+    """One result frame's file in its job's folder: what a command reads; a rule takes the folder, its
+    parent, as input (a file inside another job's folder output cannot be one)."""
+    return job_folder(pair, chunk_of(pair["capture"], frame)) / f"{frame}{result_suffix(pair['target'])}"
 
 
 
@@ -348,7 +347,7 @@ def metrics_arguments(w, input):
     if "scored" in input.keys():
         return shlex.join(["--merge", *input.scored])
     arguments = ["--photos", "--target-neutral", input.target, "--target-landmarks", input.target_landmarks]
-    results = [str(made_frame(dict(w.items()), f.stem)[1]) for f in CAPTURES[w.capture][1]]
+    results = [str(made_frame(dict(w.items()), f.stem)) for f in CAPTURES[w.capture][1]]
     return shlex.join(arguments + ["--results", *results, "--references", *input.references])
 
 
@@ -368,9 +367,8 @@ def pictured_references(w):
 def sheet_inputs(w):
     """Source neutral, source expression, target, then each method's result of the frame."""
     methods = pair_methods(w.capture, w.target)
-    suffix = result_suffix(w.target)
     source_frame = next(f for f in frame_files(w.capture, CAPTURES[w.capture][1]) if f.stem == w.frame)
-    jobs = [made_frame(dict(w.items()) | {"method_dir": method_dir(m)}, w.frame)[0] for m in methods]
+    jobs = [result.parent for result in sheet_results(w)]
     pictured = [CAPTURES[w.capture][0], source_frame, TARGETS[w.target]]
     if is_photo(TARGETS[w.target]):
         return {"pictured": pictured, "jobs": jobs, "landmarks": []}
@@ -383,7 +381,7 @@ def sheet_inputs(w):
 def sheet_results(w):
     """Each method's result of the pictured frame, in its job's folder (sheet_inputs)."""
     pair = dict(w.items())
-    return [made_frame(pair | {"method_dir": method_dir(m)}, w.frame)[1] for m in pair_methods(w.capture, w.target)]
+    return [made_frame(pair | {"method_dir": method_dir(m)}, w.frame) for m in pair_methods(w.capture, w.target)]
 
 
 def evaluated_metrics():
