@@ -33,16 +33,37 @@ def checksums(folder: Path) -> dict[str, str]:
     }
 
 
+# Each behaviour below runs the workflow for its first case; its other cases run the stage that finds the
+# problem in-process (the same command line a rule gives it), since the message, not the wiring, differs.
+THROUGH_THE_WORKFLOW = "workflow"
+
+
+def refused_by_stage(capsys, stage, argv: list[str], out: Path) -> str:
+    """What a stage says as it refuses its input (in-process): it exits with an error and writes nothing."""
+    code = stage.main([str(a) for a in argv])
+    assert code != 0
+    assert not out.exists()
+    return capsys.readouterr().err
+
+
+def refused_by_checks(capsys, neutral: Path, frames: list[Path], out: Path) -> str:
+    """stages.check_inputs on a neutral and its frames, as the rules check_frames and check_target run it."""
+    from stages import check_inputs
+
+    frame_arguments = ["--frames", *frames] if frames else []
+    return refused_by_stage(capsys, check_inputs, ["--neutral", neutral, *frame_arguments, "--out", out], out)
+
+
 @pytest.mark.parametrize(
-    "problem, message",
+    "problem, message, through",
     [
-        ("other-topology", "does not have the source neutral's topology"),
-        ("other-units", "times the neutral's size"),
-        ("garbage", "cannot be read as a mesh"),
-        ("stl-vertices-meet", "STL stores each triangle's corners apart"),
+        ("other-topology", "does not have the source neutral's topology", THROUGH_THE_WORKFLOW),
+        ("other-units", "times the neutral's size", "check_inputs"),
+        ("garbage", "cannot be read as a mesh", "check_inputs"),
+        ("stl-vertices-meet", "STL stores each triangle's corners apart", "check_inputs"),
     ],
 )
-def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, problem, message):
+def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, capsys, problem, message, through):
     write_demo(tmp_path / "in", n_frames=4)
     frame = tmp_path / "in" / "captures" / "actor" / "frames" / "f0002.obj"
     if problem == "stl-vertices-meet":  # an STL capture whose lips meet in one frame
@@ -68,6 +89,14 @@ def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, problem, message)
     else:
         frame.write_bytes(b"\x00\xffnot a mesh" * 100)
     before = checksums(tmp_path / "in")
+    if through != THROUGH_THE_WORKFLOW:
+        capture = frame.parents[1]
+        frames = sorted(p for p in (capture / "frames").iterdir() if p.suffix == frame.suffix)
+        neutral = capture / f"neutral{frame.suffix}"
+        said = refused_by_checks(capsys, neutral, frames, tmp_path / "checked.json")
+        assert message in said and f"{frame.name}" in said, said
+        assert checksums(tmp_path / "in") == before
+        return
     result = run(tmp_path)
     assert result.returncode != 0
     output = result.stdout + result.stderr
@@ -89,6 +118,7 @@ def test_spaces_non_ascii_names_stray_files_and_duplicate_faces_just_work(tmp_pa
     (captures / "actor").rename(captures / "acteur café")
     (captures / "acteur café" / "frames" / "notes.txt").write_text("taken on Tuesday")
     (captures / "acteur café" / "frames" / ".DS_Store").write_bytes(b"\x00\x01")
+    shutil.rmtree(captures / "acteur café" / "shapes")  # names are the subject, not the rig (test_rigs)
     result = run(tmp_path, captures="in/my captures", pair="{capture: acteur café, target: broad}")
     assert result.returncode == 0, result.stderr[-2000:]
     pair = tmp_path / "results" / "acteur café" / "broad"
@@ -137,7 +167,7 @@ def assert_stopped_before_heavy_work(tmp_path, result, named: Path, message: str
 @pytest.mark.parametrize(
     "where, problem, message",
     [
-        ("neutral", "empty", "the file is empty"),
+        ("neutral", "empty", "the file is empty"),  # through the workflow; the rest through check_inputs
         ("frame", "empty", "the file is empty"),
         ("neutral", "truncated", "cut off (truncated)"),
         ("frame", "truncated", "cut off (truncated)"),
@@ -149,11 +179,20 @@ def assert_stopped_before_heavy_work(tmp_path, result, named: Path, message: str
         ("frame", "missing-vertex", "a face refers to a vertex that does not exist"),
     ],
 )
-def test_an_unusable_mesh_stops_the_run_at_the_input_checks(tmp_path, where, problem, message):
+def test_an_unusable_mesh_stops_the_run_at_the_input_checks(tmp_path, capsys, where, problem, message):
     write_demo(tmp_path / "in", n_frames=2)
     path = tmp_path / MESHES[where]
     spoil_mesh(path, problem)
     before = checksums(tmp_path / "in")
+    if (where, problem) != ("neutral", "empty"):
+        capture = tmp_path / "in" / "captures" / "actor"
+        neutral, frames = capture / "neutral.obj", sorted((capture / "frames").glob("*.obj"))
+        if where == "target":
+            neutral, frames = path, []
+        said = refused_by_checks(capsys, neutral, frames, tmp_path / "checked.json")
+        assert message in said and path.name in said and "export or copy the file again" in said, said
+        assert checksums(tmp_path / "in") == before
+        return
     result = run(tmp_path)
     assert_stopped_before_heavy_work(tmp_path, result, path, message)
     assert "export or copy the file again" in result.stdout + result.stderr  # what to do
@@ -227,7 +266,7 @@ def spoil_landmarks(path: Path, problem: str) -> None:
 @pytest.mark.parametrize(
     "whose, problem, message",
     [
-        ("target", "count", "needs 68 points, the file has 67; give all 68"),
+        ("target", "count", "needs 68 points, the file has 67; give all 68"),  # through the workflow
         ("target", "duplicates", "same place (duplicates: 39, 40)"),
         ("target", "nan", "landmarks 30 contain NaN or infinite values"),
         ("target", "far", "units off the mesh surface"),
@@ -239,11 +278,22 @@ def spoil_landmarks(path: Path, problem: str) -> None:
         ("capture", "far", "units off the mesh surface"),
     ],
 )
-def test_a_bad_landmark_file_stops_the_run_before_the_correspondence(tmp_path, whose, problem, message):
+def test_a_bad_landmark_file_stops_the_run_before_the_correspondence(
+    tmp_path, capsys, whose, problem, message
+):
+    from stages import landmarks3d
+
     write_demo(tmp_path / "in", n_frames=2)
     path = tmp_path / ("in/captures/actor" if whose == "capture" else "in/targets/broad") / "landmarks.json"
     spoil_landmarks(path, problem)
     before = checksums(tmp_path / "in")
+    if (whose, problem) != ("target", "count"):  # the stage the rules source_ and target_landmarks run
+        mesh = next(p for p in path.parent.iterdir() if p.stem == "neutral")
+        out = tmp_path / "used.json"
+        said = refused_by_stage(capsys, landmarks3d, ["--mesh", mesh, "--landmarks", path, "--out", out], out)
+        assert message in said and path.name in said, said
+        assert checksums(tmp_path / "in") == before
+        return
     result = run(tmp_path)
     assert_stopped_before_heavy_work(tmp_path, result, path, message)
     used = (
@@ -301,7 +351,7 @@ def write_cmyk_jpeg(png: Path) -> Path:
     return jpeg
 
 
-@pytest.mark.parametrize("kind", ["grayscale", "16-bit", "rgba", "cmyk-jpeg"])
+@pytest.mark.parametrize("kind", ["rgba", "grayscale", "16-bit", "cmyk-jpeg"])  # rgba through the workflow
 def test_grayscale_16_bit_alpha_and_cmyk_photos_just_work(tmp_path, demo_photos, kind):
     capture, target = write_photos(tmp_path / "in", demo_photos)
     if kind == "cmyk-jpeg":  # OpenImageIO reads a CMYK JPEG as RGB (no colour management)
@@ -311,9 +361,17 @@ def test_grayscale_16_bit_alpha_and_cmyk_photos_just_work(tmp_path, demo_photos,
         for photo in photos_of(capture, target):
             rewrite(photo, info, alpha=kind == "rgba")
     before = checksums(tmp_path / "in")
-    result = run(tmp_path, pair=PHOTO_PAIR)
-    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
     frames = tmp_path / "results" / "actor_photos" / "broad_photo" / "frames"
+    if kind == "rgba":
+        result = run(tmp_path, pair=PHOTO_PAIR)
+        assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    else:  # the stage the rule analogy2d runs
+        from stages import analogy2d
+
+        made = sorted(p for p in (capture / "frames").iterdir() if not p.name.endswith(".json"))
+        argv = ["--source-neutral", capture / "neutral.png", "--source-frames", *made]
+        argv += ["--target-neutral", target, "--out-dir", frames, "--intermediates", tmp_path / "made"]
+        assert analogy2d.main([str(a) for a in argv]) == 0
     assert sorted(f.name for f in frames.glob("[!.]*")) == ["p0000.png", "p0001.png"]
     expected, target_info = read_image(target)
     for frame in frames.glob("[!.]*"):
@@ -328,7 +386,7 @@ def test_grayscale_16_bit_alpha_and_cmyk_photos_just_work(tmp_path, demo_photos,
 @pytest.mark.parametrize(
     "problem, message",
     [
-        ("frame-size", "a capture's photos must all have one size"),
+        ("frame-size", "a capture's photos must all have one size"),  # through the workflow
         ("truncated-png", "cut off (truncated)"),
         ("truncated-jpeg", "cut off (truncated)"),
         ("truncated-target", "cut off (truncated)"),
@@ -337,7 +395,7 @@ def test_grayscale_16_bit_alpha_and_cmyk_photos_just_work(tmp_path, demo_photos,
     ],
 )
 def test_an_unusable_photo_or_its_landmarks_stop_the_run_at_the_input_checks(
-    tmp_path, demo_photos, problem, message
+    tmp_path, capsys, demo_photos, problem, message
 ):
     capture, target = write_photos(tmp_path / "in", demo_photos)
     frame = capture / "frames" / "p0001.png"
@@ -363,6 +421,13 @@ def test_an_unusable_photo_or_its_landmarks_stop_the_run_at_the_input_checks(
         named = capture / "landmarks.json"
         spoil_landmarks(named, "invalid-json")
     before = checksums(tmp_path / "in")
+    if problem != "frame-size":
+        frames = sorted(p for p in (capture / "frames").iterdir() if not p.name.endswith(".json"))
+        neutral, frames = (target, []) if named == target else (capture / "neutral.png", frames)
+        said = refused_by_checks(capsys, neutral, frames, tmp_path / "checked.json")
+        assert message in said and named.name in said, said
+        assert checksums(tmp_path / "in") == before
+        return
     result = run(tmp_path, pair=PHOTO_PAIR)
     assert result.returncode != 0
     output = result.stdout + result.stderr

@@ -16,22 +16,38 @@ from tests.workflow_runs import DEMO_CONFIG, N_FRAMES, write_demo_inputs
 ROOT = Path(__file__).resolve().parents[1]
 
 
+# A mesh pair and the photo pair of the finished run's three: a pair's files do not depend on the others.
+PAIRS = ["actor/broad", "actor_photos/broad_photo"]
+
+
 def command(workdir: Path) -> list[str]:
-    """The finished run's command (conftest.py), quiet."""
+    """The finished run's command (conftest.py) for PAIRS, quiet."""
     snakefile = str(ROOT / "Snakefile")
+    pairs = ", ".join("{{capture: {}, target: {}}}".format(*pair.split("/")) for pair in PAIRS)
     return [sys.executable, "-m", "snakemake", "-s", snakefile, "-d", str(workdir), "--cores", "2",
-            "--quiet", "all", "--config", *DEMO_CONFIG]  # fmt: skip
+            "--quiet", "all", "--config", *DEMO_CONFIG, f"pairs=[{pairs}]"]  # fmt: skip
+
+
+def of_pairs(parts: tuple[str, ...]) -> bool:
+    """Whether a path under results/ is PAIRS': in a pair's folder, or its capture's input checks."""
+    captures = {pair.split("/")[0] for pair in PAIRS}
+    return "/".join(parts[:2]) in PAIRS or (parts[0] in captures and parts[1] == "checks")
 
 
 def result_files(workdir: Path) -> dict[str, bytes]:
-    """Every result file but the logs and the solve times (and the tables that show them).
+    """Every result file of PAIRS' captures and pairs but the logs and the solve times (and the tables
+    over all pairs, which show them).
 
     EXR headers carry the write time (OpenImageIO's DateTime): their pixels are compared.
     """
     files = {}
     for path in sorted((workdir / "results").rglob("*")):
-        timed = "timing" in path.parts or path.name in ("evaluation.md", "evaluation.html")
-        if path.is_file() and "logs" not in path.parts and not timed:
+        if (
+            path.is_file()
+            and of_pairs(path.relative_to(workdir / "results").parts)
+            and "logs" not in path.parts
+            and "timing" not in path.parts
+        ):
             data = path.read_bytes()
             if path.suffix == ".exr":
                 from stages.core.mesh_image_file import read_exr
@@ -44,10 +60,10 @@ def result_files(workdir: Path) -> dict[str, bytes]:
 
 def test_a_run_killed_hard_finishes_on_rerun_and_matches_a_clean_run_bit_for_bit(finished_run, tmp_path):
     """A run killed hard mid-run and run again gives the same bytes in every result file as the
-    session's clean run of the same inputs (conftest.py): the rerun finishes the interrupted work, and
-    every stage is deterministic (the two runs share no process; most of the killed run's files come
-    from its rerun, the rest from before the kill). It stands for two clean runs compared, which cost
-    a test of their own 95 s."""
+    session's clean run of the same inputs (conftest.py), pair by pair (a mesh pair and a photo pair):
+    the rerun finishes the interrupted work, and every stage is deterministic (the two runs share no
+    process; most of the killed run's files come from its rerun, the rest from before the kill). It
+    stands for two clean runs compared, which cost a test of their own 95 s."""
     killed = tmp_path / "killed"
     write_demo_inputs(killed)
     # start, wait until a job has made its frames, then SIGKILL the whole process group mid-run

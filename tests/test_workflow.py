@@ -187,9 +187,9 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
         # solved again per target, each target's frames gathered again (one job per pair, not per
         # frame), then each target's USD ...
         expected = {"check_frames": 1, "transfer": 2, "frames": 2, "usd_export": 2, "all": 1}
-        # ... and the figures (only that chunk is scored again, then joined), the pictures of the
-        # sequence (f0003 is pictured), the sheet of that frame, the table
-        expected |= {"metrics_chunk": 2, "metrics": 2, "pictures": 2, "sheet": 2, "evaluation": 1}
+        # ... and the figures (only that chunk is scored again, by its transfer job, then joined), the
+        # pictures of the sequence (f0003 is pictured), the sheet of that frame, the table
+        expected |= {"metrics": 2, "pictures": 2, "sheet": 2, "evaluation": 1}
         # ... and the capture's weights over its shapes (once), each target's rig and its correction;
         # the shapes themselves are not transferred again
         expected |= {"shape_weights": 1, "rig": 2, "rig_residual": 2}
@@ -215,7 +215,7 @@ def test_editing_one_shape_reruns_the_shape_set_and_the_rigs_not_the_frames(fini
         # as right-hand sides of the pair's factored system), gathered, the weights solved again,
         # each target's rig, correction and shape scores remade, and the table
         expected = {"check_frames": 1, "transfer": 2, "shapes": 2, "shape_weights": 1}
-        expected |= {"rig": 2, "rig_residual": 2, "metrics_chunk": 2, "shape_set_metrics": 2}
+        expected |= {"rig": 2, "rig_residual": 2, "shape_set_metrics": 2}
         expected |= {"evaluation": 1, "all": 1}
         plan = Plan(finished_run)
         assert plan.counts == expected
@@ -280,11 +280,10 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
         expected = {"target_landmarks": 1, "target_landmark_picture": 1, "target_parts": 1, "align": 1,
                     "cylindrical_target": 1, "mesh_image": 1, "resample": 1, "topology": 1, "usd_export": 1,
                     "all": 1}  # fmt: skip
-        expected |= {"transfer": chunks, "frames": 1, "metrics_chunk": chunks, "metrics": 1}
+        expected |= {"transfer": chunks, "frames": 1, "metrics": 1}
         expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
         # the pair's shape set: transferred again (one more job), gathered, its rig and scores
         expected["transfer"] += 1
-        expected["metrics_chunk"] += 1
         expected |= {"shapes": 1, "rig": 1, "rig_residual": 1, "shape_set_metrics": 1}
         plan = Plan(finished_run)
         assert plan.counts == expected

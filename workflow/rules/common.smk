@@ -228,6 +228,10 @@ def evaluated(target):
     return is_photo(TARGETS[target]) or config["output_topology"] == "target"
 
 
+# Mesh results are scored, each transfer job scoring its own frames (transfer.smk).
+SCORED_MESHES = config["metrics"] and config["output_topology"] == "target"
+
+
 def labels(w):
     return {"pair": f"{w.capture} onto {w.target}", "method": METHOD_OF_DIR[w.method_dir]}
 
@@ -328,10 +332,37 @@ def chunk_references(w):
     return refs[first : first + len(chunk_frames(w))]
 
 
+def chunk_scores(pair, chunk):
+    """The scores of a 3D job's frames, which the job writes beside them (transfer.smk)."""
+    return at(rules.transfer.output.scores, **(dict(pair) | {"chunk": chunk, "suffix": result_suffix(pair["target"])}))
+
+
+SCORING_JOB = {"mem_mb": 2000, "runtime": 20}  # what the scoring asked for as a job of its own
+
+
+def transfer_job(w):
+    """A transfer job's memory (the larger of its two commands') and time (theirs together)."""
+    solve = mesh_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))
+    if not SCORED_MESHES:
+        return solve
+    return {"mem_mb": max(solve["mem_mb"], SCORING_JOB["mem_mb"]), "runtime": solve["runtime"] + SCORING_JOB["runtime"]}
+
+
+def chunk_scoring(w, input, output):
+    """The transfer job's second command, which scores its frames, where mesh results are scored."""
+    if not SCORED_MESHES:
+        return ""
+    arguments = ["--source-neutral", input.neutral, "--source-frames", *input.frames]
+    arguments += ["--source-landmarks", input.source_landmarks, "--target-neutral", input.target]
+    arguments += ["--target-landmarks", input.target_landmarks, "--points", output.points]
+    arguments += ["--references", *input.references, "--out-json", output.scores]
+    return f"&& python -m stages.evaluation.metrics {shlex.join(map(str, arguments))}"
+
+
 def metrics_inputs(w):
     """3D: the chunks' scores, joined; 2D: the result photos and what scores them."""
     if not is_photo(TARGETS[w.target]):
-        return {"scored": [at(rules.metrics_chunk.output[0], **dict(w.items()), chunk=c) for c in chunks(w.capture)]}
+        return {"scored": [chunk_scores(dict(w.items()), c) for c in chunks(w.capture)]}
     refs = references(w.capture, w.target)
     first_chunk = next(iter(chunks(w.capture)))
     return {

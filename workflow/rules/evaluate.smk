@@ -4,34 +4,6 @@
 # also goes into `snakemake --report`.
 
 
-rule metrics_chunk:
-    """A 3D job's frames scored (an edited frame rescores only its chunk)."""
-    input:
-        source=source_neutral,
-        frames=chunk_frames,
-        source_landmarks=rules.source_landmarks.output.landmarks,
-        target=target_neutral,
-        target_landmarks=rules.target_landmarks.output.landmarks,
-        points=lambda w: at(rules.transfer.output.points, **dict(w.items()), suffix=result_suffix(w.target)),
-        references=chunk_references,
-    output:
-        method_file("metrics/{chunk}.json"),
-    wildcard_constraints:
-        method_dir="|".join(method_dir(m) for m in METHODS_3D),
-    log:
-        method_file("logs/metrics_{chunk}.log"),
-    conda:
-        CONDA_ENV
-    resources:
-        mem_mb=2000,
-        runtime=20,
-    shell:
-        "python -m stages.evaluation.metrics --source-neutral {input.source:q} --source-frames {input.frames:q}"
-        " --source-landmarks {input.source_landmarks:q} --target-neutral {input.target:q}"
-        " --target-landmarks {input.target_landmarks:q} --points {input.points:q}"
-        " --references {input.references:q} --out-json {output:q} 2> {log:q}"
-
-
 rule metrics:
     input:
         unpack(metrics_inputs),
@@ -57,7 +29,7 @@ rule metrics:
 rule shape_set_metrics:
     """A shape set's scores, one row per shape (the table's `shapes` rows)."""
     input:
-        scored=lambda w: at(rules.metrics_chunk.output[0], **dict(w.items()), chunk=SHAPES_CHUNK),
+        scored=lambda w: chunk_scores(dict(w.items()), SHAPES_CHUNK),
     output:
         method_file("shape_metrics.json"),
     log:

@@ -1,5 +1,7 @@
 # The frames of a pair, in jobs of `frames_per_job` ({chunk}): a 3D job factors the pair's
-# VTC system once and solves its frames (paper Sect. IV); a 2D job maps its photos (Sect. VI).
+# VTC system once and solves its frames (paper Sect. IV), then scores them where results are scored
+# (stages/evaluation/metrics.py, a second command of the same job: a job of its own per chunk was 480
+# of 1,882 planned jobs at 10 captures x 300 frames x 4 targets); a 2D job maps its photos (Sect. VI).
 # A job writes its frames into chunks/{chunk}/ (a rule's outputs cannot depend on the chunk), and
 # `frames` links them all into frames/, where users find them; later rules read chunks/ themselves.
 
@@ -20,10 +22,12 @@ rule transfer:
         source_parts=rules.source_parts.output[0],
         source_landmarks=rules.source_landmarks.output.landmarks,
         jaw=given_jaw,
+        references=lambda w: chunk_references(w) if SCORED_MESHES else [],
     output:
         frames=directory(method_file("chunks/{chunk}{suffix}")),
         points=method_file("points/{chunk}{suffix}.npz"),
         timing=method_file("timing/{chunk}{suffix}.json"),
+        **({"scores": method_file("metrics/{chunk}{suffix}.json")} if SCORED_MESHES else {}),
     wildcard_constraints:
         method_dir="|".join(method_dir(m) for m in METHODS_3D),
     conda:
@@ -35,14 +39,15 @@ rule transfer:
         method=lambda w: METHOD_OF_DIR[w.method_dir],
         correspondence=config["correspondence"],
         jaw=jaw_option,
+        score=chunk_scoring,
     resources:
-        # from the inputs' sizes (stages/core/job_resources.py)
-        mem_mb=lambda w: mesh_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))["mem_mb"],
-        runtime=lambda w: mesh_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))["runtime"],
+        # from the inputs' sizes (stages/core/job_resources.py), and the scoring's where it scores
+        mem_mb=lambda w: transfer_job(w)["mem_mb"],
+        runtime=lambda w: transfer_job(w)["runtime"],
     group:
         "frames"
     shell:
-        "python -m stages.retarget --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
+        "(python -m stages.retarget --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
         " --reduced-source {input.reduced:q} --resampled-target {input.resampled:q}"
         " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
         " --frame {input.frame:q} --out-dir {output.frames:q} --topology {params.topology}"
@@ -50,7 +55,7 @@ rule transfer:
         " --correspondence {params.correspondence}"
         " --target-parts {input.target_parts:q} --target-landmarks {input.target_landmarks:q}"
         " --source-parts {input.source_parts:q} --source-landmarks {input.source_landmarks:q} {params.jaw}"
-        " 2> {log:q}"
+        " {params.score}) 2> {log:q}"
 
 
 rule analogy2d:
