@@ -20,10 +20,10 @@ from tests.meshes import quad_grid
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(workdir: Path, captures: str = "in/captures", pair: str = "{capture: actor, target: broad}"):
+def run(workdir: Path, captures="in/captures", pair="{capture: actor, target: broad}", extra=()):
     config = ["inputs=folders", f"captures_dir={captures}", "targets_dir=in/targets", "frames_per_job=2"]
     command = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(workdir)]
-    command += ["--cores", "2", "--config", *config, f"pairs=[{pair}]"]
+    command += ["--cores", "2", "--config", *config, f"pairs=[{pair}]", *extra]
     return subprocess.run(command, capture_output=True, text=True)
 
 
@@ -107,24 +107,48 @@ def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, capsys, problem, 
     assert checksums(tmp_path / "in") == before  # inputs are only read
 
 
-def test_spaces_non_ascii_names_stray_files_and_duplicate_faces_just_work(tmp_path):
-    write_demo(tmp_path / "in", n_frames=2)
-    target = tmp_path / "in" / "targets" / "broad" / "neutral.obj"
+@pytest.fixture(scope="module")
+def odd_names_run(tmp_path_factory) -> Path:
+    """One run over names a user's folders have: a captures folder with a space; two captures whose
+    names have a space and a non-ASCII letter and differ only in punctuation, one with a stray file and a
+    hidden one among its frames; and a target with a face listed twice. Every rule's command sees these."""
+    work = tmp_path_factory.mktemp("names")
+    write_demo(work / "in", n_frames=2)
+    target = work / "in" / "targets" / "broad" / "neutral.obj"
     lines = target.read_text().splitlines(keepends=True)
     target.write_text("".join(lines) + next(line for line in lines if line.startswith("f ")))  # a face twice
-    n_faces = sum(line.startswith("f ") for line in target.read_text().splitlines())
-    captures = tmp_path / "in" / "my captures"
-    (tmp_path / "in" / "captures").rename(captures)
-    (captures / "actor").rename(captures / "acteur café")
-    (captures / "acteur café" / "frames" / "notes.txt").write_text("taken on Tuesday")
-    (captures / "acteur café" / "frames" / ".DS_Store").write_bytes(b"\x00\x01")
-    shutil.rmtree(captures / "acteur café" / "shapes")  # names are the subject, not the rig (test_rigs)
-    result = run(tmp_path, captures="in/my captures", pair="{capture: acteur café, target: broad}")
+    captures = work / "in" / "my captures"
+    (work / "in" / "captures").rename(captures)
+    actor = captures / "actor"
+    shutil.rmtree(actor / "shapes")  # names are the subject, not the rig (test_rigs)
+    shutil.copytree(actor, captures / ODD_NAMES[1])  # rule names are fixed; folder names live in wildcards
+    actor.rename(captures / ODD_NAMES[0])
+    (captures / ODD_NAMES[0] / "frames" / "notes.txt").write_text("taken on Tuesday")
+    (captures / ODD_NAMES[0] / "frames" / ".DS_Store").write_bytes(b"\x00\x01")
+    pairs = ", ".join(f"{{capture: {name}, target: broad}}" for name in ODD_NAMES)
+    result = run(work, captures="in/my captures", pair=pairs, extra=["picture_frames=[f0001]"])
     assert result.returncode == 0, result.stderr[-2000:]
-    pair = tmp_path / "results" / "acteur café" / "broad"
+    return work
+
+
+ODD_NAMES = ("a-b café", "a_b café")
+
+
+def test_spaces_non_ascii_names_stray_files_and_duplicate_faces_just_work(odd_names_run):
+    target = odd_names_run / "in" / "targets" / "broad" / "neutral.obj"
+    n_faces = sum(line.startswith("f ") for line in target.read_text().splitlines())
+    pair = odd_names_run / "results" / ODD_NAMES[0] / "broad"
     assert sorted(f.name for f in (pair / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
     assert (pair / "animation.usdc").is_file()
+    assert (pair / "sheets" / "f0001.png").is_file() and (pair / "metrics.json").is_file()
     assert read_mesh(pair / "frames" / "f0001.obj").n_faces == n_faces  # no face lost
+
+
+def test_captures_whose_names_differ_only_in_punctuation_each_get_their_results(odd_names_run):
+    for name in ODD_NAMES:
+        pair = odd_names_run / "results" / name / "broad"
+        assert sorted(p.name for p in (pair / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
+        assert (pair / "animation.usdc").is_file()
 
 
 # -- meshes -------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ def workspace(tmp_path_factory):
     """The demo's inputs tree, run once through the workflow (so that a rerun redoes only an edit)."""
     work = tmp_path_factory.mktemp("editor")
     write_demo(work / "in", n_frames=2)
+    shutil.rmtree(work / "in" / "captures" / "actor" / "shapes")  # landmarks are the subject, not the rig
     run = snakemake(
         work, config=["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", *CONFIG]
     )
@@ -216,7 +217,7 @@ def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_re
         rules = wait_for(driver, f"const r = {listed};"
                                  " return r.includes('target_landmarks') ? r : null")  # fmt: skip
         assert {"target_landmarks", "align", "transfer"} <= set(rules)
-        assert not {"check_frames", "source_landmarks", "shape_weights"} & set(rules)  # the capture's own
+        assert not {"check_frames", "source_landmarks"} & set(rules)  # the capture's own
         # the moved point is drawn where it was saved: its colour (nose: yellow) at its place on screen
         x, y = driver.execute_script("return window.editor.screenOf(30)")
         shot = workspace / "editor.png"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ from stages.core.landmarks import read_landmarks, write_landmarks
 from stages.core.mesh_io import Mesh, read_mesh
 from stages.datasets.demo import DEMO_SHAPES, write_demo
 from tests.meshes import uv_sphere
-from tests.workflow_runs import snakemake
+from tests.workflow_runs import DEMO_CONFIG, N_FRAMES, snakemake
 
 OFFSET = np.array([0.0, 0.5, -0.25])  # the character's Xform: its meshes' points are local to it
 FRAMES = 4
@@ -206,17 +207,18 @@ def test_blender_plays_every_prim(usd_run):
             np.testing.assert_allclose(np.array(played[name][str(k)]), blender, atol=1e-4)
 
 
-def test_a_capture_as_one_usd_file_of_time_samples_gives_the_frames_a_folder_gives(tmp_path):
-    """The demo actor's performance as frames/*.obj and as frames.usda (one Mesh prim, time-sampled
-    points under a translated Xform): the same results, and the capture folder only read."""
+def test_a_capture_as_one_usd_file_of_time_samples_gives_the_frames_a_folder_gives(finished_run, tmp_path):
+    """The demo actor's performance as frames/*.obj (the session's finished run, conftest.py) and as
+    frames.usda (one Mesh prim, time-sampled points under a translated Xform): the same results, and the
+    capture folder only read."""
     from pxr import Gf, Usd, UsdGeom, Vt
 
-    write_demo(tmp_path / "in", n_frames=FRAMES)
-    actor = tmp_path / "in" / "captures" / "actor"
+    actor = finished_run / "in" / "captures" / "actor"  # only read
     usd_actor = tmp_path / "in" / "captures" / "actor_usd"
-    usd_actor.mkdir()
+    usd_actor.mkdir(parents=True)
     for name in ("neutral.obj", "landmarks.json"):
         (usd_actor / name).write_bytes((actor / name).read_bytes())
+    shutil.copytree(finished_run / "in" / "targets" / "broad", tmp_path / "in" / "targets" / "broad")
     neutral = read_mesh(actor / "neutral.obj")
     stage = Usd.Stage.CreateNew(str(usd_actor / "frames.usda"))
     root = UsdGeom.Xform.Define(stage, "/performance")
@@ -228,19 +230,18 @@ def test_a_capture_as_one_usd_file_of_time_samples_gives_the_frames_a_folder_giv
         mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)), Usd.TimeCode(1001 + k))
     stage.GetRootLayer().Save()
     before = {p: p.read_bytes() for p in usd_actor.iterdir()}
-    config = ["inputs=folders", "captures_dir=in/captures", "targets_dir=in/targets", "pictures=false"]
-    pairs = "pairs=[{capture: actor, target: broad}, {capture: actor_usd, target: broad}]"
-    run = snakemake(tmp_path, config=config + [pairs])
+    config = DEMO_CONFIG + ["pictures=false", "pairs=[{capture: actor_usd, target: broad}]"]
+    run = snakemake(tmp_path, config=config)
     assert run.returncode == 0, run.stderr[-3000:]
     assert {p: p.read_bytes() for p in usd_actor.iterdir()} == before  # only read
     unpacked = sorted(p.name for p in (tmp_path / "results" / "actor_usd" / "usd_frames").glob("*.ply"))
-    assert unpacked == [f"f{k:04d}.ply" for k in range(FRAMES)]
+    assert unpacked == [f"f{k:04d}.ply" for k in range(N_FRAMES)]
     for k, frame in enumerate(frames):
         # float32 points in the USD file: the frames agree to float32's precision
         np.testing.assert_allclose(
             read_mesh(tmp_path / "results" / "actor_usd" / "broad" / "frames" / f"f{k:04d}.obj").vertices,
-            read_mesh(tmp_path / "results" / "actor" / "broad" / "frames" / frame.name).vertices,
+            read_mesh(finished_run / "results" / "actor" / "broad" / "frames" / frame.name).vertices,
             atol=1e-4,
         )
-    again = snakemake(tmp_path, "--dry-run", config=config + [pairs])
+    again = snakemake(tmp_path, "--dry-run", config=config)
     assert "Nothing to be done" in again.stdout + again.stderr

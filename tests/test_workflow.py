@@ -308,27 +308,6 @@ def test_editing_a_photo_frames_landmarks_reruns_its_check_and_its_chunk(finishe
     assert planned_jobs(finished_run) == {}
 
 
-def test_captures_whose_names_differ_only_in_punctuation_each_get_their_results(tmp_path):
-    """Rule names are fixed; folder names live in wildcards: a-b and a_b are two captures."""
-    write_demo(tmp_path / "in", n_frames=2)
-    actor = tmp_path / "in" / "captures" / "actor"
-    shutil.rmtree(actor / "shapes")  # frames are what is named here: no rigs to make
-    for name in ("a-b", "a_b"):
-        shutil.copytree(actor, actor.with_name(name))
-    shutil.rmtree(actor)
-    config = CONFIG + [
-        "pairs=[{capture: a-b, target: broad}, {capture: a_b, target: broad}]",
-        "metrics=false",
-    ]
-    config += ["pictures=false"]
-    run = snakemake(tmp_path, config=config)
-    assert run.returncode == 0, run.stderr[-3000:]
-    for name in ("a-b", "a_b"):
-        pair = tmp_path / "results" / name / "broad"
-        assert sorted(p.name for p in (pair / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
-        assert (pair / "animation.usdc").is_file()
-
-
 def test_a_built_input_set_never_writes_into_the_users_folders(tmp_path):
     """inputs: demo builds into demo/; naming your folders without inputs=folders is an error."""
     write_demo(tmp_path / "in", n_frames=2)
@@ -450,6 +429,7 @@ def test_a_photo_capture_with_only_mesh_targets_says_which_targets_there_are(fin
 
 def test_the_refined_correspondence_matches_every_source_vertex(tmp_path):
     write_demo(tmp_path / "in", n_frames=2)
+    shutil.rmtree(tmp_path / "in" / "captures" / "actor" / "shapes")  # the correspondence is the subject
     config = CONFIG + ["pairs=[{capture: actor, target: narrow}]", "correspondence=refined", "pictures=false"]
     run = snakemake(tmp_path, config=config)
     assert run.returncode == 0, run.stderr[-3000:]
