@@ -45,7 +45,6 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,9 +54,6 @@ from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene, r
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 from stages.core.similarity import apply_transform, similarity_transform
 from stages.core.vtc import Tents, factorize_spd
-
-if TYPE_CHECKING:  # scipy.sparse and scipy.spatial: imported where they work, not for --help
-    import scipy.sparse as sp
 
 STIFFNESS = (30.0, 10.0, 3.0, 1.0, 0.3)  # α per round set, falling (relative to the data weights of 1)
 ROUNDS = 2  # closest-point updates per stiffness
@@ -103,14 +99,6 @@ class TargetSurface:
         )
 
 
-def graph_laplacian(tents: Tents, n: int) -> sp.csr_matrix:
-    import scipy.sparse as sp
-
-    adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
-    adjacency = ((adjacency + adjacency.T) > 0).astype(np.float64)
-    return (sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency).tocsr()
-
-
 def partners(surface: TargetSurface, tents: Tents, x: np.ndarray, far: float):
     """Closest points of x on the target and their weights (0 where they are no partner)."""
     closest, normals, border = surface.closest(x)
@@ -139,7 +127,7 @@ def refine_correspondence(
         used = weight > 0
         x = apply_transform(similarity_transform(x[used], closest[used]), x)
     rest = x.copy()
-    laplacian = graph_laplacian(tents, n)
+    laplacian = tents.graph_laplacian()
     smoothness = (laplacian.T @ laplacian).tocsr()
     _, landmark_vertices = cKDTree(source.vertices).query(source_landmarks.points)
     pins = sp.csr_matrix(

@@ -130,18 +130,17 @@ class HiddenMotion:
     """
 
     def __init__(self, tents: Tents, hidden: np.ndarray):
-        import scipy.sparse as sp
         from scipy.sparse.csgraph import connected_components
 
         n = len(hidden)
-        adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
+        adjacency = tents.adjacency()
         hidden_graph = adjacency[hidden][:, hidden]
         _, labels = connected_components(hidden_graph, directed=False)
         touches_visible = np.asarray(adjacency[hidden][:, ~hidden].sum(1)).ravel() > 0
         reachable_labels = np.unique(labels[touches_visible])
         self.inner = np.flatnonzero(hidden)[np.isin(labels, reachable_labels)]
         self.boundary = np.setdiff1d(np.arange(n), self.inner)
-        laplacian = (sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency).tocsr()
+        laplacian = tents.graph_laplacian()
         self._coupling = laplacian[self.inner][:, self.boundary]
         self._factor = (
             factorize_spd(laplacian[self.inner][:, self.inner].tocsc()) if len(self.inner) else None

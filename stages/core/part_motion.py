@@ -465,11 +465,8 @@ def fitted_onto(part: Mesh, partner: Mesh, bending: bool) -> Mesh:
         return part
     import scipy.sparse as sp
 
-    tents = Tents.of(part)
     n = part.n_vertices
-    adjacency = sp.csr_matrix((np.ones(len(tents.tail)), (tents.tail, tents.head)), shape=(n, n))
-    adjacency = ((adjacency + adjacency.T) > 0).astype(np.float64)
-    laplacian = sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency
+    laplacian = Tents.of(part).graph_laplacian()
     for stiffness in BENDING_STIFFNESS:
         solve = factorize_spd((sp.identity(n) + stiffness * laplacian).tocsc(), solves=BENDING_ROUNDS)
         for _ in range(BENDING_ROUNDS):

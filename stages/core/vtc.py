@@ -136,6 +136,21 @@ class Tents:
             len(counts),
         )
 
+    def adjacency(self) -> sp.csr_matrix:
+        """(V, V) ones where two vertices share a polygon edge: symmetric with no entry twice, since
+        the rings hold every edge in both directions, once each."""
+        import scipy.sparse as sp
+
+        n = len(self.valence)
+        return sp.csr_matrix((np.ones(len(self.tail)), (self.tail, self.head)), shape=(n, n))
+
+    def graph_laplacian(self) -> sp.csr_matrix:
+        """(V, V) the uniform graph Laplacian D - A of the polygon edges (``adjacency``)."""
+        import scipy.sparse as sp
+
+        adjacency = self.adjacency()
+        return (sp.diags(np.asarray(adjacency.sum(1)).ravel()) - adjacency).tocsr()
+
     def part_means(self, values: np.ndarray) -> np.ndarray:
         """Mean of per-vertex ``values`` (V, C) over each connected part, (P, C)."""
         return (self._part_sum @ values) / self._part_size[:, None]
