@@ -35,7 +35,6 @@ def checksums(folder: Path) -> dict[str, str]:
 
 # Each behaviour below runs the workflow for its first case; its other cases run the stage that finds the
 # problem in-process (the same command line a rule gives it), since the message, not the wiring, differs.
-THROUGH_THE_WORKFLOW = "workflow"
 
 
 def refused_by_stage(capsys, stage, argv: list[str], out: Path) -> str:
@@ -55,15 +54,15 @@ def refused_by_checks(capsys, neutral: Path, frames: list[Path], out: Path) -> s
 
 
 @pytest.mark.parametrize(
-    "problem, message, through",
+    "problem, message",
     [
-        ("other-topology", "does not have the source neutral's topology", THROUGH_THE_WORKFLOW),
-        ("other-units", "times the neutral's size", "check_inputs"),
-        ("garbage", "cannot be read as a mesh", "check_inputs"),
-        ("stl-vertices-meet", "STL stores each triangle's corners apart", "check_inputs"),
+        ("other-topology", "does not have the source neutral's topology"),  # through the workflow
+        ("other-units", "times the neutral's size"),
+        ("garbage", "cannot be read as a mesh"),
+        ("stl-vertices-meet", "STL stores each triangle's corners apart"),
     ],
 )
-def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, capsys, problem, message, through):
+def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, capsys, problem, message):
     write_demo(tmp_path / "in", n_frames=4)
     frame = tmp_path / "in" / "captures" / "actor" / "frames" / "f0002.obj"
     if problem == "stl-vertices-meet":  # an STL capture whose lips meet in one frame
@@ -89,12 +88,12 @@ def test_a_bad_frame_stops_the_run_before_heavy_work(tmp_path, capsys, problem, 
     else:
         frame.write_bytes(b"\x00\xffnot a mesh" * 100)
     before = checksums(tmp_path / "in")
-    if through != THROUGH_THE_WORKFLOW:
+    if problem != "other-topology":  # the stage the rule check_frames runs
         capture = frame.parents[1]
         frames = sorted(p for p in (capture / "frames").iterdir() if p.suffix == frame.suffix)
         neutral = capture / f"neutral{frame.suffix}"
         said = refused_by_checks(capsys, neutral, frames, tmp_path / "checked.json")
-        assert message in said and f"{frame.name}" in said, said
+        assert message in said and frame.name in said, said
         assert checksums(tmp_path / "in") == before
         return
     result = run(tmp_path)
