@@ -408,7 +408,6 @@ def test_the_targets_eyeballs_turn_as_the_sources_turn():
     from scipy.spatial.transform import Rotation
 
     from stages.core.part_motion import PartMotion
-    from stages.core.parts import FaceAxes
     from stages.datasets.demo import actor
     from tests.meshes import uv_sphere
 
@@ -509,7 +508,6 @@ def test_a_part_follows_the_sources_own_part_and_its_root_keeps_to_the_skin():
     as the source's bends; where the skin's result differs from the source's skin there, the strip's root
     lands on the result's skin and its far end keeps the source's motion."""
     from stages.core.part_motion import FALLOFF, PartMotion
-    from stages.core.parts import FaceAxes
     from stages.datasets.demo import actor
 
     face = actor()
@@ -611,7 +609,6 @@ def test_a_jaw_the_capture_gives_moves_the_lower_teeth_as_given():
     from scipy.spatial.transform import Rotation
 
     from stages.core.part_motion import PartMotion
-    from stages.core.parts import FaceAxes
     from stages.datasets.demo import actor
 
     face = actor()
@@ -654,22 +651,19 @@ def test_gums_the_reference_keeps_still_stay_still_beside_its_step_on_a_jaw_open
     """ICT's jaw open moves the front of its gums and tongue with the jaw and keeps the back still, a
     step between neighbouring vertices. A source with parts: the target's gums, fitted onto the
     source's (core.part_motion.fitted_onto), find their partners on the right side of it (before the
-    fit 0.30 cm, now 0.08). A skin-only source: the 169 gum vertices well behind the teeth's throat depth
-    move with the skull (core.part_motion.skull_shares; by the bite's height alone, up to 2.12 cm)."""
-    from stages.core.part_motion import THROAT_BAND, jaw_model
-    from stages.datasets.ict_facekit import ICTFaceKit
-
+    fit 0.30 cm, now 0.08). A skin-only source: the gums take their share of the skull's motion from the
+    gum model (core.part_motion.gum_skull_shares), so that none of the 1,287 the reference keeps still
+    moves (by the bite's height and the throat's depth: up to 2.32 cm, the tongue's tip above the bite),
+    and those that move are where the reference puts them within 6 % of their motion (by height: 11 %)."""
     source, target, parts, result, reference = whole_head
     k = list(EXPRESSIONS).index("jaw_open")
     gums = np.concatenate([p.vertices for p in by_role(parts, "gums")])
-    still = gums[np.linalg.norm(reference[k, gums] - target.vertices[gums], axis=1) < 0.01]
+    motion = np.linalg.norm(reference[k, gums] - target.vertices[gums], axis=1)
+    still = gums[motion < 0.01]
     moved = np.linalg.norm(result[k, still] - target.vertices[still], axis=1)
     if source == "whole-head source":
         assert moved.max() <= 0.15, moved.max()
         return
-    marks = ICTFaceKit(ICT).info["idx_to_landmark_verts"]
-    axes = FaceAxes.of(Landmarks(target.vertices[marks]))
-    teeth = np.concatenate([p.vertices for p in parts if p.role in ("upper_teeth", "lower_teeth")])
-    behind = axes.local(target.vertices[teeth])[:, 2].min() - axes.local(target.vertices[still])[:, 2]
-    throat = behind > jaw_model()["throat"]["behind the teeth"] + THROAT_BAND / 2
-    assert throat.sum() > 100 and moved[throat].max() <= 0.01, (throat.sum(), moved[throat].max())
+    assert len(still) > 1000 and moved.max() <= 0.05, (len(still), moved.max())
+    error = np.linalg.norm(result[k, gums] - reference[k, gums], axis=1)
+    assert error.mean() <= 0.06 * motion.mean(), (error.mean(), motion.mean())

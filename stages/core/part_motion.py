@@ -5,7 +5,8 @@
   skull stays (a face capture is stabilised), and the jaw follows the rigid
   motion of the source's chin.
 - Eyeballs and upper teeth move with the skull; lower teeth and the tongue
-  with the jaw; gums by their side of the bite, blended across a narrow band.
+  with the jaw; gums by a model of which of them ICT's jaw open moves (gum_skull_shares), else by
+  their side of the bite, blended across a narrow band.
   Where the source has eyeballs, each target eyeball also turns as the
   source's eyeball of that side turns within the skull (gaze).
 - Gums, a tongue and attached parts follow the source's own part of the same
@@ -51,6 +52,7 @@ GUM_BAND = 0.05  # gums blend from the skull's motion to the jaw's over this hei
 # and over this depth behind the teeth (skull_shares): ICT's own step there spiked as GUM_BAND does (a
 # skin-only source, three heads: 0.05 gave 12-22 spikes more than none, 0.2 gave 4-12 fewer)
 THROAT_BAND = 0.2
+GUM_FIT_ROUNDS = 20  # ICP rounds fitting a target's gums onto the gum model (gum_skull_shares)
 MATCH_RADIUS = 0.25  # a source part partners a target part whose centre is this close (eye distances)
 FALLOFF = 0.05  # a root's correction fades out this far along its part, a third of a lash (eye distances)
 FOLLOWING_ROLES = ("gums", "tongue", "attached")  # the roles that follow a source partner where found
@@ -151,6 +153,15 @@ def jaw_model() -> dict:
     return json.loads(resources.files("stages.core").joinpath("jaw_model.json").read_text())
 
 
+@cache
+def gum_model() -> dict:
+    """stages/core/gum_model.json: ICT's gums in teeth units and their share of the skull's motion."""
+    import json
+    from importlib import resources
+
+    return json.loads(resources.files("stages.core").joinpath("gum_model.json").read_text())
+
+
 def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np.ndarray:
     """Per point (in the face's axes, core.parts.FaceAxes), how much it moves with the skull, 1, rather
     than with the jaw, 0: above the bite (blended over GUM_BAND), and behind the teeth farther than the
@@ -165,6 +176,39 @@ def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np
         return shares
     behind = teeth_back - local[:, 2] - jaw_model()["throat"]["behind the teeth"]
     return np.maximum(shares, np.clip(behind / THROAT_BAND + 0.5, 0, 1))
+
+
+def teeth_frame(local_teeth: np.ndarray, bite: float) -> tuple[np.ndarray, float]:
+    """Where the mouth's interior is measured from (core.parts.FaceAxes units): the teeth's middle from
+    side to side, the bite, their front; and its unit, the teeth's width, since gums scale with the teeth
+    they hold rather than with the eyes."""
+    middle = (local_teeth[:, 0].max() + local_teeth[:, 0].min()) / 2
+    origin = np.array([middle, bite, local_teeth[:, 2].max()])
+    return origin, float(np.ptp(local_teeth[:, 0]))
+
+
+def gum_skull_shares(local_gums: np.ndarray, local_teeth: np.ndarray, bite: float, model=None) -> np.ndarray:
+    """Per gum vertex (in the face's axes), how much it moves with the skull rather than with the jaw,
+    from the gum model (gum_model.json): ICT's gums and tongue in teeth units (:func:`teeth_frame`), each
+    point with its share of the skull's motion on ICT's jaw open (workflow/scripts/fit_jaw_model.py).
+    The target's gums are fitted onto the model's points (a similarity, GUM_FIT_ROUNDS rounds of closest
+    points) and each vertex takes its closest point's share.
+
+    Why a model: no rule of height and depth splits ICT's gums and tongue by what moves them. The tongue's
+    tip lies above the bite yet goes down with the jaw, and its back, behind the teeth, goes down while
+    the palate beside it stays; by height and the throat's depth (skull_shares), a skin-only source's jaw
+    open moved gums the reference keeps still up to 2.4 cm (bench_whole_head, eight heads)."""
+    from scipy.spatial import cKDTree
+
+    rows = np.asarray((gum_model() if model is None else model)["points and skull shares"])
+    points, shares = rows[:, :3], rows[:, 3]
+    origin, width = teeth_frame(local_teeth, bite)
+    fitted = (local_gums - origin) / width
+    tree = cKDTree(points)
+    for _ in range(GUM_FIT_ROUNDS):
+        fit = similarity_transform(fitted, points[tree.query(fitted)[1]], scale=True)
+        fitted = fitted @ fit[:3, :3].T + fit[:3, 3]
+    return shares[tree.query(fitted)[1]]
 
 
 class JawFromSkin:
@@ -758,7 +802,11 @@ class PartMotion:
         def skull_weight(vertices):  # 1: with the skull, 0: with the jaw
             return skull_shares(target_axes.local(target.vertices[vertices]), bite, teeth_back)
 
-        self.gum_weight = skull_weight(self.gums)
+        if len(teeth) and len(self.gums):
+            local = target_axes.local(target.vertices[self.gums])
+            self.gum_weight = gum_skull_shares(local, target_axes.local(target.vertices[teeth]), bite)
+        else:
+            self.gum_weight = skull_weight(self.gums)
         self.eyes = []  # (side, target eyeball, source eyeball) per side where both have one: gaze
         for side in (-1, 1):
             target_eye = eyeball_of_side(parts, target_axes, target.vertices, side)

@@ -1,4 +1,5 @@
-"""Fit how the skin slides over the jaw, and the throat's depth (stages/core/jaw_model.json): by hand.
+"""Fit how the skin slides over the jaw, the gums' share of it and the throat's depth
+(stages/core/jaw_model.json, gum_model.json): by hand.
 
     python workflow/scripts/fit_jaw_model.py [--ict ../shared/data/ict-facekit]
 
@@ -24,11 +25,16 @@ The throat: on ICT's jaw open, gums below the bite stop moving with the jaw
 some way behind the last teeth (the tongue's root); per training identity, the
 depth behind the teeth that best splits those gums by their share of the
 skull's motion (throat_depths), and its median (core.part_motion.skull_shares).
+
+The gums: per vertex of ICT's gums and tongue, its share of the skull's motion
+against the jaw's on a jaw open, the median over the training identities, at
+its mean place in teeth units (gum_model; core.part_motion.gum_skull_shares).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -183,6 +189,53 @@ def throat_depths(kit: ICTFaceKit, training) -> list[float]:
     return depths
 
 
+def gum_model(kit: ICTFaceKit, training) -> dict:
+    """ICT's gums and tongue in teeth units (core.part_motion.teeth_frame), the mean over the training
+    identities, and each vertex's median share of the skull's motion on a jaw open (as throat_depths)."""
+    from stages.core.mesh_io import Mesh
+    from stages.core.part_motion import teeth_frame
+    from stages.core.parts import detect_roles, find_parts, obj_face_names
+    from stages.retarget import bite_of
+
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    points, shares = [], []
+    for identity in training:
+        neutral = kit.vertices(identity=identity)
+        landmarks = Landmarks(neutral[kit.info["idx_to_landmark_verts"]])
+        axes = FaceAxes.of(landmarks)
+        mesh = Mesh(neutral, kit.neutral.face_vertex_counts, kit.neutral.face_vertex_indices)
+        bite = bite_of(mesh, detect_roles(mesh, find_parts(mesh, names), landmarks).parts, axes, landmarks)
+        opened = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
+        jaw = similarity_transform(neutral[LOWER_TEETH], opened[LOWER_TEETH], scale=False)
+        rest, moved = neutral[GUMS], opened[GUMS]
+        with_jaw = rest @ jaw[:3, :3].T + jaw[:3, 3]
+        away = rest - with_jaw
+        share = ((moved - with_jaw) * away).sum(1) / np.maximum((away * away).sum(1), 1e-12)
+        origin, width = teeth_frame(axes.local(neutral[TEETH]), bite)
+        points.append((axes.local(rest) - origin) / width)
+        shares.append(np.clip(share, 0.0, 1.0))
+    rows = np.column_stack([np.mean(points, axis=0).round(4), np.median(shares, axis=0).round(3)])
+    return {
+        "what": "ICT's gums and tongue in teeth units (core.part_motion.gum_skull_shares), one row per "
+        "vertex: its mean place over the training identities (right, up, front) and its median share of "
+        "the skull's motion on a jaw open",
+        "made by": "python workflow/scripts/fit_jaw_model.py (ICT FaceKit, MIT licence)",
+        "training identities": training,
+        "points and skull shares": rows.tolist(),
+    }
+
+
+def write_gum_model(path: Path, model: dict) -> None:
+    """The gum model as JSON with one row per line: some 3,000 rows, readable and diffable by hand."""
+    from stages.core.files import write_text_atomically
+
+    head = {k: v for k, v in model.items() if k != "points and skull shares"}
+    rows = ",\n  ".join(json.dumps(row) for row in model["points and skull shares"])
+    text = json.dumps(head, indent=1)[:-2] + ',\n "points and skull shares": [\n  ' + rows + "\n ]\n}\n"
+    json.loads(text)  # what is written must read back
+    write_text_atomically(path, text)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
@@ -199,6 +252,7 @@ def main() -> None:
         worst = max(r["random mixes, worst: model"] for r in rows)
         found[label] = (worst, regions, coefficients, rows)
         print(label, "worst over random mixes", worst, "jaw open", [r["jaw open: model"] for r in rows])
+    write_gum_model(ROOT / "stages" / "core" / "gum_model.json", gum_model(kit, training))
     throat = throat_depths(kit, training)
     print("throat depths", throat)
     label = min(found, key=lambda k: found[k][0])
