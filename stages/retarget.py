@@ -64,6 +64,10 @@ from stages.core.vtc import (
 
 METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
+# What the source keeps still, the target keeps still (hold_still): below STILL_MOTION of the resampled
+# target's size a source point is still, from STILL_MOTION to STILL_FADE its hold fades out
+STILL_MOTION = 2e-4
+STILL_FADE = 1e-3
 
 
 def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents, sides=None):
@@ -155,6 +159,24 @@ class HiddenMotion:
         return out
 
 
+def hold_still(results: np.ndarray, target: np.ndarray, source: np.ndarray, deformed: np.ndarray):
+    """VTC's results (N, V, 3) on the resampled target (its neutral ``target``, (V, 3)), where each
+    vertex's source point (``source`` (V, 3) in the neutral, ``deformed`` (N, V, 3) in the frames) keeps
+    still: the target's neutral moved by the source's displacement there, fading to VTC's own as the
+    source moves from STILL_MOTION to STILL_FADE of its mesh's size.
+
+    Why: VTC fits every vertex's transform in the least-squares sense, so its residual spreads over the
+    whole mesh. On a whole head's jaw open, 807 skin vertices the source keeps still, down to the base of
+    the neck 14 cm below the hinge, moved more than 0.05 cm (up to 0.21). The source's own displacement
+    is what the method gives where nothing deforms, and a self-map is untouched (its results are the
+    source's displacement everywhere)."""
+    size = float(np.linalg.norm(np.ptp(source, axis=0)))
+    motion = deformed - source
+    moved = np.linalg.norm(motion, axis=2) / size
+    hold = np.clip((STILL_FADE - moved) / (STILL_FADE - STILL_MOTION), 0.0, 1.0)[:, :, None]
+    return results + hold * (target + motion - results)
+
+
 class Retargeter:
     """Factored once per (capture, target); :meth:`frame` maps one source frame."""
 
@@ -221,6 +243,7 @@ class Retargeter:
         deformed = [frame[self.kept] for frame in source_frames]
         if self.method == "vtc":
             results = self.solver.solve(*self.source.frames(deformed))
+            results = hold_still(results, self.solver.neutral, self.source.vertices, np.stack(deformed))
         else:
             results = np.stack([self.baseline.transfer(frame) for frame in deformed])
         if self.binding is None:
