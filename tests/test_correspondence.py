@@ -173,3 +173,27 @@ def test_ict_cross_identity_onto_a_remeshed_target(ict):
     # measured: mean 0.046 cm, p95 0.17 cm; the mean error vector (drift) 0.02 cm
     assert error.mean() <= 0.05, error.mean()
     assert np.linalg.norm((result - reference).mean(0)) < 0.03
+
+
+def test_what_the_source_keeps_still_the_result_keeps_still_and_the_rest_is_vtcs():
+    """VTC's least squares spreads its residual over the mesh (retarget.hold_still): a vertex whose
+    source point keeps still ends at the target's neutral moved by the source's displacement there;
+    where the source moves beyond STILL_FADE of its size the result is VTC's own, and a self-map's
+    results are left as they are."""
+    from stages.retarget import STILL_FADE, STILL_MOTION, hold_still
+
+    rng = np.random.default_rng(3)
+    source = rng.normal(size=(200, 3))
+    target = source * 1.3 + 0.5
+    size = float(np.linalg.norm(np.ptp(source, axis=0)))
+    motion = np.zeros((2, 200, 3))
+    motion[:, 100:] = rng.normal(size=(2, 100, 3))
+    motion[:, 100:] *= 2 * STILL_FADE * size / np.linalg.norm(motion[:, 100:], axis=2, keepdims=True)
+    motion[1, :50] = 0.5 * STILL_MOTION * size / np.sqrt(3)  # barely moving: still, held to it
+    deformed = source + motion
+    leaked = target + motion + rng.normal(scale=0.01 * size, size=(2, 200, 3))
+    held = hold_still(leaked, target, source, deformed)
+    np.testing.assert_allclose(held[:, :100], (target + motion)[:, :100], atol=1e-12)
+    np.testing.assert_array_equal(held[:, 100:], leaked[:, 100:])
+    exact = target + motion
+    np.testing.assert_allclose(hold_still(exact, target, source, deformed), exact, atol=1e-12)

@@ -144,6 +144,21 @@ def by_role(parts, role):
     return [p for p in parts if p.role == role]
 
 
+def test_skin_the_source_keeps_still_stays_still_on_a_jaw_open(whole_head):
+    """VTC's least squares spread the jaw's motion down the neck: of the 4,686 skin vertices ICT's jaw
+    open keeps still (below 0.01 cm), 807 moved more than 0.05 cm with a source with parts, 813 from the
+    face region alone. Where the source keeps still the result keeps still (retarget.hold_still): 102
+    and 474 now. What is left lies beyond the source's reach (the face region's border, a whole head's
+    neck past what the cylinder sees), bound to the nearest point it has."""
+    source, target, parts, result, reference = whole_head
+    k = list(EXPRESSIONS).index("jaw_open")
+    skin = np.concatenate([p.vertices for p in by_role(parts, "skin")])
+    still = skin[np.linalg.norm(reference[k, skin] - target.vertices[skin], axis=1) < 0.01]
+    moved = np.linalg.norm(result[k, still] - target.vertices[still], axis=1)
+    share = (moved > 0.05).mean()
+    assert len(still) > 4000 and share <= (0.03 if source == "whole-head source" else 0.11), share
+
+
 def test_the_whole_heads_parts_get_their_roles(whole_head):
     _, _, parts, _, _ = whole_head
     counts = {role: len(by_role(parts, role)) for role in ("skin", "eyeball", "upper_teeth", "lower_teeth",

@@ -21,9 +21,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stages import video_capture as video_stage
 from stages.core.mesh_io import MeshError
 from stages.core.usd_io import sample_names, time_samples
 from stages.datasets import ict_capture, ict_evaluation, london, sample_demo
+from stages.video_capture import VIDEO_SUFFIXES
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".usd", ".usda", ".usdc")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
@@ -51,6 +53,7 @@ class Inputs:
     command: str | None = None  # the shell command that writes them
     shapes: dict[str, list[Path]] = field(default_factory=dict)  # capture: its shape set, by name
     usd_captures: dict[str, Path] = field(default_factory=dict)  # capture: its frames.usd (unpacked)
+    video_captures: dict[str, Path] = field(default_factory=dict)  # capture: its frames.mp4 (unpacked)
 
     def exists_or_built(self, paths: list[Path]) -> list[Path]:
         """Those of ``paths`` (optional inputs, such as landmark files) that exist or will be built."""
@@ -100,27 +103,38 @@ def find_neutral(folder: Path) -> Path | None:
 
 def folder_inputs(captures_dir: Path, targets_dir: Path, results_dir: Path = Path("results")) -> Inputs:
     """Every ``<captures_dir>/<capture>/`` with a neutral and frames (a ``frames/`` folder or one
-    ``frames.usd``) or shapes; every ``<targets_dir>/<target>/``. A USD capture's frames are unpacked
-    into ``<results_dir>/<capture>/usd_frames/`` (stages/usd_capture.py)."""
+    ``frames.usd``; a photo capture's: a ``frames/`` folder or one ``frames.mp4``) or shapes; every
+    ``<targets_dir>/<target>/``. A USD capture's frames are unpacked into
+    ``<results_dir>/<capture>/usd_frames/`` (stages/usd_capture.py), a video's into ``video_frames/``
+    (stages/video_capture.py)."""
     if not captures_dir.is_dir():
         raise ConfigError(f"captures_dir {str(captures_dir)!r} is not a folder")
-    captures, shapes, usd_captures = {}, {}, {}
+    captures, shapes, usd_captures, video_captures = {}, {}, {}, {}
     for folder in sorted(p for p in captures_dir.iterdir() if p.is_dir()):
         neutral = find_neutral(folder)
         if neutral is None:
             continue
         kinds = IMAGE_SUFFIXES if is_photo(neutral) else MESH_SUFFIXES
         frames = sorted(p for p in (folder / "frames").glob("*") if p.suffix.lower() in kinds)
-        usd = usd_capture(folder)
-        if usd is not None and frames:
-            raise ConfigError(f"{folder}: frames both in {usd.name} and in frames/; keep one")
-        if usd is not None and not is_photo(neutral):
-            usd_captures[folder.name] = usd
-            frames = [results_dir / folder.name / "usd_frames" / f"{n}.ply" for n in usd_frame_names(usd)]
+        packed = usd_capture(folder) if not is_photo(neutral) else video_capture(folder)  # one file of frames
+        if packed is not None and frames:
+            raise ConfigError(f"{folder}: frames both in {packed.name} and in frames/; keep one")
+        if packed is not None and not is_photo(neutral):
+            usd_captures[folder.name] = packed
+            frames = [results_dir / folder.name / "usd_frames" / f"{n}.ply" for n in usd_frame_names(packed)]
+        elif packed is not None:
+            video_captures[folder.name] = packed
+            frames = [
+                results_dir / folder.name / "video_frames" / f"{n}.png" for n in video_frame_names(packed)
+            ]
         shape_set = shape_files(folder) if not is_photo(neutral) else []
         if not frames and not shape_set:
             what = "photos" if is_photo(neutral) else "meshes"
-            also = "" if is_photo(neutral) else f", or a shape set in {folder / 'shapes'}"
+            also = (
+                f", or one video {folder / 'frames.mp4'}"
+                if is_photo(neutral)
+                else f", or a shape set in {folder / 'shapes'}"
+            )
             raise ConfigError(f"{folder}: no frames (expected {what} in {folder / 'frames'}{also})")
         captures[folder.name] = (neutral, frames)
         if shape_set:
@@ -138,7 +152,7 @@ def folder_inputs(captures_dir: Path, targets_dir: Path, results_dir: Path = Pat
             targets[folder.name] = neutral
     if not targets:
         raise ConfigError(f"targets_dir {str(targets_dir)!r} holds no target (a folder with neutral.<ext>)")
-    return Inputs(captures, targets, shapes=shapes, usd_captures=usd_captures)
+    return Inputs(captures, targets, shapes=shapes, usd_captures=usd_captures, video_captures=video_captures)
 
 
 def usd_capture(folder: Path) -> Path | None:
@@ -153,6 +167,21 @@ def usd_frame_names(path: Path) -> list[str]:
     try:
         return sample_names(len(time_samples(path)))
     except MeshError as error:
+        raise ConfigError(str(error)) from None
+
+
+def video_capture(folder: Path) -> Path | None:
+    """A photo capture's ``frames.mp4`` (or another suffix OpenCV reads), if it has one."""
+    found = [folder / f"frames{s}" for s in VIDEO_SUFFIXES if (folder / f"frames{s}").is_file()]
+    if len(found) > 1:
+        raise ConfigError(f"{folder}: several videos ({', '.join(p.name for p in found)}); keep one")
+    return found[0] if found else None
+
+
+def video_frame_names(path: Path) -> list[str]:
+    try:
+        return video_stage.frame_names(video_stage.video_info(path)["frames"])
+    except video_stage.VideoError as error:
         raise ConfigError(str(error)) from None
 
 

@@ -156,9 +156,11 @@ def chunk_frames(w):
 
 
 def frame_files(capture, frames):
-    """Frames as a job's inputs: a USD capture's are unpacked first (the usd_capture checkpoint)."""
+    """Frames as a job's inputs: a USD capture's or a video's are unpacked first (their checkpoints)."""
     if capture in INPUTS.usd_captures:
         checkpoints.usd_capture.get(capture=capture)
+    if capture in INPUTS.video_captures:
+        checkpoints.video_capture.get(capture=capture)
     return frames
 
 
@@ -453,6 +455,8 @@ def all_results():
                 files.append(at(rules.usd_export.output[0], **pair))
             if three_d and is_usd_asset(capture, target):
                 files.append(at(rules.usd_over.output[0], **pair))
+            if capture in INPUTS.video_captures and not three_d:
+                files.append(at(rules.animation_video.output[0], **pair))
             if config["metrics"] and evaluated(target):
                 files.append(at(rules.metrics.output.json, **pair))
             if config["pictures"] and evaluated(target) and three_d:

@@ -31,3 +31,19 @@ checkpoint usd_capture:
         capture_file("logs/usd_capture.log"),
     shell:
         "python -m stages.usd_capture --capture {input:q} --out-dir {output:q} 2> {log:q}"
+
+
+# A photo capture given as one video (frames.mp4) is unpacked into photos, each with its landmarks
+# tracked and smoothed over time, under the results (stages/video_capture.py); a checkpoint, like a
+# USD capture's.
+checkpoint video_capture:
+    input:
+        lambda w: INPUTS.video_captures[w.capture],
+    output:
+        directory(capture_file("video_frames")),
+    conda:
+        CONDA_ENV
+    log:
+        capture_file("logs/video_capture.log"),
+    shell:
+        "python -m stages.video_capture --video {input:q} --out-dir {output:q} 2> {log:q}"

@@ -114,3 +114,19 @@ use rule frames as shapes with:
         directory(method_file("shapes")),
     log:
         method_file("logs/shapes.log"),
+
+
+rule animation_video:
+    """A video capture's 2D result as one video too, at the capture's frame rate (stages/animation_video.py)."""
+    input:
+        frames=rules.frames.output[0],
+        video=lambda w: checkpoints.video_capture.get(capture=w.capture).output[0],
+    output:
+        method_file("animation.mp4"),
+    conda:
+        CONDA_ENV
+    log:
+        method_file("logs/animation_video.log"),
+    shell:
+        "python -m stages.animation_video --frames-dir {input.frames:q} --video-info {input.video:q}/video.json"
+        " --out {output:q} 2> {log:q}"

@@ -1,0 +1,182 @@
+"""A 2D capture as one video file: its frames unpacked as photos, each with its tracked landmarks.
+
+A photo capture folder may hold ``frames.mp4`` (``.mov``, ``.avi``, ``.mkv``,
+``.webm``: what OpenCV reads) instead of a ``frames/`` folder. Frame k is the
+video's k-th frame, written as a lossless PNG ``f0000.png``, ... into
+``<results_dir>/<capture>/video_frames/``, never beside the capture, with:
+
+- ``<frame>.landmarks.json``: FaceMesh's points found on each frame
+  (core/facemesh.py) and **tracked over time**: smoothed, so that a still
+  face does not jitter and a blink is kept, by a one-euro filter (Casiez et
+  al., CHI 2012) whose cutoff rises with the points' speed, run forwards and
+  backwards and averaged, so that it does not lag; a frame where no face is
+  found takes its neighbours' points, linearly in time (listed in
+  ``video.json``). A video without any face is an error. On a still face
+  (a photo in 60 frames with noise, twice the London Set's size) the 68
+  points jitter 0.21 px RMS as found and 0.065 px smoothed; each frame's crop
+  taken where the last frame's points put the face (MediaPipe's tracking)
+  jittered more, 0.37 px, since the crop follows the points' own noise.
+- ``video.json``: the file it came from, its frame rate, size and frames,
+  which the workflow's ``animation.mp4`` is written at (stages/animation_video.py).
+
+The rest of the workflow then sees an ordinary photo capture, whose frames
+have landmark files beside them.
+
+    python -m stages.video_capture --video frames.mp4 --out-dir DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from stages.core.cli import run_stage
+from stages.core.files import write_json_atomically
+from stages.core.landmarks import LandmarkError, write_landmarks
+
+VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
+# One-euro filter: the cutoff (Hz) of a still face, and how fast it rises with the points' speed (eye
+# distances per second); bench_video measured the jitter of a still face and the lag of a blink
+MIN_CUTOFF = 1.0
+SPEED_CUTOFF = 10.0
+DERIVATIVE_CUTOFF = 1.0
+
+
+class VideoError(ValueError):
+    """A video that cannot be read; the message names the file."""
+
+
+def frame_names(count: int) -> list[str]:
+    """f0000, f0001, ...: as many digits as the count needs (at least four), so that names sort in time."""
+    width = max(4, len(str(max(count - 1, 0))))
+    return [f"f{k:0{width}d}" for k in range(count)]
+
+
+def video_info(path: Path) -> dict:
+    """The video's frame count (as its container gives it), frame rate and size; an unreadable file is
+    a :class:`VideoError` naming it."""
+    import cv2
+
+    if not path.is_file():
+        raise VideoError(f"{path}: no such video file")
+    video = cv2.VideoCapture(str(path))
+    try:
+        count = int(video.get(cv2.CAP_PROP_FRAME_COUNT)) if video.isOpened() else 0
+        fps = float(video.get(cv2.CAP_PROP_FPS)) if video.isOpened() else 0.0
+        size = [int(video.get(cv2.CAP_PROP_FRAME_WIDTH)), int(video.get(cv2.CAP_PROP_FRAME_HEIGHT))]
+    finally:
+        video.release()
+    if count <= 0 or not fps > 0:
+        raise VideoError(
+            f"{path}: not a video OpenCV can read (no frames or no frame rate); give the frames as "
+            "photos in frames/ instead, or re-encode it (ffmpeg -i IN -c:v libx264 frames.mp4)"
+        )
+    return {"frames": count, "fps": fps, "size": size}
+
+
+def read_frames(path: Path):
+    """The video's frames, RGB uint8 (H, W, 3), in order."""
+    import cv2
+
+    video = cv2.VideoCapture(str(path))
+    try:
+        while True:
+            ok, bgr = video.read()
+            if not ok:
+                return
+            yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    finally:
+        video.release()
+
+
+def one_euro(points: np.ndarray, fps: float, scale: float) -> np.ndarray:
+    """(N, P, 2) points over N frames, filtered in time (one direction): each step moves a point part of
+    the way to its new position, a part that grows with its smoothed speed (``scale``: what one unit of
+    speed is, the eye distance in pixels)."""
+
+    def share(cutoff):
+        return 1.0 / (1.0 + fps / (2 * np.pi * cutoff))
+
+    out = np.empty_like(points)
+    out[0] = points[0]
+    speed = np.zeros(points.shape[1])
+    for k in range(1, len(points)):
+        step = np.linalg.norm(points[k] - out[k - 1], axis=1) * fps / scale
+        speed += share(DERIVATIVE_CUTOFF) * (step - speed)
+        part = share(MIN_CUTOFF + SPEED_CUTOFF * speed)[:, None]
+        out[k] = out[k - 1] + part * (points[k] - out[k - 1])
+    return out
+
+
+def smoothed(points: np.ndarray, fps: float) -> np.ndarray:
+    """:func:`one_euro` forwards and backwards, averaged: a filter that lags neither way."""
+    scale = float(np.median(np.linalg.norm(points[:, 263] - points[:, 33], axis=1)))  # outer eye corners
+    forwards = one_euro(points, fps, scale)
+    backwards = one_euro(points[::-1], fps, scale)[::-1]
+    return (forwards + backwards) / 2
+
+
+def filled(points: list[np.ndarray | None], source: Path) -> tuple[np.ndarray, list[int]]:
+    """(N, 468, 2): each frame's points, a frame without a face given its neighbours' (linearly in time)."""
+    found = [k for k, p in enumerate(points) if p is not None]
+    if not found:
+        raise LandmarkError(
+            f"{source}: no face found in any frame; give the frames as photos with landmark files instead"
+        )
+    known = np.stack([points[k] for k in found])
+    times = np.arange(len(points))
+    flat = known.reshape(len(found), -1)
+    out = np.stack([np.interp(times, found, flat[:, c]) for c in range(flat.shape[1])], axis=1)
+    return out.reshape(len(points), *known.shape[1:]), [k for k in times.tolist() if k not in set(found)]
+
+
+def unpack(video: Path, out_dir: Path) -> list[Path]:
+    """Write the video's frames, their landmarks and video.json into ``out_dir``; returns the frames."""
+    import cv2
+
+    from stages.core.facemesh import facemesh_landmarks, facemesh_points
+
+    info = video_info(video)
+    names = frame_names(info["frames"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths, points = [], []
+    for k, rgb in enumerate(read_frames(video)):
+        if k >= len(names):
+            raise VideoError(
+                f"{video}: holds more frames than its container says ({len(names)}); re-encode it"
+            )
+        path = out_dir / f"{names[k]}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        found = facemesh_points(rgb)
+        points.append(None if found is None else found * [rgb.shape[1], rgb.shape[0]])
+        paths.append(path)
+    if len(paths) < len(names):
+        raise VideoError(
+            f"{video}: {len(paths)} frames decoded of the {len(names)} its container says; re-encode it"
+        )
+    track, missing = filled(points, video)
+    for path, pixels in zip(paths, smoothed(track, info["fps"]), strict=True):
+        write_landmarks(facemesh_landmarks(pixels, pixels), path.with_suffix(".landmarks.json"))
+    write_json_atomically(
+        out_dir / "video.json",
+        {"video": str(video), **info, "names": names, "frames without a face (points filled in)": missing},
+    )
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m stages.video_capture", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("--video", required=True, type=Path)
+    parser.add_argument("--out-dir", required=True, type=Path)
+    return run_stage(
+        parser, argv, lambda args: unpack(args.video, args.out_dir), errors=(VideoError, LandmarkError)
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())
