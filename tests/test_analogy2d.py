@@ -146,3 +146,28 @@ def test_the_london_evaluation_set_has_the_workflow_layout_and_the_papers_size(t
     np.testing.assert_array_equal(
         smile, read_image(captures["london_001"][1][0])[0]
     )  # the person's own smile
+
+
+def test_the_warps_map_is_piecewise_affine_over_the_points_triangles_on_every_pixel():
+    """backward_map draws each triangle and looks pixels up exactly only on edges: every pixel reads
+    where its own Delaunay triangle's barycentrics put it among the moved points (scipy's find_simplex
+    for every pixel, the map as it was computed before), to float32's precision."""
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(5)
+    width, height = 240, 160
+    to_points = np.concatenate(
+        [rng.uniform([40, 20], [200, 140], (60, 2)), analogy2d.border_points(width, height)]
+    )
+    from_points = to_points + rng.normal(0, 4, to_points.shape)
+    triangulation = Delaunay(to_points)
+    ys, xs = np.mgrid[0:height, 0:width]
+    pixels = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
+    simplex = triangulation.find_simplex(pixels)
+    assert (simplex >= 0).all()  # the border points hold the whole picture
+    affine = triangulation.transform[simplex]
+    partial = np.einsum("nij,nj->ni", affine[:, :2], pixels - affine[:, 2])
+    bary = np.concatenate([partial, 1 - partial.sum(1, keepdims=True)], axis=1)
+    expected = np.einsum("nk,nkd->nd", bary, from_points[triangulation.simplices[simplex]])
+    found = analogy2d.backward_map(to_points, from_points, width, height).reshape(-1, 2)
+    np.testing.assert_allclose(found, expected, atol=1e-3)
