@@ -114,7 +114,9 @@ def backward_map(to_points: np.ndarray, from_points: np.ndarray, width: int, hei
     xs, ys = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     out = np.empty((height, width, 2), np.float32)
     for axis in range(2):
-        mapped = linear[:, axis, 0][simplex] * xs + linear[:, axis, 1][simplex] * ys + offset[:, axis][simplex]
+        mapped = (
+            linear[:, axis, 0][simplex] * xs + linear[:, axis, 1][simplex] * ys + offset[:, axis][simplex]
+        )
         out[..., axis] = np.where(drawn >= 0, mapped, (xs, ys)[axis])
     return out
 

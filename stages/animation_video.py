@@ -18,7 +18,7 @@ from pathlib import Path
 
 from stages.core.cli import run_stage
 from stages.core.files import atomic_path
-from stages.video_capture import VideoError
+from stages.core.video import VideoError
 
 FOURCC = "mp4v"
 

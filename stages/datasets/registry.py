@@ -21,11 +21,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from stages import video_capture as video_stage
 from stages.core.mesh_io import MeshError
 from stages.core.usd_io import sample_names, time_samples
+from stages.core.video import VIDEO_SUFFIXES, VideoError, frame_names, video_info
 from stages.datasets import ict_capture, ict_evaluation, london, sample_demo
-from stages.video_capture import VIDEO_SUFFIXES
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".usd", ".usda", ".usdc")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
@@ -180,8 +179,8 @@ def video_capture(folder: Path) -> Path | None:
 
 def video_frame_names(path: Path) -> list[str]:
     try:
-        return video_stage.frame_names(video_stage.video_info(path)["frames"])
-    except video_stage.VideoError as error:
+        return frame_names(video_info(path)["frames"])
+    except VideoError as error:
         raise ConfigError(str(error)) from None
 
 
