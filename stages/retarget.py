@@ -160,16 +160,18 @@ class HiddenMotion:
 
 
 def hold_still(results: np.ndarray, target: np.ndarray, source: np.ndarray, deformed: np.ndarray):
-    """VTC's results (N, V, 3) on the resampled target (its neutral ``target``, (V, 3)), where each
+    """A method's results (N, V, 3) on the resampled target (its neutral ``target``, (V, 3)), where each
     vertex's source point (``source`` (V, 3) in the neutral, ``deformed`` (N, V, 3) in the frames) keeps
-    still: the target's neutral moved by the source's displacement there, fading to VTC's own as the
-    source moves from STILL_MOTION to STILL_FADE of its mesh's size.
+    still: the target's neutral moved by the source's displacement there, fading to the method's own as
+    the source moves from STILL_MOTION to STILL_FADE of its mesh's size. Applied to VTC and to the
+    baselines alike.
 
-    Why: VTC fits every vertex's transform in the least-squares sense, so its residual spreads over the
-    whole mesh. On a whole head's jaw open, 807 skin vertices the source keeps still, down to the base of
-    the neck 14 cm below the hinge, moved more than 0.05 cm (up to 0.21). The source's own displacement
-    is what the method gives where nothing deforms, and a self-map is untouched (its results are the
-    source's displacement everywhere)."""
+    Why: VTC (and deformation transfer, and expression cloning's Laplacian) fits every vertex in the
+    least-squares sense, so its residual spreads over the whole mesh. On a whole head's jaw open, 807
+    skin vertices the source keeps still, down to the base of the neck 14 cm below the hinge, moved
+    more than 0.05 cm (up to 0.21). The source's own displacement is what the method gives where
+    nothing deforms, and a self-map is untouched (its results are the source's displacement
+    everywhere)."""
     size = float(np.linalg.norm(np.ptp(source, axis=0)))
     motion = deformed - source
     moved = np.linalg.norm(motion, axis=2) / size
@@ -206,6 +208,7 @@ class Retargeter:
             raise ValueError(f"unknown 3D method {method!r}; choose one of {', '.join(METHODS)}")
         self.kept = kept
         self.method = method
+        self.source_neutral, self.resampled_neutral = reduced_source.vertices, resampled_target.vertices
         tents = Tents.of(resampled_target)
         self.solver = self.source = self.baseline = None
         if method == "vtc":
@@ -243,9 +246,10 @@ class Retargeter:
         deformed = [frame[self.kept] for frame in source_frames]
         if self.method == "vtc":
             results = self.solver.solve(*self.source.frames(deformed))
-            results = hold_still(results, self.solver.neutral, self.source.vertices, np.stack(deformed))
         else:
             results = np.stack([self.baseline.transfer(frame) for frame in deformed])
+        # every method alike, so that the evaluation compares them on equal terms
+        results = hold_still(results, self.resampled_neutral, self.source_neutral, np.stack(deformed))
         if self.binding is None:
             return results
         moved = self.binding.on(results) + self.offsets
