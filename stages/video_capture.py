@@ -11,11 +11,14 @@ video's k-th frame, written as a lossless PNG ``f0000.png``, ... into
   al., CHI 2012) whose cutoff rises with the points' speed, run forwards and
   backwards and averaged, so that it does not lag; a frame where no face is
   found takes its neighbours' points, linearly in time (listed in
-  ``video.json``). A video without any face is an error. On a still face
-  (a photo in 60 frames with noise, twice the London Set's size) the 68
-  points jitter 0.21 px RMS as found and 0.065 px smoothed; each frame's crop
-  taken where the last frame's points put the face (MediaPipe's tracking)
-  jittered more, 0.37 px, since the crop follows the points' own noise.
+  ``video.json``). A video without any face is an error. On still faces (five
+  London Set people, 60 frames of 720p video each, with noise) the 68 points
+  jitter 0.21-0.43 px RMS as found and 0.13-0.35 px smoothed: what is left is
+  the detector's own slow wander on the video's frames, which a filter that
+  keeps a blink cannot take out. Cropping each frame where the last one's
+  points lie (MediaPipe's tracking) jittered more (0.37 px against 0.21 on a
+  small photo), since the crop follows the points' own noise, and a crop from
+  the detection boxes smoothed over time changed nothing measurable.
 - ``video.json``: the file it came from, its frame rate, size and frames,
   which the workflow's ``animation.mp4`` is written at (stages/animation_video.py).
 
@@ -38,11 +41,13 @@ from stages.core.files import write_json_atomically
 from stages.core.landmarks import LandmarkError, write_landmarks
 from stages.core.video import VideoError, frame_names, read_frames, video_info
 
-# One-euro filter: the cutoff (Hz) of a still face, and how fast it rises with the points' speed (eye
-# distances per second); bench_video measured the jitter of a still face and the lag of a blink
-MIN_CUTOFF = 1.0
-SPEED_CUTOFF = 10.0
-DERIVATIVE_CUTOFF = 1.0
+# One-euro filter: the cutoff (Hz) of a still face, how fast it rises with the points' speed (eye distances
+# per second), and the cutoff of that speed. On still 720p faces (bench_video) and a blink-like pulse of
+# 8 px over 8 frames: (1, 10, 1) left 0.135-0.346 px of jitter and kept 82 % of the pulse, these the same
+# jitter and 93 % of the pulse.
+MIN_CUTOFF = 0.3
+SPEED_CUTOFF = 20.0
+DERIVATIVE_CUTOFF = 3.0
 
 
 def one_euro(points: np.ndarray, fps: float, scale: float) -> np.ndarray:

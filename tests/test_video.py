@@ -63,8 +63,8 @@ def test_a_video_unpacks_into_photos_with_landmarks_smoothed_over_time(tmp_path)
 
 
 def test_a_smoothed_track_keeps_a_fast_motion_and_fills_a_frame_without_a_face():
-    """The one-euro filter, run both ways, calms a still point yet follows a jump within a frame or two
-    (a blink's lids), and a frame without a face takes its neighbours' points."""
+    """The one-euro filter, run both ways, calms a still point yet follows a jump within a few frames and
+    keeps nine tenths of a blink's lids, and a frame without a face takes its neighbours' points."""
     from stages.video_capture import filled, smoothed
 
     rng = np.random.default_rng(1)
@@ -75,6 +75,10 @@ def test_a_smoothed_track_keeps_a_fast_motion_and_fills_a_frame_without_a_face()
     out = smoothed(noisy, FPS)
     assert np.abs(out[:15, 1:] - track[:15, 1:]).std() < 0.5 * 0.3
     assert abs(out[23, 0, 1] - 10.0) < 1.0 and abs(out[16, 0, 1]) < 1.0
+    blink = np.zeros((40, 468, 2))
+    blink[:, 263, 0] = 130.0  # a lid point goes 8 px down and back up within 8 frames, a third of a second
+    blink[16:24, 0, 1] = [0, 3, 6, 8, 8, 6, 3, 0]
+    assert smoothed(blink, FPS)[:, 0, 1].max() >= 0.9 * 8
     frames = [noisy[k] if k != 5 else None for k in range(10)]
     points, missing = filled(frames, Path("v.mp4"))
     assert missing == [5]
