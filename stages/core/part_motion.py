@@ -5,8 +5,9 @@
   skull stays (a face capture is stabilised), and the jaw follows the rigid
   motion of the source's chin.
 - Eyeballs and upper teeth move with the skull; lower teeth and the tongue
-  with the jaw; gums by a model of which of them ICT's jaw open moves (gum_skull_shares), else by
-  their side of the bite, blended across a narrow band.
+  with the jaw; gums by a model of which of them ICT's jaw open moves
+  (gum_skull_shares), else by their side of the bite, blended across a
+  narrow band.
   Where the source has eyeballs, each target eyeball also turns as the
   source's eyeball of that side turns within the skull (gaze).
 - Gums, a tongue and attached parts follow the source's own part of the same
@@ -187,7 +188,7 @@ def teeth_frame(local_teeth: np.ndarray, bite: float) -> tuple[np.ndarray, float
     return origin, float(np.ptp(local_teeth[:, 0]))
 
 
-def gum_skull_shares(local_gums: np.ndarray, local_teeth: np.ndarray, bite: float, model=None) -> np.ndarray:
+def gum_skull_shares(local_gums: np.ndarray, local_teeth: np.ndarray, bite: float) -> np.ndarray:
     """Per gum vertex (in the face's axes), how much it moves with the skull rather than with the jaw,
     from the gum model (gum_model.json): ICT's gums and tongue in teeth units (:func:`teeth_frame`), each
     point with its share of the skull's motion on ICT's jaw open (workflow/scripts/fit_jaw_model.py).
@@ -200,7 +201,7 @@ def gum_skull_shares(local_gums: np.ndarray, local_teeth: np.ndarray, bite: floa
     open moved gums the reference keeps still up to 2.4 cm (bench_whole_head, eight heads)."""
     from scipy.spatial import cKDTree
 
-    rows = np.asarray((gum_model() if model is None else model)["points and skull shares"])
+    rows = np.asarray(gum_model()["points and skull shares"])
     points, shares = rows[:, :3], rows[:, 3]
     origin, width = teeth_frame(local_teeth, bite)
     fitted = (local_gums - origin) / width
