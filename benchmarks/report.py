@@ -142,12 +142,15 @@ def benchmarks_page(benchmarks_dir: Path, results_dir: Path) -> str:
 # --- docs/evaluation.md -----------------------------------------------------------------------------
 
 
+TEXT_COLUMNS = ("capture", "target", "method", "rows")  # the rest of evaluation.csv is numbers
+
+
 def evaluation_table(csv_path: Path) -> str:
     """The workflow's own table (stages/evaluation/table.py) from its CSV, which leaves out the solve
     times: the same for two runs."""
     with csv_path.open(newline="", encoding="utf-8") as file:
         rows = [
-            {k: v if k in ("capture", "target", "method") or v == "" else float(v) for k, v in row.items()}
+            {k: v if k in TEXT_COLUMNS or v == "" else float(v) for k, v in row.items()}
             for row in csv.DictReader(file)
         ]
     rows.sort(key=lambda r: (r["capture"], r["target"], r["method"]))
