@@ -8,11 +8,11 @@ held still for 60 frames with sensor noise (sigma 3 of 255) and written as an
 MPEG-4 video; ``stages.video_capture`` unpacks it, and the figure is the RMS
 distance of the 68 points from their mean over the frames (px), as found on
 each frame and as the stage writes them (smoothed over time). Issue #32's goal:
-at most 0.3 px. Then the workflow a user runs (``snakemake --cores 2 --config
-inputs=folders pictures=false``) on a ``--frames``-frame 720p video of the
-first person going from neutral to smiling and back (a cross-fade, every 50
-frames), onto the second person's 720p photo, cold; the goal: 300 frames in at
-most 150 s.
+at most 0.3 px. Then the workflow a user runs, cold, on a 720p video of
+``--frames`` frames of the first person going from neutral to smiling and
+back (a cross-fade, every 50 frames), onto the second person's 720p photo:
+``snakemake --cores 2 --config inputs=folders pictures=false``. The goal: 300
+frames in at most 150 s.
 """
 
 from __future__ import annotations
