@@ -138,7 +138,7 @@ def test_every_result_is_scored_and_pictured(finished_run):
 
 
 def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_path):
-    write_demo(tmp_path / "in", n_frames=2)
+    write_demo(tmp_path / "in", n_frames=3)
     methods = "method=[vtc, deformation_transfer, expression_cloning]"
     config = CONFIG + [
         "pairs=[{capture: actor, target: broad}]",
@@ -150,15 +150,18 @@ def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_p
     assert run.returncode == 0, run.stderr[-3000:]
     pair = tmp_path / "results" / "actor" / "broad"
     for folder in (pair, pair / "deformation_transfer", pair / "expression_cloning"):
-        assert sorted(p.name for p in (folder / "frames").glob("[!.]*")) == ["f0000.obj", "f0001.obj"]
+        assert sorted(p.name for p in (folder / "frames").glob("[!.]*")) == [f"f000{k}.obj" for k in range(3)]
         assert (folder / "animation.usdc").is_file() and (folder / "pictures" / "f0001_front.png").is_file()
         assert json.loads((folder / "metrics.json").read_text())["method"] in folder.name + "vtc"
         import cv2
 
         video = cv2.VideoCapture(str(folder / "preview.mp4"))  # the whole sequence, as a video
-        assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 2 and video.read()[1].std() > 10
+        assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 3 and video.read()[1].std() > 10
     frames = [read_mesh(folder / "frames" / "f0001.obj").vertices for folder in
               (pair, pair / "deformation_transfer", pair / "expression_cloning")]  # fmt: skip
+    # f0001 is an expression (a smile, the jaw half open, the brows raised): on a frame where the source
+    # keeps still, every method gives its displacement (retarget.hold_still), as the demo's two-frame
+    # capture, nearly neutral, did
     assert not np.allclose(frames[0], frames[1]) and not np.allclose(frames[0], frames[2])  # three methods
     rows = (tmp_path / "results" / "evaluation.md").read_text().splitlines()[2:]
     methods = ["deformation_transfer", "expression_cloning", "vtc"]
