@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -156,17 +157,27 @@ def scores(kit: ICTFaceKit, held_out: dict, regions, coefficients) -> list[dict]
     return rows
 
 
-def throat_depths(kit: ICTFaceKit, training) -> list[float]:
-    """Per identity, how far behind its teeth (eye distances) ICT's gums below the bite stop moving with
-    the jaw on a jaw open (core.part_motion.skull_shares): each gum vertex's share of the skull's motion
-    against the jaw's (the lower teeth's rigid motion), the least squares share in [0, 1]; the depth
-    that best splits those below the bite with a share over a half from those under it."""
+@dataclass
+class JawOpenGums:
+    """One training identity's gums and tongue on ICT's jaw open: the face's axes, the bite, the teeth in
+    those axes, the gums' neutral, and each gum vertex's least-squares share of the skull's motion against
+    the jaw's (the lower teeth's rigid motion), unclipped."""
+
+    axes: FaceAxes
+    bite: float
+    teeth: np.ndarray
+    rest: np.ndarray
+    share: np.ndarray
+
+
+def jaw_open_gums(kit: ICTFaceKit, training) -> list[JawOpenGums]:
+    """:class:`JawOpenGums` of each training identity (what throat_depths and gum_model fit)."""
     from stages.core.mesh_io import Mesh
     from stages.core.parts import detect_roles, find_parts, obj_face_names
     from stages.retarget import bite_of
 
     names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
-    depths = []
+    found = []
     for identity in training:
         neutral = kit.vertices(identity=identity)
         landmarks = Landmarks(neutral[kit.info["idx_to_landmark_verts"]])
@@ -179,41 +190,36 @@ def throat_depths(kit: ICTFaceKit, training) -> list[float]:
         with_jaw = rest @ jaw[:3, :3].T + jaw[:3, 3]
         away = rest - with_jaw
         share = ((moved - with_jaw) * away).sum(1) / np.maximum((away * away).sum(1), 1e-12)
-        local = axes.local(rest)
-        below = local[:, 1] < bite - GUM_BAND
-        behind = axes.local(neutral[TEETH])[:, 2].min() - local[below, 2]
-        still = share[below] > 0.5
+        found.append(JawOpenGums(axes, bite, axes.local(neutral[TEETH]), rest, share))
+    return found
+
+
+def throat_depths(samples: list[JawOpenGums]) -> list[float]:
+    """Per identity, how far behind its teeth (eye distances) ICT's gums below the bite stop moving with
+    the jaw on a jaw open (core.part_motion.skull_shares): the depth that best splits those below the
+    bite with a share of the skull's motion over a half from those under it."""
+    depths = []
+    for sample in samples:
+        local = sample.axes.local(sample.rest)
+        below = local[:, 1] < sample.bite - GUM_BAND
+        behind = sample.teeth[:, 2].min() - local[below, 2]
+        still = sample.share[below] > 0.5
         candidates = np.sort(behind)
         wrong = [((behind > d) != still).sum() for d in candidates]
         depths.append(round(float(candidates[int(np.argmin(wrong))]), 4))
     return depths
 
 
-def gum_model(kit: ICTFaceKit, training) -> dict:
+def gum_model(samples: list[JawOpenGums], training) -> dict:
     """ICT's gums and tongue in teeth units (core.part_motion.teeth_frame), the mean over the training
-    identities, and each vertex's median share of the skull's motion on a jaw open (as throat_depths)."""
-    from stages.core.mesh_io import Mesh
+    identities, and each vertex's median share of the skull's motion on a jaw open, clipped to [0, 1]."""
     from stages.core.part_motion import teeth_frame
-    from stages.core.parts import detect_roles, find_parts, obj_face_names
-    from stages.retarget import bite_of
 
-    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
     points, shares = [], []
-    for identity in training:
-        neutral = kit.vertices(identity=identity)
-        landmarks = Landmarks(neutral[kit.info["idx_to_landmark_verts"]])
-        axes = FaceAxes.of(landmarks)
-        mesh = Mesh(neutral, kit.neutral.face_vertex_counts, kit.neutral.face_vertex_indices)
-        bite = bite_of(mesh, detect_roles(mesh, find_parts(mesh, names), landmarks).parts, axes, landmarks)
-        opened = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
-        jaw = similarity_transform(neutral[LOWER_TEETH], opened[LOWER_TEETH], scale=False)
-        rest, moved = neutral[GUMS], opened[GUMS]
-        with_jaw = rest @ jaw[:3, :3].T + jaw[:3, 3]
-        away = rest - with_jaw
-        share = ((moved - with_jaw) * away).sum(1) / np.maximum((away * away).sum(1), 1e-12)
-        origin, width = teeth_frame(axes.local(neutral[TEETH]), bite)
-        points.append((axes.local(rest) - origin) / width)
-        shares.append(np.clip(share, 0.0, 1.0))
+    for sample in samples:
+        origin, width = teeth_frame(sample.teeth, sample.bite)
+        points.append((sample.axes.local(sample.rest) - origin) / width)
+        shares.append(np.clip(sample.share, 0.0, 1.0))
     rows = np.column_stack([np.mean(points, axis=0).round(4), np.median(shares, axis=0).round(3)])
     return {
         "what": "ICT's gums and tongue in teeth units (core.part_motion.gum_skull_shares), one row per "
@@ -252,8 +258,9 @@ def main() -> None:
         worst = max(r["random mixes, worst: model"] for r in rows)
         found[label] = (worst, regions, coefficients, rows)
         print(label, "worst over random mixes", worst, "jaw open", [r["jaw open: model"] for r in rows])
-    write_gum_model(ROOT / "stages" / "core" / "gum_model.json", gum_model(kit, training))
-    throat = throat_depths(kit, training)
+    samples = jaw_open_gums(kit, training)
+    write_gum_model(ROOT / "stages" / "core" / "gum_model.json", gum_model(samples, training))
+    throat = throat_depths(samples)
     print("throat depths", throat)
     label = min(found, key=lambda k: found[k][0])
     _, regions, coefficients, rows = found[label]
