@@ -92,7 +92,7 @@ def backward_map(to_points: np.ndarray, from_points: np.ndarray, width: int, hei
     and each pixel's triangle comes from drawing the triangles (OpenCV), except on their edges, where a
     pixel is looked up exactly (scipy's find_simplex): the same map as looking up every pixel and
     gathering its triangle's barycentric transform, which took 0.8-1.5 s per map on a 720p frame, three
-    maps a frame (bench_video; now about 0.1 s)."""
+    maps a frame (now about 0.26 s, profiled on two 720p frames)."""
     import cv2
     from scipy.spatial import Delaunay
 

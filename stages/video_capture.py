@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.core.cli import run_stage
-from stages.core.files import write_json_atomically
+from stages.core.files import atomic_path, write_json_atomically
 from stages.core.landmarks import LandmarkError, write_landmarks
 from stages.core.video import VideoError, frame_names, read_frames, video_info
 
@@ -88,7 +88,7 @@ def filled(points: list[np.ndarray | None], source: Path) -> tuple[np.ndarray, l
     times = np.arange(len(points))
     flat = known.reshape(len(found), -1)
     out = np.stack([np.interp(times, found, flat[:, c]) for c in range(flat.shape[1])], axis=1)
-    return out.reshape(len(points), *known.shape[1:]), [k for k in times.tolist() if k not in set(found)]
+    return out.reshape(len(points), *known.shape[1:]), sorted(set(range(len(points))) - set(found))
 
 
 def unpack(video: Path, out_dir: Path) -> list[Path]:
@@ -107,7 +107,8 @@ def unpack(video: Path, out_dir: Path) -> list[Path]:
                 f"{video}: holds more frames than its container says ({len(names)}); re-encode it"
             )
         path = out_dir / f"{names[k]}.png"
-        cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        with atomic_path(path) as tmp:  # whole or not at all, as every file a stage writes
+            cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         found = facemesh_points(rgb)
         points.append(None if found is None else found * [rgb.shape[1], rgb.shape[0]])
         paths.append(path)
