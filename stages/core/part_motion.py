@@ -146,21 +146,14 @@ def motion_terms(axes: FaceAxes, centre: np.ndarray, rest: np.ndarray, moved: np
 
 
 @cache
-def jaw_model() -> dict:
-    """stages/core/jaw_model.json: the fitted jaw model (:class:`JawFromSkin`) and throat depth."""
+def fitted_model(name: str) -> dict:
+    """A model fitted on ICT FaceKit by workflow/scripts/fit_jaw_model.py, shipped in stages/core/:
+    ``jaw_model.json`` (:class:`JawFromSkin`, and the throat's depth), ``gum_model.json``
+    (:func:`gum_skull_shares`)."""
     import json
     from importlib import resources
 
-    return json.loads(resources.files("stages.core").joinpath("jaw_model.json").read_text())
-
-
-@cache
-def gum_model() -> dict:
-    """stages/core/gum_model.json: ICT's gums in teeth units and their share of the skull's motion."""
-    import json
-    from importlib import resources
-
-    return json.loads(resources.files("stages.core").joinpath("gum_model.json").read_text())
+    return json.loads(resources.files("stages.core").joinpath(name).read_text())
 
 
 def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np.ndarray:
@@ -175,7 +168,7 @@ def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np
     shares = np.clip((local[:, 1] - bite) / GUM_BAND + 0.5, 0, 1)
     if teeth_back is None:
         return shares
-    behind = teeth_back - local[:, 2] - jaw_model()["throat"]["behind the teeth"]
+    behind = teeth_back - local[:, 2] - fitted_model("jaw_model.json")["throat"]["behind the teeth"]
     return np.maximum(shares, np.clip(behind / THROAT_BAND + 0.5, 0, 1))
 
 
@@ -201,7 +194,7 @@ def gum_skull_shares(local_gums: np.ndarray, local_teeth: np.ndarray, bite: floa
     open moved gums the reference keeps still up to 2.4 cm (bench_whole_head, eight heads)."""
     from scipy.spatial import cKDTree
 
-    rows = np.asarray(gum_model()["points and skull shares"])
+    rows = np.asarray(fitted_model("gum_model.json")["points and skull shares"])
     points, shares = rows[:, :3], rows[:, 3]
     origin, width = teeth_frame(local_teeth, bite)
     fitted = (local_gums - origin) / width
@@ -228,7 +221,7 @@ class JawFromSkin:
                  model: dict | None = None):  # fmt: skip
         """``model``: ``regions`` (iBUG 68 points, the chin's first) and ``coefficients`` (6 per region,
         6); by default the fitted one."""
-        model = jaw_model() if model is None else model
+        model = fitted_model("jaw_model.json") if model is None else model
         self.coefficients = np.asarray(model["coefficients"], dtype=np.float64)
         self.axes = axes
         self.regions = [skin_region(neutral, skin, landmarks, which, axes) for which in model["regions"]]
