@@ -348,7 +348,7 @@ def character_motion(
         elsewhere = partnered_elsewhere(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin,
                                         lips)  # fmt: skip
     return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
-                      elsewhere)  # fmt: skip
+                      elsewhere, target_landmarks)  # fmt: skip
 
 
 def lips_of(target: Mesh, target_landmarks: Landmarks, source: Mesh, source_landmarks: Landmarks):

@@ -209,10 +209,13 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
     from stages.datasets.ict_facekit import EYE_SOCKET_VERTICES, MOUTH_SOCKET_VERTICES
 
     source, target, _, result, reference = whole_head
-    # measured (bench_whole_head): whole-head source 4.3 % and 40 %, skin-only source 45 % and 107 %
-    bounds = {"whole-head source": (0.1, 0.5), "skin-only source": (0.55, 1.2)}[source]
-    for (frame, vertices), bound in zip((("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES)),
-                                        bounds, strict=True):  # fmt: skip
+    # measured (bench_whole_head): whole-head source 4.3 % and 40 %, skin-only source 45 % and 107 %. The
+    # skin-only source's sockets guided by the mouth and lid models (core.part_motion.SkinModel): 29.4 %
+    # and 29.6 %, the mouth socket on a smile 10.2 % (57 % before: it folded, 314 flipped faces)
+    bounds = {"whole-head source": (0.1, 0.5, 0.1), "skin-only source": (0.32, 0.3, 0.15)}[source]
+    frames = (("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES),
+              ("smile_brows", MOUTH_SOCKET_VERTICES))  # fmt: skip
+    for (frame, vertices), bound in zip(frames, bounds, strict=True):
         k = list(EXPRESSIONS).index(frame)
         motion = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).mean()
         error = np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1).mean()
@@ -237,8 +240,57 @@ def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     k = list(EXPRESSIONS).index("blink")
     motion = np.linalg.norm(reference[k][lashes] - target.vertices[lashes], axis=1).mean()
     error = np.linalg.norm(result[k][lashes] - reference[k][lashes], axis=1).mean()
-    # measured: 7.6 % of their motion following the source's own lashes; 43 % wrapped to a skin-only lid
-    assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.5) * motion, error / motion
+    # measured: 7.6 % of their motion following the source's own lashes; from a skin-only source 43 %
+    # wrapped to the lid, 18 % by the lid model (core.part_motion.SkinModel) ramped in from the roots
+    assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.2) * motion, error / motion
+
+
+def test_the_eye_meshes_ict_keeps_still_on_a_blink_stay_still_and_the_rest_close_in(whole_head):
+    """ICT's eye blend meshes do not move on a blink; wrapped to a skin-only source's lids they moved
+    0.75 cm, by the lid model 0.006. Its eye occlusion and lacrimal fluid move with the lids: from a
+    skin-only source 47 % and 28 % of their motion off wrapped, 30 % and 25 % by the lid model."""
+    source, target, parts, result, reference = whole_head
+    k = list(EXPRESSIONS).index("blink")
+    for prefix, share in (("M_EyeBlend", None), ("M_EyeOcclusion", 0.35), ("M_LacrimalFluid", 0.3)):
+        vertices = np.concatenate([p.vertices for p in parts if p.name.startswith(prefix)])
+        motion = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1)
+        error = np.linalg.norm(result[k][vertices] - reference[k][vertices], axis=1)
+        if share is None:
+            assert motion.max() < 1e-3 and error.max() <= 0.02, (prefix, error.max())
+        else:
+            assert error.mean() <= share * motion.mean(), (prefix, error.mean() / motion.mean())
+
+
+def test_the_lid_model_poses_icts_own_lids_parts_on_a_held_out_face_from_its_skin():
+    """The lid model (stages/core/lid_model.json, workflow/scripts/fit_region_models.py) on a face it was not
+    fitted on, read off the reference's own skin: what it can do where the skin is right. Measured on
+    ict_b's blink: lashes and eye occlusion 2.7 %, eye sockets 10.8 % of their motion off (on the same
+    skin the wrap left the lashes 36 % off, and the sockets' nearest visible skin 122 %); 666 of the 768
+    socket vertices lie within its reach (LID_SKIN_REACH)."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.core.part_motion import LID_SKIN_REACH, SkinModel, skin_of
+    from stages.datasets.ict_capture import TARGETS
+    from stages.datasets.ict_facekit import EYE_SOCKET_VERTICES, FACE_REGION_VERTICES, ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    neutral = kit.neutral.with_vertices(kit.vertices(identity=TARGETS["ict_b"]))
+    blink = kit.vertices(identity=TARGETS["ict_b"], expression=EXPRESSIONS["blink"])
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    parts = [p.vertices for p in find_parts(neutral, names) if p.name.startswith(("M_EyeLashes", "M_EyeOcc"))]
+    face = np.flatnonzero(neutral.face_vertex_indices[neutral.face_starts] < FACE_REGION_VERTICES)
+    landmarks = Landmarks(neutral.vertices[kit.info["idx_to_landmark_verts"]])
+    skin = skin_of(neutral, face)
+    lids = SkinModel("lid_model.json", neutral.vertices, neutral, landmarks, skin, parts, EYE_SOCKET_VERTICES,
+                     LID_SKIN_REACH)  # fmt: skip
+    posed = lids.pose(blink[None], np.eye(4)[None])[0]
+    for vertices, share, reached in ((np.concatenate(parts), 0.05, 1.0), (EYE_SOCKET_VERTICES, 0.15, 0.8)):
+        columns = np.flatnonzero(np.isin(lids.vertices, vertices))
+        assert len(columns) >= reached * len(vertices), len(columns)
+        truth = blink[lids.vertices[columns]]
+        error = np.linalg.norm(posed[columns] - truth, axis=1).mean()
+        motion = np.linalg.norm(truth - neutral.vertices[lids.vertices[columns]], axis=1).mean()
+        assert error <= share * motion, (error / motion, share)
 
 
 SAME_CROSSINGS = 10  # triangles of some 7,700: as many as the reference's (the spikes' goal, issue #30)
@@ -252,7 +304,8 @@ def test_the_whole_head_crosses_itself_no_more_than_the_reference_on_a_blink_and
     next to the source's lashes moved as hidden skin (the lids bound to the source's lashes folded: 8096
     and 7776). Its blink went from 7784 to 7788 when the gums, fitted onto the source's, began to move
     by the 0.038 cm the source's and the reference's gums move on a blink: 4 skin triangles more,
-    1787 as many as the reference's."""
+    1787 as many as the reference's. A skin-only source's lashes and eye meshes by the lid model: 7971 on
+    the blink, through the lids; ramped in from their roots over a lash's length (LID_RAMP), 7743."""
     from stages.evaluation.metrics import self_intersecting
 
     _, target, _, result, reference = whole_head

@@ -72,6 +72,19 @@ BONE_STIFFNESS = 0.1
 GUIDE_FLOOR = 1e-6  # and to VTC's guess where no guide is: what keeps a piece hidden all round solvable
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
+# A part's vertex this close to a point of the lid model takes its motion, a hidden skin vertex this close
+# to its eye socket (eye distances; SkinModel: ICT's lids' parts lie up to 0.013 from it on ict_b, its eye
+# sockets up to 0.026). The skin's reach is the shorter: with 0.04, the hidden skin inside the lids took
+# the sockets' motion and the head crossed itself more (ict_b, skin-only source, on a blink: 7,891 triangles
+# against 7,847).
+LID_REACH = 0.04
+LID_SKIN_REACH = 0.02
+MOUTH_SKIN_REACH = 0.08  # the mouth model's (ICT's mouth socket lies up to 0.064 from it on ict_b)
+# A lid part's motion is the wrap's at its roots and the lid model's from LID_RAMP along it (eye
+# distances, about a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept on
+# the skin, went through the lids: the whole head crossed itself in 7,971 triangles on a blink against the
+# reference's 7,786, and 7,743 with the ramp (ict_b, skin-only source; lashes 10 % and 18 % off).
+LID_RAMP = 0.1
 WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
 FLAT_PATCH = 0.01  # the posed normal's share in a wrap patch's turn, where the patch says nothing (SkinWrap)
 POLAR_ROUNDS = 6  # Newton rounds for a rotation factor: 6e-15 from SVD's on ICT's lids (4: 1e-5)
@@ -154,6 +167,21 @@ def fitted_model(name: str) -> dict:
     from importlib import resources
 
     return json.loads(resources.files("stages.core").joinpath(name).read_text())
+
+
+REGION_SIDES = {"eyes": (-1, 1), "mouth": (1,)}  # the sides a region model (SkinModel) is taken on
+
+
+def region_units(landmarks: Landmarks, region: str, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Where a region model (:class:`SkinModel`) measures its region from, and a matrix that turns
+    offsets from there into the face's axes in eye distances (core.parts.FaceAxes):
+    ``units = (points - origin) @ matrix.T``. ``eyes``: the middle of an eye's corners (iBUG 68: 36 and 39
+    on the subject's right, side -1; 42 and 45 on the left), the right eye mirrored onto the left;
+    ``mouth``: the middle of the mouth's corners (48 and 54)."""
+    axes = FaceAxes.of(landmarks)
+    corners = {"eyes": [36, 39] if side < 0 else [42, 45], "mouth": [48, 54]}[region]
+    mirror = np.diag([float(side), 1.0, 1.0])
+    return landmarks.points[corners].mean(0), mirror @ axes.axes / axes.eye_distance
 
 
 def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np.ndarray:
@@ -350,6 +378,141 @@ def polar_rotations(first: np.ndarray, second: np.ndarray, third: np.ndarray, ro
             scale * x + inverse * c for x, c in zip((first, second, third), cofactors, strict=True)
         )
     return first, second, third
+
+
+def lid_ramps(aligned: np.ndarray, touching_skin: np.ndarray, parts: list[np.ndarray], reach: float):
+    """Per vertex of ``parts`` (in their order), the lid model's (:class:`SkinModel`) share of its motion
+    against the wrap's: its distance from its part's nearest root (a vertex on the skin) over ``reach``,
+    at most 1; 1 for a part that touches no skin."""
+    from scipy.spatial import cKDTree
+
+    ramps = []
+    for vertices in parts:
+        roots = vertices[touching_skin[vertices]]
+        if len(roots) == 0:
+            ramps.append(np.ones(len(vertices)))
+            continue
+        distance = cKDTree(aligned[roots]).query(aligned[vertices])[0]
+        ramps.append(np.clip(distance / reach, 0.0, 1.0))
+    return np.concatenate(ramps)
+
+
+def model_rows(pieces: list[np.ndarray], hidden: np.ndarray, units: np.ndarray, places: np.ndarray,
+               skin_reach: float):  # fmt: skip
+    """(rows, vertices): a region model's row for each target vertex it moves, and those vertices.
+
+    ``units``: every target vertex in the region's units (:func:`region_units`); ``places``: the model's
+    points (place, then sheet: ICT's piece it lies on, -1 on skin). Each piece of a part (a sheet,
+    core.parts: one lash strip) is matched to one of the model's sheets, one to one (the Hungarian method
+    over the MATCH_CANDIDATES with the nearest middles, by the mean closest-point distance), and its
+    vertices take their closest points on it: by closest point alone, half of ICT's own lash vertices took
+    a neighbouring card's point, and the lashes crossed each other 10 % more (ict_b on a blink). Hidden
+    skin takes its closest point of the model's skin. A vertex farther than LID_REACH (a part's) or
+    ``skin_reach`` (the skin's) from its point keeps its other rule."""
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial import cKDTree
+
+    sheet = places[:, 3].astype(np.int64)
+    rows, vertices = [], []
+    skin = np.flatnonzero(sheet < 0)
+    if len(hidden) and len(skin):
+        distance, nearest = cKDTree(places[skin, :3]).query(units[hidden])
+        rows.append(skin[nearest][distance <= skin_reach])
+        vertices.append(hidden[distance <= skin_reach])
+    ids = np.unique(sheet[sheet >= 0])
+    members = [np.flatnonzero(sheet == i) for i in ids]
+    if pieces and members:
+        trees = [cKDTree(places[m, :3]) for m in members]
+        middles = cKDTree(np.array([places[m, :3].mean(0) for m in members]))
+        # the pieces about this region (the other eye's lie some 0.6 eye distances off)
+        near = [p for p in pieces if middles.query(units[p].mean(0))[0] <= 5 * LID_REACH]
+        k = min(MATCH_CANDIDATES, len(members))
+        candidates = middles.query(np.array([units[p].mean(0) for p in near]).reshape(-1, 3), k=k)[1]
+        cost = np.full((len(near), len(members)), 1e30)
+        found = {}
+        for i, piece in enumerate(near):
+            for j in np.atleast_1d(candidates[i]):
+                distance, nearest = trees[j].query(units[piece])
+                found[i, j] = distance, members[j][nearest]
+                cost[i, j] = distance.mean()
+        for i, j in zip(*linear_sum_assignment(cost), strict=True):
+            if (i, j) in found:
+                distance, row = found[i, j]
+                rows.append(row[distance <= LID_REACH])
+                vertices.append(near[i][distance <= LID_REACH])
+    if not rows:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(rows), np.concatenate(vertices)
+
+
+class SkinModel:
+    """Parts and hidden skin moved by the visible skin around them, through a region model fitted on ICT
+    FaceKit (workflow/scripts/fit_region_models.py; docs/method.md has its figures), for a source without
+    them: the *lid model* (``lid_model.json``: lashes, eye meshes, eye sockets) and the *mouth model*
+    (``mouth_model.json``: the mouth socket).
+
+    A model holds ICT's parts and hidden skin of its region as points in the region's units
+    (:func:`region_units`; both eyes as the left one), visible skin points around them (its *handles*)
+    and a linear map from the handles' motion to each point's: the handles' displacements, in those
+    units, projected onto their first principal directions over ICT's expressions, and each point's
+    displacement a linear function of those projections. A target's vertex takes its model point's map
+    (:func:`model_rows`); the handles are the target's closest skin points to the model's; the motion is
+    taken within the skull (a stabilised capture's skull stays).
+
+    Why a model: a wrap deformer turns a lash as the lid skin at its root turns, yet ICT's lashes and eye
+    meshes move otherwise, and its sockets unlike the skin nearest to them. Posed on the reference's own
+    skin, the wrap left the lashes 36 % of their motion off on a blink and guiding the eye sockets by their
+    nearest visible skin 122 % (ict_b); the lid model, on the same skin, 2.7 % and 10.8 %.
+    """
+
+    def __init__(self, name: str, aligned: np.ndarray, target: Mesh, landmarks: Landmarks, skin: Mesh,
+                 parts: list[np.ndarray], hidden: np.ndarray, skin_reach: float):  # fmt: skip
+        """``name``: the model's file; ``aligned``: the target's vertices in the source's frame; ``target``
+        in its own, where ``landmarks`` lie; ``skin``: the skin the handles lie on (aligned,
+        :func:`skin_of`); ``parts``: the parts the model may move (their vertices), ``hidden``: the hidden
+        skin it may guide, within ``skin_reach`` of its points. :attr:`vertices`: those it moves, in the
+        order of :meth:`pose`'s."""
+        model = fitted_model(name)
+        handles, points = np.asarray(model["handles"]), np.asarray(model["points"])
+        size = int(model["basis size"])
+        self.basis = handles[:, 3:].reshape(3 * len(handles), size)  # a handle's x, y, z rows in turn
+        # aligned offsets = linear @ the target's own offsets (a similarity: exact)
+        centre, aligned_centre = target.vertices.mean(0), aligned.mean(0)
+        linear = np.linalg.lstsq(target.vertices - centre, aligned - aligned_centre, rcond=None)[0].T
+        pieces = [part[piece] for part in parts for piece in sheets(sub_mesh(target, part)[0])]
+        self.sides, chosen = [], []
+        for side in REGION_SIDES[model["region"]]:
+            origin, matrix = region_units(landmarks, model["region"], side)
+            units = (target.vertices - origin) @ matrix.T
+            row, near = model_rows(pieces, hidden, units, points[:, :4], skin_reach)
+            if not len(row):
+                continue
+            at = handles[:, :3] @ np.linalg.inv(matrix).T + origin  # in the target's frame
+            snapped, corners, weights = closest_points(skin, (at - centre) @ linear.T + aligned_centre)
+            to_units = matrix @ np.linalg.inv(linear)  # aligned offsets -> the region's units
+            # each point's map back in aligned offsets: (point, basis, 3)
+            maps = points[row, 4:].reshape(-1, size, 3) @ np.linalg.inv(to_units).T
+            self.sides.append((SurfacePoints(corners, weights), snapped, to_units, maps))
+            chosen.append(near)
+        self.vertices = np.concatenate(chosen) if chosen else np.zeros(0, dtype=np.int64)
+        self.rest = aligned[self.vertices]
+
+    def pose(self, posed: np.ndarray, skull: np.ndarray) -> np.ndarray:
+        """(N, K, 3): :attr:`vertices` posed, from the frames' visible skin ``posed`` (N, V, 3) and the
+        skull's motion (N, 4, 4)."""
+        still_skull = (skull == np.eye(4)).all()
+        moved = []
+        for handles, rest, to_units, maps in self.sides:
+            at = handles.on(posed)
+            if not still_skull:  # the handles' motion within the skull
+                inverse = np.linalg.inv(skull)
+                at = at @ inverse[:, :3, :3].transpose(0, 2, 1) + inverse[:, None, :3, 3]
+            offsets = ((at - rest) @ to_units.T).reshape(len(posed), -1)
+            moved.append(np.einsum("nb,kbc->nkc", offsets @ self.basis, maps))
+        out = self.rest + np.concatenate(moved, axis=1)
+        if still_skull:
+            return out
+        return out @ skull[:, :3, :3].transpose(0, 2, 1) + skull[:, None, :3, 3]
 
 
 class SkinWrap:
@@ -616,7 +779,7 @@ class HiddenSkin:
 
     def __init__(
         self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
-        eye_distance: float,
+        eye_distance: float, modelled: np.ndarray | None = None,
     ):  # fmt: skip
         import scipy.sparse as sp
         from scipy.spatial import cKDTree
@@ -642,7 +805,20 @@ class HiddenSkin:
             self.offset = self.rest - snapped
             reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
             follow = np.clip(1.5 - reach, 0.0, 1.0)
-        self.follow = follow[None, :, None]
+        # Where the source's own hidden skin is not wholly near, a region model (SkinModel) guides the
+        # sockets, as closely: a skin-only source's nearest hidden skin (inside its lids) lies 0.5-1.4 cm
+        # from its eye sockets. On a blink onto ict_b (skin-only source), the eye sockets were 112 % of
+        # their motion off guided by it, 39 % by the lid model blended with it as it fades, 25 % by the
+        # lid model alone.
+        self.model_rows = self.model_columns = None
+        if modelled is not None:
+            rows = np.flatnonzero(np.isin(hidden, modelled) & (follow < 1))
+            if len(rows):
+                order = np.argsort(modelled)
+                self.model_rows = rows
+                self.model_columns = order[np.searchsorted(modelled[order], hidden[rows])]
+                follow = follow.copy()
+                follow[rows] = 1.0
         # the guide: the source's own hidden skin where near, else the bones; trusted as much as either
         deep = fade / np.maximum(1.0 - fade, 1e-3)  # firmer inwards: fully the guide where deepest
         firm = FOLLOW_STIFFNESS * deep * follow + BONE_STIFFNESS * fade * (1.0 - follow) * on_bone
@@ -660,9 +836,11 @@ class HiddenSkin:
         system = sp.diags(degree + firm + GUIDE_FLOOR) - inner[:, hidden]  # the floor: VTC's guess, barely
         self._solve = factorize_spd(system.tocsc())
 
-    def pose(self, posed: np.ndarray, guessed: np.ndarray, skull, jaw, source_frames: np.ndarray):
+    def pose(self, posed: np.ndarray, guessed: np.ndarray, skull, jaw, source_frames: np.ndarray,
+             modelled: np.ndarray | None = None):  # fmt: skip
         """(N, H, 3): the hidden vertices, from the frames' skin so far ``posed`` (N, V, 3; the visible skin
-        VTC's), VTC's guess ``guessed`` (N, H, 3) and the rigid motions."""
+        VTC's), VTC's guess ``guessed`` (N, H, 3), the rigid motions and the region models' vertices
+        (:class:`SkinModel`, N x ``modelled`` x 3; None without them)."""
         # blends as a + w (b - a): fewer passes over (N, H, 3) than w b + (1 - w) a
         with_jaw = transform_points(jaw, self.rest)
         rigid = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
@@ -670,6 +848,8 @@ class HiddenSkin:
         if self.partner is not None:
             followed = self.offset + self.partner.on(source_frames)
             guide = followed + self.guide_rigid[None, :, None] * (rigid - followed)
+        if self.model_rows is not None:
+            guide[:, self.model_rows] = modelled[:, self.model_columns]
         n = len(posed)
         shift = (guide - self.rest) * self.pull + GUIDE_FLOOR * (guessed - self.rest)
         around = np.take(posed, self.around, axis=1) - self.aligned_around
@@ -766,13 +946,15 @@ class PartMotion:
         source_landmarks: Landmarks,
         frame: CylinderFrame | None = None,
         elsewhere: np.ndarray | None = None,
+        target_landmarks: Landmarks | None = None,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
         ``frame``: the cylinder of the paper's correspondence, whose hidden skin :class:`HiddenSkin`
         moves (None where every vertex has a partner: the refined correspondence); ``elsewhere``: per
         skin vertex, whether its partner lies on another part of the source than its skin
-        (stages.retarget.partnered_elsewhere): moved as the hidden skin is."""
+        (stages.retarget.partnered_elsewhere): moved as the hidden skin is; ``target_landmarks``: the
+        target's, in its own frame, which place the region models (:class:`SkinModel`; None: none)."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
@@ -811,32 +993,59 @@ class PartMotion:
         self.followed = FollowedParts(target.with_vertices(aligned), source, pairs) if pairs else None
         partnered = {id(part) for part, _ in pairs}
         wrapped = [p.vertices for p in parts if p.role == "attached" and id(p) not in partnered]
-        self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
         skin_faces = np.flatnonzero(np.isin(target.face_vertex_indices[target.face_starts], self.skin))
         surface = target.with_vertices(aligned)
         skin_surface = skin_of(surface, skin_faces)  # what wrapped parts and roots bind to
         touching_skin = on_skin(aligned, self.skin)
-        self.wrap = None
-        if len(self.attached):
-            anchors = attachment_anchors(aligned, touching_skin, wrapped)
-            radius = WRAP_RADIUS * source_axes.eye_distance
-            self.wrap = SkinWrap(skin_surface, aligned[self.attached], anchors, radius)
-        self.hidden_skin = None
         self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
+        hidden = np.zeros(0, dtype=np.int64)
         if frame is not None:
             self.skin_hidden = hidden_vertices(sub_mesh(surface, self.skin)[0], frame)
             if elsewhere is not None:
                 self.skin_hidden |= elsewhere
             hidden = self.skin[self.skin_hidden]
+        # the lids' parts without a partner, the eye sockets and the mouth socket by the region models
+        # (SkinModel), read off the visible skin
+        self.skin_models: list[SkinModel] = []
+        self.modelled = np.zeros(0, dtype=np.int64)  # their vertices, in the order of their poses
+        lid_parts: list[np.ndarray] = []  # per wrapped part, its vertices the lid model moves
+        if target_landmarks is not None and (wrapped or len(hidden)):
+            corner_face = np.repeat(np.arange(target.n_faces), target.face_vertex_counts)
+            hidden_corners = np.isin(target.face_vertex_indices, hidden).astype(float)
+            touches_hidden = np.bincount(corner_face, hidden_corners, minlength=target.n_faces) > 0
+            seen = skin_of(surface, skin_faces[~touches_hidden[skin_faces]])
+            for name, model_parts, reach in (("lid_model.json", wrapped, LID_SKIN_REACH),
+                                             ("mouth_model.json", [], MOUTH_SKIN_REACH)):  # fmt: skip
+                free = np.setdiff1d(hidden, self.modelled)
+                model = SkinModel(name, aligned, target, target_landmarks, seen, model_parts, free, reach)
+                if len(model.vertices):
+                    self.skin_models.append(model)
+                    self.modelled = np.concatenate([self.modelled, model.vertices])
+            lid_parts = [v[np.isin(v, self.modelled)] for v in wrapped]
+            lid_parts = [v for v in lid_parts if len(v)]
+        self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
+        self.wrap = None
+        if len(self.attached):
+            anchors = attachment_anchors(aligned, touching_skin, wrapped)
+            radius = WRAP_RADIUS * source_axes.eye_distance
+            self.wrap = SkinWrap(skin_surface, aligned[self.attached], anchors, radius)
+        self.lid_attached = None  # (vertices, their columns in the lid model's, the model's share)
+        if lid_parts:
+            vertices = np.concatenate(lid_parts)
+            order = np.argsort(self.modelled)
+            columns = order[np.searchsorted(self.modelled[order], vertices)]
+            ramp = lid_ramps(aligned, touching_skin, lid_parts, LID_RAMP * source_axes.eye_distance)
+            self.lid_attached = (vertices, columns, ramp[None, :, None])
+        self.hidden_skin = None
+        if len(hidden):
             source_hidden = source_skin[hidden_vertices(sub_mesh(source, source_skin)[0], frame)]
-            if len(hidden):
-                visible = np.setdiff1d(self.skin, hidden)
-                bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
-                tents = Tents.of(target)
-                edges = tents.tail, tents.head
-                self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
-                                              skull_weight(hidden), bones, edges,
-                                              source_axes.eye_distance)  # fmt: skip
+            visible = np.setdiff1d(self.skin, hidden)
+            bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
+            tents = Tents.of(target)
+            edges = tents.tail, tents.head
+            self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
+                                          skull_weight(hidden), bones, edges,
+                                          source_axes.eye_distance, self.modelled)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
@@ -856,10 +1065,13 @@ class PartMotion:
         if jaw is None:
             jaw = self.jaw.motions(self.source_neutral, source_frames)
             jaw = without_closing(skull, jaw, self.hinge_axis)
+        modelled = None  # off the visible skin: first
+        if self.skin_models:
+            modelled = np.concatenate([model.pose(out, skull) for model in self.skin_models], axis=1)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             guessed = np.take(out, hidden, axis=1)
-            out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames)
+            out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled)
         with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
         out[:, with_skull] = transform_points(skull, self.aligned[with_skull])
         out[:, with_jaw] = transform_points(jaw, self.aligned[with_jaw])
@@ -885,6 +1097,10 @@ class PartMotion:
             out[:, fast_index(self.followed.vertices)] = followed
         if self.wrap is not None:
             out[:, fast_index(self.attached)] = self.wrap.pose(out)
+        if self.lid_attached is not None:
+            vertices, columns, ramp = self.lid_attached
+            wrapped = out[:, vertices]
+            out[:, vertices] = wrapped + ramp * (modelled[:, columns] - wrapped)
         self.coincident.join(out)
         changed = None  # last: nothing may move a vertex back in; then the vertices pushed meanwhile
         for _ in range(CONTACT_ROUNDS if self.contacts else 0):
