@@ -79,7 +79,6 @@ JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from t
 # against 7,847).
 LID_REACH = 0.04
 LID_SKIN_REACH = 0.02
-MOUTH_SKIN_REACH = 0.08  # the mouth model's (ICT's mouth socket lies up to 0.064 from it on ict_b)
 # A lid part's motion is the wrap's at its roots and the lid model's from LID_RAMP along it (eye
 # distances, about a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept on
 # the skin, went through the lids: the whole head crossed itself in 7,971 triangles on a blink against the
@@ -169,19 +168,19 @@ def fitted_model(name: str) -> dict:
     return json.loads(resources.files("stages.core").joinpath(name).read_text())
 
 
-REGION_SIDES = {"eyes": (-1, 1), "mouth": (1,)}  # the sides a region model (SkinModel) is taken on
+REGION_SIDES = {"eyes": (-1, 1)}  # the sides a region model (SkinModel) is taken on
 
 
 def region_units(landmarks: Landmarks, region: str, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Where a region model (:class:`SkinModel`) measures its region from, and a matrix that turns
     offsets from there into the face's axes in eye distances (core.parts.FaceAxes):
     ``units = (points - origin) @ matrix.T``. ``eyes``: the middle of an eye's corners (iBUG 68: 36 and 39
-    on the subject's right, side -1; 42 and 45 on the left), the right eye mirrored onto the left;
-    ``mouth``: the middle of the mouth's corners (48 and 54)."""
+    on the subject's right, side -1; 42 and 45 on the left), the right eye mirrored onto the left."""
+    if region != "eyes":
+        raise ValueError(f"no region {region!r}: the region models know the eyes")
     axes = FaceAxes.of(landmarks)
-    corners = {"eyes": [36, 39] if side < 0 else [42, 45], "mouth": [48, 54]}[region]
-    mirror = np.diag([float(side), 1.0, 1.0])
-    return landmarks.points[corners].mean(0), mirror @ axes.axes / axes.eye_distance
+    origin = landmarks.points[[36, 39] if side < 0 else [42, 45]].mean(0)
+    return origin, np.diag([float(side), 1.0, 1.0]) @ axes.axes / axes.eye_distance
 
 
 def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np.ndarray:
@@ -448,8 +447,7 @@ def model_rows(pieces: list[np.ndarray], hidden: np.ndarray, units: np.ndarray, 
 class SkinModel:
     """Parts and hidden skin moved by the visible skin around them, through a region model fitted on ICT
     FaceKit (workflow/scripts/fit_region_models.py; docs/method.md has its figures), for a source without
-    them: the *lid model* (``lid_model.json``: lashes, eye meshes, eye sockets) and the *mouth model*
-    (``mouth_model.json``: the mouth socket).
+    them: the *lid model* (``lid_model.json``: lashes, eye meshes, eye sockets).
 
     A model holds ICT's parts and hidden skin of its region as points in the region's units
     (:func:`region_units`; both eyes as the left one), visible skin points around them (its *handles*)
@@ -492,6 +490,7 @@ class SkinModel:
             to_units = matrix @ np.linalg.inv(linear)  # aligned offsets -> the region's units
             # each point's map back in aligned offsets: (point, basis, 3)
             maps = points[row, 4:].reshape(-1, size, 3) @ np.linalg.inv(to_units).T
+            maps = maps.transpose(1, 0, 2).reshape(size, -1)  # (basis, point x 3): one matrix product
             self.sides.append((SurfacePoints(corners, weights), snapped, to_units, maps))
             chosen.append(near)
         self.vertices = np.concatenate(chosen) if chosen else np.zeros(0, dtype=np.int64)
@@ -508,7 +507,7 @@ class SkinModel:
                 inverse = np.linalg.inv(skull)
                 at = at @ inverse[:, :3, :3].transpose(0, 2, 1) + inverse[:, None, :3, 3]
             offsets = ((at - rest) @ to_units.T).reshape(len(posed), -1)
-            moved.append(np.einsum("nb,kbc->nkc", offsets @ self.basis, maps))
+            moved.append(((offsets @ self.basis) @ maps).reshape(len(posed), -1, 3))
         out = self.rest + np.concatenate(moved, axis=1)
         if still_skull:
             return out
@@ -1004,8 +1003,9 @@ class PartMotion:
             if elsewhere is not None:
                 self.skin_hidden |= elsewhere
             hidden = self.skin[self.skin_hidden]
-        # the lids' parts without a partner, the eye sockets and the mouth socket by the region models
-        # (SkinModel), read off the visible skin
+        # the lids' parts without a partner and the eye sockets by the lid model (SkinModel), read off the
+        # visible skin (a mouth model of the same kind left a jaw open's mouth socket crossing the teeth:
+        # docs/method.md)
         self.skin_models: list[SkinModel] = []
         self.modelled = np.zeros(0, dtype=np.int64)  # their vertices, in the order of their poses
         lid_parts: list[np.ndarray] = []  # per wrapped part, its vertices the lid model moves
@@ -1014,8 +1014,7 @@ class PartMotion:
             hidden_corners = np.isin(target.face_vertex_indices, hidden).astype(float)
             touches_hidden = np.bincount(corner_face, hidden_corners, minlength=target.n_faces) > 0
             seen = skin_of(surface, skin_faces[~touches_hidden[skin_faces]])
-            for name, model_parts, reach in (("lid_model.json", wrapped, LID_SKIN_REACH),
-                                             ("mouth_model.json", [], MOUTH_SKIN_REACH)):  # fmt: skip
+            for name, model_parts, reach in (("lid_model.json", wrapped, LID_SKIN_REACH),):
                 free = np.setdiff1d(hidden, self.modelled)
                 model = SkinModel(name, aligned, target, target_landmarks, seen, model_parts, free, reach)
                 if len(model.vertices):
