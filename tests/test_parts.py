@@ -209,11 +209,12 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
     from stages.datasets.ict_facekit import EYE_SOCKET_VERTICES, MOUTH_SOCKET_VERTICES
 
     source, target, _, result, reference = whole_head
-    # measured (bench_whole_head): whole-head source 4.5 % and 34 %, skin-only source 36 % and 112 %; the
-    # skin-only source's eye sockets guided by the lid model (core.part_motion.SkinModel): 29.6 %, the
-    # goal of issue #30 30 %
-    bounds = {"whole-head source": (0.1, 0.5), "skin-only source": (0.4, 0.3)}[source]
-    frames = (("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES))
+    # measured (bench_whole_head): whole-head source 4.5 %, 34 % and 7.2 %, skin-only source 36 %, 112 % and
+    # 57 %; the skin-only source's eye sockets guided by the lid model (core.part_motion.SkinModel): 29.6 %,
+    # the goal of issue #30 30 %, and its mouth socket on the smile by the mouth model: 11.8 %
+    bounds = {"whole-head source": (0.1, 0.5, 0.1), "skin-only source": (0.4, 0.3, 0.15)}[source]
+    frames = (("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES),
+              ("smile_brows", MOUTH_SOCKET_VERTICES))  # fmt: skip
     for (frame, vertices), bound in zip(frames, bounds, strict=True):
         k = list(EXPRESSIONS).index(frame)
         motion = np.linalg.norm(reference[k][vertices] - target.vertices[vertices], axis=1).mean()
@@ -734,3 +735,41 @@ def test_gums_the_reference_keeps_still_stay_still_beside_its_step_on_a_jaw_open
     assert len(still) > 1000 and moved.max() <= 0.05, (len(still), moved.max())
     error = np.linalg.norm(result[k, gums] - reference[k, gums], axis=1)
     assert error.mean() <= 0.06 * motion.mean(), (error.mean(), motion.mean())
+
+
+def test_a_lid_part_moves_by_the_lid_model_card_by_card_as_a_whole_or_not_at_all():
+    """A target's piece (a lash card) takes the lid model's points of the model's card matched to it. A
+    card lying off the model by more than LID_REACH on the mean keeps the wrap as a whole: taking the
+    model for its near half only, a card of another character's lashes would tear."""
+    from stages.core.part_motion import LID_REACH, model_rows
+
+    along = np.linspace(0.0, 0.1, 11)
+    card = np.column_stack([along, np.zeros(11), np.zeros(11)])
+    places = np.vstack(
+        [np.column_stack([card, np.zeros(11)]), np.column_stack([card + [0, 0.05, 0], np.ones(11)])]
+    )
+    near = card + [0, 0, 0.005]  # onto the first card
+    drifting = card + [0, 0.05, 0]
+    drifting[5:, 2] += 3 * LID_REACH  # its far half: 0.07 off on the mean
+    units = np.vstack([near, drifting])
+    rows, vertices = model_rows(
+        [np.arange(11), np.arange(11, 22)], np.zeros(0, dtype=np.int64), units, places, 0.02
+    )
+    assert list(vertices) == list(range(11)) and list(rows) == list(range(11))
+
+
+def test_the_mouth_socket_does_not_fold_on_a_smile(whole_head):
+    """A skin-only source's smile: the mouth socket, held to guides just behind the lips as their corners
+    went back, folded, 314 of its faces flipped (the reference's: none). The mouth model
+    (core.part_motion.SkinModel) guides it while the jaw stays near the bite: 51."""
+    from stages.datasets.ict_facekit import MOUTH_SOCKET_VERTICES
+    from stages.evaluation.metrics import triangle_geometry
+
+    _, target, _, result, _ = whole_head
+    k = list(EXPRESSIONS).index("smile_brows")
+    triangles = target.triangles()
+    in_socket = np.isin(triangles, MOUTH_SOCKET_VERTICES).all(1)
+    area, normal = triangle_geometry(target.vertices, triangles)
+    _, posed = triangle_geometry(result[k], triangles)
+    flipped = in_socket & (area > 1e-12) & (np.einsum("ij,ij->i", normal, posed) < 0)
+    assert flipped.sum() <= 60, flipped.sum()

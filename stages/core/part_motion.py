@@ -79,6 +79,13 @@ JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from t
 # against 7,847).
 LID_REACH = 0.04
 LID_SKIN_REACH = 0.02
+MOUTH_SKIN_REACH = 0.08  # the mouth model's (ICT's mouth socket lies up to 0.064 from it on ict_b)
+# The mouth model guides the mouth socket while the jaw stays near the bite, and gives way to the bones'
+# rule as it opens, over these degrees of opening (SkinModel). Over a whole jaw open it sent the socket
+# through the teeth (bench_whole_head, eight heads: the head crossing itself on 8,027 triangles against
+# the reference's 7,228, the bones' rule 7,085); on a smile it kept the socket from folding (ict_b, skin
+# only: 51 flipped faces against 314, 10 % of its motion off against 57 %).
+MOUTH_MODEL_OPENING = (2.0, 8.0)
 # A lid part's motion is the wrap's at its roots and the lid model's from LID_RAMP along it (eye
 # distances, about a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept on
 # the skin, went through the lids: the whole head crossed itself in 7,971 triangles on a blink against the
@@ -168,19 +175,19 @@ def fitted_model(name: str) -> dict:
     return json.loads(resources.files("stages.core").joinpath(name).read_text())
 
 
-REGION_SIDES = {"eyes": (-1, 1)}  # the sides a region model (SkinModel) is taken on
+REGION_SIDES = {"eyes": (-1, 1), "mouth": (1,)}  # the sides a region model (SkinModel) is taken on
 
 
 def region_units(landmarks: Landmarks, region: str, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Where a region model (:class:`SkinModel`) measures its region from, and a matrix that turns
     offsets from there into the face's axes in eye distances (core.parts.FaceAxes):
     ``units = (points - origin) @ matrix.T``. ``eyes``: the middle of an eye's corners (iBUG 68: 36 and 39
-    on the subject's right, side -1; 42 and 45 on the left), the right eye mirrored onto the left."""
-    if region != "eyes":
-        raise ValueError(f"no region {region!r}: the region models know the eyes")
+    on the subject's right, side -1; 42 and 45 on the left), the right eye mirrored onto the left;
+    ``mouth``: the middle of the mouth's corners (48 and 54)."""
     axes = FaceAxes.of(landmarks)
-    origin = landmarks.points[[36, 39] if side < 0 else [42, 45]].mean(0)
-    return origin, np.diag([float(side), 1.0, 1.0]) @ axes.axes / axes.eye_distance
+    corners = {"eyes": [36, 39] if side < 0 else [42, 45], "mouth": [48, 54]}[region]
+    mirror = np.diag([float(side), 1.0, 1.0])
+    return landmarks.points[corners].mean(0), mirror @ axes.axes / axes.eye_distance
 
 
 def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np.ndarray:
@@ -301,6 +308,16 @@ def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.
     return skull @ scaled
 
 
+def mouth_model_share(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Per frame, the mouth model's share of the mouth socket's guide: 1 while the jaw, relative to the
+    skull, opens about ``axis`` by less than MOUTH_MODEL_OPENING[0] degrees (or closes), none past [1]."""
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_matrix((np.linalg.inv(skull) @ jaw)[:, :3, :3]).as_rotvec()
+    first, last = MOUTH_MODEL_OPENING
+    return np.clip((last - np.degrees(turn @ axis)) / (last - first), 0.0, 1.0)
+
+
 def skin_region(neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, which, axes: FaceAxes):
     """Source skin vertices within REGION_RADIUS of the given landmarks."""
     from scipy.spatial import cKDTree
@@ -406,8 +423,9 @@ def model_rows(pieces: list[np.ndarray], hidden: np.ndarray, units: np.ndarray, 
     over the MATCH_CANDIDATES with the nearest middles, by the mean closest-point distance), and its
     vertices take their closest points on it: by closest point alone, half of ICT's own lash vertices took
     a neighbouring card's point, and the lashes crossed each other 10 % more (ict_b on a blink). Hidden
-    skin takes its closest point of the model's skin. A vertex farther than LID_REACH (a part's) or
-    ``skin_reach`` (the skin's) from its point keeps its other rule."""
+    skin takes its closest point of the model's skin. A piece whose vertices lie farther than LID_REACH
+    from their points on the mean keeps its other rule, as a whole (split, a card would tear), and so
+    does a hidden vertex farther than ``skin_reach`` from its point."""
     from scipy.optimize import linear_sum_assignment
     from scipy.spatial import cKDTree
 
@@ -435,10 +453,10 @@ def model_rows(pieces: list[np.ndarray], hidden: np.ndarray, units: np.ndarray, 
                 found[i, j] = distance, members[j][nearest]
                 cost[i, j] = distance.mean()
         for i, j in zip(*linear_sum_assignment(cost), strict=True):
-            if (i, j) in found:
-                distance, row = found[i, j]
-                rows.append(row[distance <= LID_REACH])
-                vertices.append(near[i][distance <= LID_REACH])
+            # a piece moves by the model as a whole or not at all: split, a card would tear
+            if (i, j) in found and cost[i, j] <= LID_REACH:
+                rows.append(found[i, j][1])
+                vertices.append(near[i])
     if not rows:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     return np.concatenate(rows), np.concatenate(vertices)
@@ -447,7 +465,8 @@ def model_rows(pieces: list[np.ndarray], hidden: np.ndarray, units: np.ndarray, 
 class SkinModel:
     """Parts and hidden skin moved by the visible skin around them, through a region model fitted on ICT
     FaceKit (workflow/scripts/fit_region_models.py; docs/method.md has its figures), for a source without
-    them: the *lid model* (``lid_model.json``: lashes, eye meshes, eye sockets).
+    them: the *lid model* (``lid_model.json``: lashes, eye meshes, eye sockets) and the *mouth model*
+    (``mouth_model.json``: the mouth socket, while the jaw is near closed: MOUTH_MODEL_OPENING).
 
     A model holds ICT's parts and hidden skin of its region as points in the region's units
     (:func:`region_units`; both eyes as the left one), visible skin points around them (its *handles*)
@@ -471,6 +490,7 @@ class SkinModel:
         skin it may guide, within ``skin_reach`` of its points. :attr:`vertices`: those it moves, in the
         order of :meth:`pose`'s."""
         model = fitted_model(name)
+        self.region = model["region"]
         handles, points = np.asarray(model["handles"]), np.asarray(model["points"])
         size = int(model["basis size"])
         self.basis = handles[:, 3:].reshape(3 * len(handles), size)  # a handle's x, y, z rows in turn
@@ -778,7 +798,7 @@ class HiddenSkin:
 
     def __init__(
         self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
-        eye_distance: float, modelled: np.ndarray | None = None,
+        eye_distance: float, modelled: np.ndarray | None = None, gated: np.ndarray | None = None,
     ):  # fmt: skip
         import scipy.sparse as sp
         from scipy.spatial import cKDTree
@@ -809,15 +829,18 @@ class HiddenSkin:
         # from its eye sockets. On a blink onto ict_b (skin-only source), the eye sockets were 112 % of
         # their motion off guided by it, 39 % by the lid model blended with it as it fades, 25 % by the
         # lid model alone.
-        self.model_rows = self.model_columns = None
+        # A gated model (the mouth model, per modelled vertex in ``gated``) blends in over its rule's guide
+        # frame by frame (pose's ``share``), kept to as firmly as that guide.
+        self.model_rows = self.model_columns = self.gated = None
         if modelled is not None:
             rows = np.flatnonzero(np.isin(hidden, modelled) & (follow < 1))
             if len(rows):
                 order = np.argsort(modelled)
                 self.model_rows = rows
                 self.model_columns = order[np.searchsorted(modelled[order], hidden[rows])]
+                self.gated = np.zeros(len(rows), dtype=bool) if gated is None else gated[self.model_columns]
                 follow = follow.copy()
-                follow[rows] = 1.0
+                follow[rows[~self.gated]] = 1.0
         # the guide: the source's own hidden skin where near, else the bones; trusted as much as either
         deep = fade / np.maximum(1.0 - fade, 1e-3)  # firmer inwards: fully the guide where deepest
         firm = FOLLOW_STIFFNESS * deep * follow + BONE_STIFFNESS * fade * (1.0 - follow) * on_bone
@@ -836,10 +859,11 @@ class HiddenSkin:
         self._solve = factorize_spd(system.tocsc())
 
     def pose(self, posed: np.ndarray, guessed: np.ndarray, skull, jaw, source_frames: np.ndarray,
-             modelled: np.ndarray | None = None):  # fmt: skip
+             modelled: np.ndarray | None = None, share: np.ndarray | None = None):  # fmt: skip
         """(N, H, 3): the hidden vertices, from the frames' skin so far ``posed`` (N, V, 3; the visible skin
-        VTC's), VTC's guess ``guessed`` (N, H, 3), the rigid motions and the region models' vertices
-        (:class:`SkinModel`, N x ``modelled`` x 3; None without them)."""
+        VTC's), VTC's guess ``guessed`` (N, H, 3), the rigid motions, the region models' vertices
+        (:class:`SkinModel`, N x ``modelled`` x 3; None without them) and per frame the gated models'
+        share of the guide (N,)."""
         # blends as a + w (b - a): fewer passes over (N, H, 3) than w b + (1 - w) a
         with_jaw = transform_points(jaw, self.rest)
         rigid = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
@@ -848,7 +872,11 @@ class HiddenSkin:
             followed = self.offset + self.partner.on(source_frames)
             guide = followed + self.guide_rigid[None, :, None] * (rigid - followed)
         if self.model_rows is not None:
-            guide[:, self.model_rows] = modelled[:, self.model_columns]
+            taken = modelled[:, self.model_columns]
+            if self.gated.any():
+                own = guide[:, self.model_rows[self.gated]]
+                taken[:, self.gated] = own + share[:, None, None] * (taken[:, self.gated] - own)
+            guide[:, self.model_rows] = taken
         n = len(posed)
         shift = (guide - self.rest) * self.pull + GUIDE_FLOOR * (guessed - self.rest)
         around = np.take(posed, self.around, axis=1) - self.aligned_around
@@ -1003,23 +1031,25 @@ class PartMotion:
             if elsewhere is not None:
                 self.skin_hidden |= elsewhere
             hidden = self.skin[self.skin_hidden]
-        # the lids' parts without a partner and the eye sockets by the lid model (SkinModel), read off the
-        # visible skin (a mouth model of the same kind left a jaw open's mouth socket crossing the teeth:
-        # docs/method.md)
+        # the lids' parts without a partner, the eye sockets and the mouth socket by the region models
+        # (SkinModel), read off the visible skin
         self.skin_models: list[SkinModel] = []
         self.modelled = np.zeros(0, dtype=np.int64)  # their vertices, in the order of their poses
+        gated = np.zeros(0, dtype=bool)  # per modelled vertex: the mouth model's, which the jaw gates
         lid_parts: list[np.ndarray] = []  # per wrapped part, its vertices the lid model moves
         if target_landmarks is not None and (wrapped or len(hidden)):
             corner_face = np.repeat(np.arange(target.n_faces), target.face_vertex_counts)
             hidden_corners = np.isin(target.face_vertex_indices, hidden).astype(float)
             touches_hidden = np.bincount(corner_face, hidden_corners, minlength=target.n_faces) > 0
             seen = skin_of(surface, skin_faces[~touches_hidden[skin_faces]])
-            for name, model_parts, reach in (("lid_model.json", wrapped, LID_SKIN_REACH),):
+            for name, model_parts, reach in (("lid_model.json", wrapped, LID_SKIN_REACH),
+                                             ("mouth_model.json", [], MOUTH_SKIN_REACH)):  # fmt: skip
                 free = np.setdiff1d(hidden, self.modelled)
                 model = SkinModel(name, aligned, target, target_landmarks, seen, model_parts, free, reach)
                 if len(model.vertices):
                     self.skin_models.append(model)
                     self.modelled = np.concatenate([self.modelled, model.vertices])
+                    gated = np.r_[gated, np.full(len(model.vertices), model.region == "mouth")]
             lid_parts = [v[np.isin(v, self.modelled)] for v in wrapped]
             lid_parts = [v for v in lid_parts if len(v)]
         self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
@@ -1044,7 +1074,7 @@ class PartMotion:
             edges = tents.tail, tents.head
             self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
                                           skull_weight(hidden), bones, edges,
-                                          source_axes.eye_distance, self.modelled)  # fmt: skip
+                                          source_axes.eye_distance, self.modelled, gated)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
@@ -1070,7 +1100,8 @@ class PartMotion:
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             guessed = np.take(out, hidden, axis=1)
-            out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled)
+            share = mouth_model_share(skull, jaw, self.hinge_axis)
+            out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled, share)
         with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
         out[:, with_skull] = transform_points(skull, self.aligned[with_skull])
         out[:, with_jaw] = transform_points(jaw, self.aligned[with_jaw])

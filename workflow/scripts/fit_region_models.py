@@ -1,5 +1,6 @@
-"""Fit how the lids' parts and the eye sockets move with the visible skin around
-them (stages/core/lid_model.json; core.part_motion.SkinModel): by hand.
+"""Fit how the lids' parts, the eye sockets and the mouth socket move with the
+visible skin around them (stages/core/lid_model.json, mouth_model.json;
+core.part_motion.SkinModel): by hand.
 
     python workflow/scripts/fit_region_models.py [--ict ../shared/data/ict-facekit]
 
@@ -7,14 +8,15 @@ ICT FaceKit's expressions move the skin, the lashes, the eye meshes (lacrimal
 fluid, eye blend, eye occlusion) and the sockets together, for any identity.
 Each model is taken in its region's units (core.part_motion.region_units): the
 lid model about each eye, both eyes as the left one, so that one model serves
-both and is fitted on both.
+both and is fitted on both; the mouth model about the mouth.
 
 - The points: ICT's parts and hidden skin of the region (for the eyes, the left
   eye's, within 0.45 eye distances of its middle), at their mean place over the
   training identities (and both eyes); the right eye's vertices are matched to
   the left's by their mirror image. Each carries its sheet (core.parts.sheets: a
   lash strip), -1 on skin.
-- The handles: ICT's visible face skin within the region's radius of its middle.
+- The handles: ICT's visible face skin within the region's radius of its middle
+  (every second vertex for the mouth, which is larger).
 - The samples: for twelve identity mixes (weights up to 1.2 in magnitude, seed 0,
   the jaw model's), the region's listed expressions and 60 random mixes of one to
   four of the model's 53 expressions each.
@@ -42,6 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
+from fit_jaw_model import EXPRESSIONS as JAW_EXPRESSIONS  # noqa: E402
 from fit_jaw_model import expression_mixes, identity_mixes  # noqa: E402
 
 from stages.core.landmarks import Landmarks  # noqa: E402
@@ -51,6 +54,7 @@ from stages.datasets.ict_capture import ACTOR  # noqa: E402
 from stages.datasets.ict_facekit import (  # noqa: E402
     EYE_SOCKET_VERTICES,
     FACE_REGION_VERTICES,
+    MOUTH_SOCKET_VERTICES,
     ICTFaceKit,
 )
 
@@ -69,8 +73,8 @@ EYE_EXPRESSIONS = (
 class Region:
     """One model: its region (core.part_motion.REGION_SIDES), how many principal directions of the
     handles' motion it keeps, ICT's parts and hidden skin it moves (name: vertices of both sides), how far
-    from the region's middle its points and handles lie (eye distances; None: all), its listed
-    expressions and those scored."""
+    from the region's middle its points and handles lie (eye distances; None: all), the handles kept
+    (every ``handle_stride``-th), its listed expressions and those scored."""
 
     region: str
     basis_size: int
@@ -78,6 +82,7 @@ class Region:
     skin: dict[str, np.ndarray]
     point_radius: float | None
     handle_radius: float
+    handle_stride: int
     expressions: list[dict]
     scored: dict[str, dict]
 
@@ -95,8 +100,21 @@ REGIONS = {
         {"eye sockets": EYE_SOCKET_VERTICES},
         0.45,  # every lid part and eye socket vertex of one eye
         0.32,  # the lids and brows, short of the other eye
+        1,
         EYE_EXPRESSIONS,
         {"blink": {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}},
+    ),
+    "mouth_model.json": Region(
+        "mouth",
+        16,  # ict_b from a skin-only source, the socket on a jaw open and a smile: 8, 24 % and 15 % off;
+        # 12, 23 % and 15 %; 16, 29 % and 10 % (used while the jaw is near closed: core.part_motion)
+        {},
+        {"mouth socket": MOUTH_SOCKET_VERTICES},
+        None,
+        0.35,  # the lips, the chin and the cheeks beside them (0.5: the jaw open 21 % off, not 20)
+        2,  # 791 of 1,582: a smaller file, the same fit
+        list(JAW_EXPRESSIONS),
+        {"smile": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0}, "jaw open": {"jawOpen": 1.0}},
     ),
 }
 
@@ -122,7 +140,7 @@ def chosen_vertices(kit: ICTFaceKit, model: Region) -> dict[int, tuple[np.ndarra
     points = every
     if model.point_radius is not None:
         points = every[np.linalg.norm(first[every], axis=1) < model.point_radius]
-    handles = FACE[np.linalg.norm(first[FACE], axis=1) < model.handle_radius]
+    handles = FACE[np.linalg.norm(first[FACE], axis=1) < model.handle_radius][:: model.handle_stride]
     chosen = {sides[-1]: (points, handles)}
     for side in sides[:-1]:
         other = in_units(kit, neutral, model.region, side)
@@ -180,9 +198,9 @@ def fit(kit: ICTFaceKit, model: Region, training: list[dict], chosen) -> dict:
 def scores(kit: ICTFaceKit, name: str, model: Region, held_out: dict) -> list[dict]:
     """Per held-out face, per part: the model's mean error over the part's mean motion, through
     core.part_motion.SkinModel on the reference's own skin."""
-    from stages.core.part_motion import LID_SKIN_REACH, SkinModel, skin_of
+    from stages.core.part_motion import LID_SKIN_REACH, MOUTH_SKIN_REACH, SkinModel, skin_of
 
-    reach = {"eyes": LID_SKIN_REACH}[model.region]
+    reach = {"eyes": LID_SKIN_REACH, "mouth": MOUTH_SKIN_REACH}[model.region]
     first = next(iter(model.scored.values()))
     mixes = [m | first for m in expression_mixes(kit, 20, seed=7)]
     rows = []
