@@ -287,6 +287,14 @@ class JawFromSkin:
         return out
 
 
+def jaw_turn(skull: np.ndarray, jaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The jaw's motions relative to the skull (N, 4, 4), and their turns as rotation vectors (N, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    relative = np.linalg.inv(skull) @ jaw
+    return relative, Rotation.from_matrix(relative[:, :3, :3]).as_rotvec()
+
+
 def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """The jaw's motions (N, 4, 4), held at the neutral's bite where they would close it further.
 
@@ -297,8 +305,7 @@ def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.
     jump between frames, and openings beyond the ramp keep their motion as measured."""
     from scipy.spatial.transform import Rotation
 
-    relative = np.linalg.inv(skull) @ jaw
-    turn = Rotation.from_matrix(relative[:, :3, :3]).as_rotvec()
+    relative, turn = jaw_turn(skull, jaw)
     share = np.clip(np.degrees(turn @ axis) / JAW_RAMP, 0.0, 1.0)
     if (share == 1.0).all():
         return jaw
@@ -308,14 +315,18 @@ def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.
     return skull @ scaled
 
 
-def mouth_model_share(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """Per frame, the mouth model's share of the mouth socket's guide: 1 while the jaw, relative to the
-    skull, opens about ``axis`` by less than MOUTH_MODEL_OPENING[0] degrees (or closes), none past [1]."""
-    from scipy.spatial.transform import Rotation
-
-    turn = Rotation.from_matrix((np.linalg.inv(skull) @ jaw)[:, :3, :3]).as_rotvec()
+def mouth_model_share(opening: np.ndarray) -> np.ndarray:
+    """Per frame, the mouth model's share of the mouth socket's guide from the jaw's ``opening``
+    (degrees about the hinge, :func:`jaw_turn`): 1 below MOUTH_MODEL_OPENING[0] (or a closing), none
+    past [1]."""
     first, last = MOUTH_MODEL_OPENING
-    return np.clip((last - np.degrees(turn @ axis)) / (last - first), 0.0, 1.0)
+    return np.clip((last - opening) / (last - first), 0.0, 1.0)
+
+
+def positions_in(values: np.ndarray, within: np.ndarray) -> np.ndarray:
+    """Where each of ``values`` stands in ``within`` (unsorted, distinct, holding them all)."""
+    order = np.argsort(within)
+    return order[np.searchsorted(within[order], values)]
 
 
 def skin_region(neutral: np.ndarray, skin: np.ndarray, landmarks: Landmarks, which, axes: FaceAxes):
@@ -835,9 +846,8 @@ class HiddenSkin:
         if modelled is not None:
             rows = np.flatnonzero(np.isin(hidden, modelled) & (follow < 1))
             if len(rows):
-                order = np.argsort(modelled)
                 self.model_rows = rows
-                self.model_columns = order[np.searchsorted(modelled[order], hidden[rows])]
+                self.model_columns = positions_in(hidden[rows], modelled)
                 self.gated = np.zeros(len(rows), dtype=bool) if gated is None else gated[self.model_columns]
                 follow = follow.copy()
                 follow[rows[~self.gated]] = 1.0
@@ -1061,8 +1071,7 @@ class PartMotion:
         self.lid_attached = None  # (vertices, their columns in the lid model's, the model's share)
         if lid_parts:
             vertices = np.concatenate(lid_parts)
-            order = np.argsort(self.modelled)
-            columns = order[np.searchsorted(self.modelled[order], vertices)]
+            columns = positions_in(vertices, self.modelled)
             ramp = lid_ramps(aligned, touching_skin, lid_parts, LID_RAMP * source_axes.eye_distance)
             self.lid_attached = (vertices, columns, ramp[None, :, None])
         self.hidden_skin = None
@@ -1100,7 +1109,9 @@ class PartMotion:
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             guessed = np.take(out, hidden, axis=1)
-            share = mouth_model_share(skull, jaw, self.hinge_axis)
+            share = None  # only where the mouth model guides some of it
+            if self.hidden_skin.gated is not None and self.hidden_skin.gated.any():
+                share = mouth_model_share(np.degrees(jaw_turn(skull, jaw)[1] @ self.hinge_axis))
             out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled, share)
         with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
         out[:, with_skull] = transform_points(skull, self.aligned[with_skull])

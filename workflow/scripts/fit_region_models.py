@@ -47,10 +47,9 @@ sys.path.insert(0, str(ROOT))
 from fit_jaw_model import EXPRESSIONS as JAW_EXPRESSIONS  # noqa: E402
 from fit_jaw_model import expression_mixes, identity_mixes  # noqa: E402
 
-from stages.core.landmarks import Landmarks  # noqa: E402
 from stages.core.mesh_io import Mesh  # noqa: E402
 from stages.core.part_motion import REGION_SIDES, region_units  # noqa: E402
-from stages.datasets.ict_capture import ACTOR  # noqa: E402
+from stages.datasets.ict_capture import ACTOR, landmarks_of  # noqa: E402
 from stages.datasets.ict_facekit import (  # noqa: E402
     EYE_SOCKET_VERTICES,
     FACE_REGION_VERTICES,
@@ -119,12 +118,8 @@ REGIONS = {
 }
 
 
-def landmarks_of(kit: ICTFaceKit, vertices: np.ndarray) -> Landmarks:
-    return Landmarks(vertices[kit.info["idx_to_landmark_verts"]])
-
-
 def in_units(kit: ICTFaceKit, vertices: np.ndarray, region: str, side: int) -> np.ndarray:
-    origin, matrix = region_units(landmarks_of(kit, vertices), region, side)
+    origin, matrix = region_units(landmarks_of(kit, kit.neutral.with_vertices(vertices)), region, side)
     return (vertices - origin) @ matrix.T
 
 
@@ -175,7 +170,9 @@ def fit(kit: ICTFaceKit, model: Region, training: list[dict], chosen) -> dict:
         expressions = model.expressions + expression_mixes(kit, 60, seed=k)
         frames = [kit.vertices(identity=identity, expression=w) for w in expressions]
         for side, (points, handles) in chosen.items():
-            origin, matrix = region_units(landmarks_of(kit, neutral), model.region, side)
+            origin, matrix = region_units(
+                landmarks_of(kit, kit.neutral.with_vertices(neutral)), model.region, side
+            )
             point_places.append((neutral[points] - origin) @ matrix.T)
             handle_places.append((neutral[handles] - origin) @ matrix.T)
             for frame in frames:
@@ -211,7 +208,7 @@ def scores(kit: ICTFaceKit, name: str, model: Region, held_out: dict) -> list[di
             mesh, np.flatnonzero(mesh.face_vertex_indices[mesh.face_starts] < FACE_REGION_VERTICES)
         )
         hidden = np.concatenate(list(model.skin.values()))
-        moved = SkinModel(name, neutral, mesh, landmarks_of(kit, neutral), skin, list(model.parts.values()),
+        moved = SkinModel(name, neutral, mesh, landmarks_of(kit, mesh), skin, list(model.parts.values()),
                           hidden, reach)  # fmt: skip
         row = {"face": face, "identity": identity}
         for label, expressions in [*((k, [w]) for k, w in model.scored.items()), ("random mixes", mixes)]:
