@@ -69,7 +69,7 @@ def main() -> None:
     kept = np.load(pair / "topology" / "kept.npy")
     to_source = read_alignment(pair / "alignment.json")
     aligned = target.with_vertices(apply_transform(to_source, target.vertices))
-    frame = CylinderFrame.from_json(json.loads((pair / "cylindrical" / "frame.json").read_text()))
+    frame = CylinderFrame.from_json(json.loads((pair.parent / "cylindrical" / "frame.json").read_text()))
 
     on_source, _, _ = closest_points(source, target.vertices)
     off = np.linalg.norm(on_source - target.vertices, axis=1)

@@ -287,13 +287,13 @@ def population(kit, figures: Figures, scratch: Path) -> None:
             pair = results / capture / target_name
             head = whole_head(kit, identity, remeshing)
             neutral, _ = read_named_mesh(targets / target_name / "neutral.obj")
-            parts = read_parts(pair / "parts" / "target.json", neutral.n_vertices)
+            parts = read_parts(results / "targets" / target_name / "parts.json", neutral.n_vertices)
             frame_names, result = read_named_points(sorted((pair / "points").glob("*.npz")))
             assert frame_names == list(FRAMES), frame_names
             answers = targets / target_name / "reference" / capture
             reference = np.stack([read_mesh(answers / f"{f}.ply").vertices for f in FRAMES])
             metrics = {row["frame"]: row for row in json.loads((pair / "metrics.json").read_text())["frames"]}
-            marks = read_landmarks(pair / "landmarks" / "target.json").points
+            marks = read_landmarks(results / "targets" / target_name / "landmarks.json").points
             tracker = Tracker.on(neutral, marks)
             check = SurfaceCheck(neutral, face_height(tracker.points(neutral.vertices)))  # as the metrics
             size = np.linalg.norm(np.ptp(neutral.vertices, axis=0))

@@ -303,16 +303,13 @@ class Editor:
         return {"ok": run.returncode == 0, "log": (run.stdout + run.stderr)[-3000:], "pictures": pictures}
 
     def pictures(self, face: Face) -> list[str]:
-        """The landmark pictures of the pairs this neutral is in (results/<capture>/<target>/landmarks/)."""
+        """This neutral's landmark picture: results/<capture>/landmarks.png or
+        results/targets/<target>/landmarks.png (one for all the pairs it is in)."""
         results = self.workdir / self.results_dir()
-        folder, kind = face.path.parent, face.path.parent.parent.name
-        side = "source" if kind == "captures" else "target"
-        pattern = (
-            f"{folder.name}/*/landmarks/{side}.png"
-            if side == "source"
-            else f"*/{folder.name}/landmarks/{side}.png"
-        )
-        return sorted(p.relative_to(results).as_posix() for p in results.glob(pattern))
+        folder = face.path.parent
+        side = results if folder.parent.name == "captures" else results / "targets"
+        picture = side / folder.name / "landmarks.png"
+        return [picture.relative_to(results).as_posix()] if picture.is_file() else []
 
     def results_dir(self) -> str:
         given = [c.split("=", 1)[1] for c in self.config if c.startswith("results_dir=")]

@@ -219,8 +219,8 @@ def test_an_unusable_mesh_stops_the_run_at_the_input_checks(tmp_path, capsys, wh
     result = run(tmp_path)
     assert_stopped_before_heavy_work(tmp_path, result, path, message)
     assert "export or copy the file again" in result.stdout + result.stderr  # what to do
-    side = "target" if where == "target" else "source"
-    assert not (tmp_path / "results" / "actor" / "broad" / "landmarks" / f"{side}.json").exists()
+    used = "targets/broad" if where == "target" else "actor"
+    assert not (tmp_path / "results" / used / "landmarks.json").exists()
     assert checksums(tmp_path / "in") == before
 
 
@@ -319,14 +319,7 @@ def test_a_bad_landmark_file_stops_the_run_before_the_correspondence(
         return
     result = run(tmp_path)
     assert_stopped_before_heavy_work(tmp_path, result, path, message)
-    used = (
-        tmp_path
-        / "results"
-        / "actor"
-        / "broad"
-        / "landmarks"
-        / f"{'source' if whose == 'capture' else 'target'}.json"
-    )
+    used = tmp_path / "results" / ("actor" if whose == "capture" else "targets/broad") / "landmarks.json"
     assert not used.exists()  # no landmarks written from the bad file
     assert checksums(tmp_path / "in") == before
 
@@ -486,6 +479,17 @@ def test_a_bad_configuration_stops_before_any_job(tmp_path, config, message):
     result = subprocess.run(command + config, capture_output=True, text=True)
     assert result.returncode != 0
     assert message in result.stdout + result.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def test_a_target_named_like_a_folder_the_results_keep_is_refused(tmp_path):
+    # <results_dir>/<capture>/logs/ holds the capture's own logs: a target "logs" would write into it
+    write_demo(tmp_path / "in", n_frames=2)
+    (tmp_path / "in" / "targets" / "broad").rename(tmp_path / "in" / "targets" / "logs")
+    result = run(tmp_path, pair="{capture: actor, target: logs}")
+    assert result.returncode != 0
+    said = result.stdout + result.stderr
+    assert "target 'logs': <results_dir>/<capture>/logs/ holds the results' own files; rename that" in said
     assert not (tmp_path / "results").exists()
 
 

@@ -234,9 +234,8 @@ def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_re
         wait_for(
             driver, "const img = document.querySelector('#pictures img'); return img && img.naturalWidth > 0"
         )
-        assert read_landmarks(workspace / "results" / "actor" / "broad" / "landmarks" / "target.json").points[
-            30
-        ][0] == (pytest.approx(moved[0], abs=1e-4))
+        used = read_landmarks(workspace / "results" / "targets" / "broad" / "landmarks.json")
+        assert used.points[30][0] == pytest.approx(moved[0], abs=1e-4)
         print(f"rerun of the demo pair from the editor: {rerun_s:.1f} s")
     finally:
         driver.quit()

@@ -77,9 +77,7 @@ def usd_run(tmp_path_factory):
 
 def test_every_prim_is_a_part_with_its_role(usd_run):
     work, broad, eye = usd_run
-    parts = json.loads((work / "results" / "actor" / "broad_usd" / "parts" / "target.json").read_text())[
-        "parts"
-    ]
+    parts = json.loads((work / "results" / "targets" / "broad_usd" / "parts.json").read_text())["parts"]
     assert [(p["name"], p["role"]) for p in parts] == [
         ("/character/face", "skin"),
         ("/character/eye_left", "eyeball"),

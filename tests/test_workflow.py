@@ -78,12 +78,17 @@ def test_results_and_every_intermediate_are_on_disk(finished_run):
     for target, suffix in [("broad", ".obj"), ("narrow", ".ply")]:
         pair = finished_run / "results" / "actor" / target
         for name in ["animation.usdc", "alignment.json", "target_aligned.obj", "mesh_image.exr",
-                     "mesh_image_coverage.png", "correspondence.npz", "landmarks/source.json",
-                     "landmarks/target.json", "cylindrical/source.obj", "cylindrical/target.obj",
-                     "topology/source_reduced.obj", "topology/target_resampled.obj",
-                     "parts/source.json", "parts/target.json"]:  # fmt: skip
+                     "mesh_image_coverage.png", "correspondence.npz", "landmarks/target_aligned.json",
+                     "cylindrical/target.obj", "topology/source_reduced.obj",
+                     "topology/target_resampled.obj"]:  # fmt: skip
             assert (pair / name).is_file(), name
-        parts = json.loads((pair / "parts" / "target.json").read_text())["parts"]
+        for name in ["landmarks.json", "landmarks.png", "parts.json", "cylindrical/source.obj",
+                     "cylindrical/frame.json", "checks/chunk_000.json"]:  # fmt: skip
+            assert (pair.parent / name).is_file(), name  # the capture's own, shared by its pairs
+        shared = finished_run / "results" / "targets" / target
+        for name in ["landmarks.json", "landmarks.png", "parts.json", "checked.json"]:
+            assert (shared / name).is_file(), name  # the target's own, shared by its pairs
+        parts = json.loads((shared / "parts.json").read_text())["parts"]
         assert [p["role"] for p in parts] == ["skin"]  # the demo's people are one skin each
         target_mesh = read_mesh(finished_run / "in" / "targets" / target / f"neutral{suffix}")
         frames = sorted((pair / "frames").glob("[!.]*"))

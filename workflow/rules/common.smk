@@ -66,6 +66,26 @@ def select_pairs(captures, targets):
     return pairs
 
 
+TARGETS_FOLDER = "targets"  # <results_dir>/targets/<target>/: what each target's pairs share
+# The results' own folders beside the capture folders and inside each capture's folder, beside its
+# pairs: a capture or target of one of these names would write into them.
+RESERVED_NAMES = {
+    "capture": {TARGETS_FOLDER, "logs"},
+    "target": {"checks", "logs", "cylindrical", "usd_frames", "video_frames"},
+}
+
+
+def check_folder_names(captures, targets):
+    """Refuse a capture or target named like a folder the results keep for themselves."""
+    for kind, names in (("capture", captures), ("target", targets)):
+        for name in names:
+            if name in RESERVED_NAMES[kind]:
+                where = "<results_dir>/" if kind == "capture" else "<results_dir>/<capture>/"
+                raise ConfigError(
+                    f"{kind} {name!r}: {where}{name}/ holds the results' own files; rename that {kind} folder"
+                )
+
+
 def select_methods(pairs):
     """The methods 3D pairs run and those 2D pairs run (config `method`: one or a list).
 
@@ -87,6 +107,7 @@ def select_methods(pairs):
 try:
     INPUTS = resolve_inputs(config)
     CAPTURES, TARGETS, SHAPES = INPUTS.captures, INPUTS.targets, INPUTS.shapes
+    check_folder_names(CAPTURES, TARGETS)
     PAIRS = select_pairs(CAPTURES, TARGETS)
     METHODS_FOR_MESHES, METHODS_FOR_PHOTOS = select_methods(PAIRS)
 except ConfigError as error:
@@ -115,8 +136,15 @@ def method_file(name):
 
 
 def capture_file(name):
-    """<results_dir>/<capture>/<name>, as a pattern (the capture's input checks)."""
+    """<results_dir>/<capture>/<name>, as a pattern: what depends on the capture alone (its checks,
+    landmarks, parts and cylinder), beside its pairs' folders."""
     return str(RESULTS / "{capture}" / name)
+
+
+def target_file(name):
+    """<results_dir>/targets/<target>/<name>, as a pattern: what depends on the target alone (its
+    check, landmarks and parts), made once however many captures it is paired with."""
+    return str(RESULTS / TARGETS_FOLDER / "{target}" / name)
 
 
 def at(pattern, **wildcards):
@@ -471,7 +499,7 @@ def all_results():
             files += [at(sheets, capture=capture, target=target, frame=n) for n in picture_frames(capture)]
     if config["metrics"] and evaluated_metrics():
         files.append(at(rules.evaluation.output.markdown))
-    return files
+    return list(dict.fromkeys(files))  # a capture's or target's landmark picture once, however many pairs
 
 
 def rig_results(capture, pair):

@@ -1,5 +1,7 @@
-# Per (capture, target): input checks -> landmarks (landmarks.json, else detected) -> alignment ->
-# cylindrical projection -> mesh image -> resampling -> topology correction (paper Sect. V-A).
+# Input checks -> landmarks (landmarks.json, else detected) -> alignment -> cylindrical projection ->
+# mesh image -> resampling -> topology correction (paper Sect. V-A). What depends on one side alone
+# (checks, landmarks, parts, the source's cylinder) is a job per capture or per target, not per pair:
+# at 10 captures onto 4 targets that is 40 and 16 jobs where it was 160 and 160.
 
 
 rule check_frames:
@@ -24,11 +26,11 @@ rule check_target:
     input:
         neutral=target_neutral,
     output:
-        pair_file("checked_target.json"),
+        target_file("checked.json"),
     conda:
         CONDA_ENV
     log:
-        pair_file("logs/check_target.log"),
+        target_file("logs/check.log"),
     shell:
         "python -m stages.check_inputs --neutral {input.neutral:q} --out {output:q} 2> {log:q}"
 
@@ -41,11 +43,11 @@ rule source_landmarks:
         mesh=source_neutral,
         landmarks=lambda w: given_landmarks(source_neutral(w)),
     output:
-        landmarks=pair_file("landmarks/source.json"),
+        landmarks=capture_file("landmarks.json"),
     conda:
         CONDA_ENV
     log:
-        pair_file("logs/source_landmarks.log"),
+        capture_file("logs/landmarks.log"),
     params:
         landmarks=lambda w: landmarks_beside(source_neutral(w)),
     shell:
@@ -59,9 +61,9 @@ use rule source_landmarks as target_landmarks with:
         mesh=target_neutral,
         landmarks=lambda w: given_landmarks(target_neutral(w)),
     output:
-        landmarks=pair_file("landmarks/target.json"),
+        landmarks=target_file("landmarks.json"),
     log:
-        pair_file("logs/target_landmarks.log"),
+        target_file("logs/landmarks.log"),
     params:
         landmarks=lambda w: landmarks_beside(target_neutral(w)),
 
@@ -73,11 +75,11 @@ rule source_landmark_picture:
         mesh=source_neutral,
         landmarks=rules.source_landmarks.output.landmarks,
     output:
-        pair_file("landmarks/source.png"),
+        capture_file("landmarks.png"),
     conda:
         CONDA_ENV
     log:
-        pair_file("logs/source_landmark_picture.log"),
+        capture_file("logs/landmark_picture.log"),
     shell:
         "python -m stages.landmarks3d --mesh {input.mesh:q} --landmarks {input.landmarks:q}"
         " --picture {output:q} > {log:q} 2>&1"
@@ -88,9 +90,9 @@ use rule source_landmark_picture as target_landmark_picture with:
         mesh=target_neutral,
         landmarks=rules.target_landmarks.output.landmarks,
     output:
-        pair_file("landmarks/target.png"),
+        target_file("landmarks.png"),
     log:
-        pair_file("logs/target_landmark_picture.log"),
+        target_file("logs/landmark_picture.log"),
 
 
 rule target_parts:
@@ -100,11 +102,11 @@ rule target_parts:
         landmarks=rules.target_landmarks.output.landmarks,
         given=lambda w: INPUTS.exists_or_built([target_neutral(w).with_name("parts.json")]),
     output:
-        pair_file("parts/target.json"),
+        target_file("parts.json"),
     conda:
         CONDA_ENV
     log:
-        pair_file("logs/target_parts.log"),
+        target_file("logs/parts.log"),
     params:
         given=lambda w: target_neutral(w).with_name("parts.json"),
     shell:
@@ -118,9 +120,9 @@ use rule target_parts as source_parts with:
         landmarks=rules.source_landmarks.output.landmarks,
         given=lambda w: INPUTS.exists_or_built([source_neutral(w).with_name("parts.json")]),
     output:
-        pair_file("parts/source.json"),
+        capture_file("parts.json"),
     log:
-        pair_file("logs/source_parts.log"),
+        capture_file("logs/parts.log"),
     params:
         given=lambda w: source_neutral(w).with_name("parts.json"),
 
@@ -149,12 +151,12 @@ rule cylindrical_source:
         mesh=source_neutral,
         landmarks=rules.source_landmarks.output.landmarks,
     output:
-        mesh=pair_file("cylindrical/source.obj"),
-        frame=pair_file("cylindrical/frame.json"),
+        mesh=capture_file("cylindrical/source.obj"),
+        frame=capture_file("cylindrical/frame.json"),
     conda:
         CONDA_ENV
     log:
-        pair_file("logs/cylindrical_source.log"),
+        capture_file("logs/cylindrical.log"),
     shell:
         "python -m stages.cylindrical --mesh {input.mesh:q} --frame-landmarks {input.landmarks:q}"
         " --out-mesh {output.mesh:q} --out-frame {output.frame:q} 2> {log:q}"
