@@ -226,6 +226,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--london", type=Path, default=ROOT.parent / "shared" / "data" / "london-face-set")
     parser.add_argument("--people", nargs="+", default=["001", "002", "004", "006", "009", "012"])
+    parser.add_argument("--ict", type=Path, default=ROOT.parent / "shared" / "data" / "ict-facekit")
     parser.add_argument("--full-size", action="store_true", help="also time 1350 x 1350")
     parser.add_argument(
         "--sheets", type=Path, default=ROOT / "results" / "bench_2d", help="where pictures go"
@@ -233,6 +234,22 @@ def main() -> None:
     add_out_argument(parser, "bench_2d")
     args = parser.parse_args()
     figures = Figures("bench_2d")
+    if (args.ict / "FaceXModel").is_dir():
+        from benchmarks.rendered_heads import COLUMNS, PAIRS, known_answer_experiment
+        from stages.datasets.ict_facekit import ICTFaceKit
+
+        print("-- rendered ICT heads, A's expression onto B, against B's own render (rendered_heads.py):")
+        figures.table(
+            "rendered_known_answer",
+            f"Rendered ICT FaceKit heads ({len(PAIRS)} pairs of 5 identities, 384 x 384, landmarks exact): "
+            "A's neutral -> expression mapped onto B's neutral, PSNR (dB) and SSIM of the luminance against "
+            "B's own render of the expression, the mean and the worst over the pairs; `nothing`: B's neutral",
+            COLUMNS,
+        ).extend(
+            known_answer_experiment(ICTFaceKit(args.ict), ROOT / "docs" / "images" / "rendered_2d_worst.png")
+        )
+    else:
+        print(f"-- rendered ICT heads: skipped ({args.ict} holds no ICT FaceKit; see ../shared/data/README)")
     import stages.core.vtc
 
     factorize = stages.core.vtc.factorize_spd

@@ -48,6 +48,7 @@ from stages.core.cli import run_stage
 from stages.core.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
 from stages.core.landmarks import (
     JAW,
+    STILL_IN_EXPRESSIONS,
     LandmarkError,
     Landmarks,
     shared_extras,
@@ -187,8 +188,9 @@ def frame_geometry(
     t = target_landmarks.feature_points(names)
     hs, ws = source.shape[:2]
     ht, wt = target.shape[:2]
-    # S' into S's frame, then S warped onto that shape: both now share S''s geometry
-    e_to_s = similarity_transform(e, s)
+    # S' into S's frame (by the points expressions leave in place), then S warped onto that shape:
+    # both now share S''s geometry
+    e_to_s = similarity_transform(e[STILL_IN_EXPRESSIONS], s[STILL_IN_EXPRESSIONS])
     expressive_aligned = cv2.warpAffine(expressive, e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
     e_in_s = apply_transform(e_to_s, e)

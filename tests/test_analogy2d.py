@@ -171,3 +171,34 @@ def test_the_warps_map_is_piecewise_affine_over_the_points_triangles_on_every_pi
     expected = np.einsum("nk,nkd->nd", bary, from_points[triangulation.simplices[simplex]])
     found = analogy2d.backward_map(to_points, from_points, width, height).reshape(-1, 2)
     np.testing.assert_allclose(found, expected, atol=1e-3)
+
+
+# -- across people, with a known answer: ICT heads rendered as photos (benchmarks/rendered_heads.py) --
+
+
+@pytest.fixture(scope="module")
+def rendered_pair(ict):
+    """Person A (identity001) neutral and expressions, person B (identity003) the same: B's is the answer."""
+    from benchmarks.rendered_heads import RenderedHeads
+
+    heads = RenderedHeads(ict, size=256)
+    return {
+        (p, e): heads.photo(p, e)
+        for p in ("identity001", "identity003")
+        for e in ("neutral", "smile", "jaw_open")
+    }
+
+
+@pytest.mark.parametrize("expression", ["smile", "jaw_open"])
+def test_an_expression_onto_another_person_comes_closer_to_their_own(rendered_pair, expression):
+    from benchmarks.rendered_heads import transfer_scores
+
+    a, b = "identity001", "identity003"
+    photos = [rendered_pair[a, "neutral"], rendered_pair[a, expression], rendered_pair[b, "neutral"]]
+    out = transfer_scores(*photos, rendered_pair[b, expression])["scores"]
+    assert out["vtc"]["face"][0] > out["nothing"]["face"][0] + 1.0, out  # dB over B's unchanged neutral
+    assert out["vtc"]["mouth"][0] > out["nothing"]["mouth"][0] + 6.0, out
+    # the photos' alignment uses the points expressions leave in place: over all 68 points the smile's
+    # mouth and the open jaw pulled it, and B's eyes, which the answer keeps still, came out 11 dB
+    # (smile) and 20 dB (jaw open) below B's unchanged neutral; 5 and 9 dB now (resampling blurs them)
+    assert out["vtc"]["eyes"][0] > out["nothing"]["eyes"][0] - (5.0 if expression == "smile" else 11.0), out

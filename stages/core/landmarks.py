@@ -61,6 +61,13 @@ UPPER_LID = {"right": [37, 38], "left": [43, 44]}
 LOWER_LID = {"right": [41, 40], "left": [47, 46]}
 
 
+# The points expressions leave in place: the jaw line's ends at the temples, the nose, the eyes'
+# corners (ICT FaceKit's own rigid landmarks, idx_to_rigid_landmark_idx). A photo of an expression is
+# aligned onto its neutral by these: over all 68, an open jaw pulls the fit (scale 0.91 on ICT's
+# jawOpen, rendered) and so moves eyes that did not move by up to 8 pixels of 384.
+STILL_IN_EXPRESSIONS = [0, 16, 28, 31, 35, 36, 39, 42, 45]
+
+
 class LandmarkError(ValueError):
     """A landmark file that cannot be used; the message names the file and what to fix."""
 

@@ -298,15 +298,18 @@ def photo_scores(result: np.ndarray, reference: np.ndarray, reference_landmarks,
     """Scores against a reference photo brought into the target's frame first.
 
     As the 2D stage aligns the expressive photo onto the neutral (a similarity
-    over the landmarks), the reference is aligned onto the target the same way;
-    the region scored is its face (the landmarks' hull, as the 2D stage's).
+    over the points expressions leave in place), the reference is aligned onto
+    the target the same way; the region scored is its face (the landmarks'
+    hull, as the 2D stage's).
     """
     import cv2
 
+    from stages.core.landmarks import STILL_IN_EXPRESSIONS
     from stages.core.photo_landmarks import face_mask
     from stages.core.similarity import apply_transform, similarity_transform
 
-    matrix = similarity_transform(reference_landmarks, target_landmarks)
+    still = STILL_IN_EXPRESSIONS
+    matrix = similarity_transform(reference_landmarks[still], target_landmarks[still])
     height, width = result.shape[:2]
     aligned = cv2.warpAffine(reference, matrix[:2], (width, height), flags=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
