@@ -1,22 +1,27 @@
-"""2D analogy on the Face Research Lab London Set: the paper's robustness check and timings.
+"""2D analogy with a known answer across people (rendered ICT heads), and on the London Set.
 
-    python benchmarks/bench_2d.py [--london ../shared/data/london-face-set] [--people 001 004 ...] \\
-        [--full-size] [--sheets DIR] [--out FILE]
+    python benchmarks/bench_2d.py [--ict ../shared/data/ict-facekit] \\
+        [--london ../shared/data/london-face-set] [--people 001 004 ...] [--full-size] [--sheets DIR] \\
+        [--out FILE]
 
-For each person, A's neutral -> smile is mapped onto A's own neutral photo
-(paper Fig. 15): the result should reproduce A's smiling photo (aligned into
-the neutral's frame). Prints PSNR and SSIM of the luminance inside the face
-(the landmarks' hull) for VTC, for ERI and for the geometric warp alone, at 311 x 419 (the
-paper's size), then what each method loses there: VTC given the smiling photo's
-own exterior as its boundary and the source's transforms in the margin too
-(exact, up to float32), ERI without its ratio filter (exact by construction:
-the target is the source); and the time of each method's appearance step, with VTC's
-solve (sparse factorization and back-substitution) on its own; then feral's
-and cholespy's time for the first person's system, and the same timing at the
-full 1350 x 1350. Before that: the lighting checks (a synthetic pair with a
-known answer, the source side-lit; the cross-person pairs again onto their
-target under a multiplicative side light) and the cross-person sheets.
-Photos: DeBruine & Jones (2017), CC BY 4.0.
+First, ICT FaceKit heads rendered as photos (benchmarks/rendered_heads.py): A's
+expression onto B, scored against B's own render in the face, the eyes and the
+mouth, with a sheet of each expression's worst pair in
+docs/images/rendered_2d_worst.png. Then, for each London Set person, A's
+neutral -> smile is mapped onto A's own neutral photo (paper Fig. 15): the
+result should reproduce A's smiling photo (aligned into the neutral's frame).
+Prints PSNR and SSIM of the luminance inside the face (the landmarks' hull) for
+VTC, for ERI and for the geometric warp alone, at 311 x 419 (the paper's size),
+then what each method loses there: VTC given the smiling photo's own exterior
+as its boundary and the source's transforms in the margin too (exact, up to
+float32), ERI without its ratio filter (exact by construction: the target is
+the source); and the time of each method's appearance step, with VTC's solve
+(sparse factorization and back-substitution) on its own; then feral's and
+cholespy's time for the first person's system, and the same timing at the full
+1350 x 1350. Before that: the lighting checks (a synthetic pair with a known
+answer, the source side-lit; the cross-person pairs again onto their target
+under a multiplicative side light) and the cross-person sheets. Photos:
+DeBruine & Jones (2017), CC BY 4.0.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
-from stages.analogy2d import eri_appearance, frame_geometry, vtc_appearance  # noqa: E402
+from stages.analogy2d import analogy, eri_appearance, fill_openings, frame_geometry, vtc_appearance  # noqa: E402
 from stages.core.image_io import read_image, write_image  # noqa: E402
 from stages.core.photo_landmarks import detect_landmarks_2d  # noqa: E402
 from stages.evaluation.metrics import image_scores  # noqa: E402
@@ -120,7 +125,7 @@ def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> lis
         target = load(london / "neutral_front" / f"{b}_03.jpg", (311, 419))
         marks = [detect_landmarks_2d(x, name) for x, name in ((neutral, a), (smile, a), (target, b))]
         geometry = frame_geometry(neutral, marks[0], smile, marks[1], target, marks[2])
-        vtc, eri = vtc_appearance(geometry), eri_appearance(geometry)
+        vtc, eri = analogy(geometry, "vtc"), analogy(geometry, "eri")  # as the 2D stage writes them
         write_image(folder / f"{a}_smile_onto_{b}.png", np.concatenate([neutral, smile, target, vtc, eri], 1))
         shifts.append(tuple(luminance_shift(x, geometry) for x in (vtc, eri)))
     print(f"-- cross-person sheets (source neutral, source smile, target, VTC, ERI) in {folder}")
@@ -309,6 +314,7 @@ def main() -> None:
                 start = time.perf_counter()
                 result = method(geometry)
                 elapsed = time.perf_counter() - start
+                result = fill_openings(result, geometry)  # as the 2D stage writes it (analogy2d.analogy)
                 psnr, ssim = scores(result, geometry.source_expressive, geometry.features)
                 totals[name].append((psnr, ssim))
                 factored = (

@@ -1,21 +1,22 @@
-"""2D analogy across people with a known answer: ICT FaceKit whole heads rendered as photos.
+"""2D analogy across people with a known answer: ICT FaceKit heads rendered as photos.
 
 Each person is an ICT identity rendered with Open3D's offscreen renderer, one
 camera and one shading for all: skin with a procedural albedo (mottling, spots,
 brows and lips: appearance, not shading alone), sclera, iris and pupil, teeth,
 gums and tongue, and the mouth socket. The transparent eye meshes (lacrimal
-fluid, eye blend, occlusion) are left out, as a renderer without their shaders
-would draw them opaque. Person A's neutral and expression photos are mapped onto
-person B's neutral photo; B's own render at the same expression weights is the
-answer. ICT's gaze shapes move the lids only, so a look to the side also turns
-the eyeballs, about their centres.
+fluid, eye blend, occlusion) and the lashes (strips of an alpha texture) are
+left out, as a renderer without their shaders draws them as opaque black bands.
+Person A's neutral and expression photos are mapped onto person B's neutral
+photo; B's own render at the same expression weights is the answer. ICT's gaze
+shapes move the lids only, so a look to the side also turns the eyeballs, about
+their centres.
 
-Landmarks are the model's 68 landmark vertices projected through the camera
-(exact: what is measured is the method, not a detector). Scores are PSNR and
+Landmarks are the model's 68 landmark vertices and the irises' centres projected
+through the camera (exact: what is measured is the method, not a detector). Scores are PSNR and
 SSIM of the luminance (``stages.evaluation.metrics.image_scores``) in three
 regions of the answer: the face (the landmarks' hull), the eyes (each eye's six
-points, grown by 40 % of the eye's width) and the mouth (the outer lip, grown by
-15 % of its width).
+points, grown by 40 % of the eye's width) and the mouth (the outer lip, grown
+by 15 % of its width).
 
 Used by ``benchmarks/bench_2d.py`` (``--ict``) and the tests.
 """
@@ -46,7 +47,7 @@ EXPRESSIONS = {  # name: (ICT expression weights, gaze yaw in degrees, + to the 
     "smile_open": ({"mouthSmile_L": 0.8, "mouthSmile_R": 0.8, "jawOpen": 0.5}, 0.0),
 }
 SIZE = 384
-HIDDEN_PARTS = ("M_LacrimalFluid", "M_EyeBlend", "M_EyeOcclusion")
+HIDDEN_PARTS = ("M_LacrimalFluid", "M_EyeBlend", "M_EyeOcclusion", "M_EyeLashes")
 COLOURS = {  # albedo per part (RGB in [0, 1]); the skin's is procedural (skin_albedo)
     "M_GumsTongue": (0.72, 0.33, 0.33),
     "M_Teeth": (0.93, 0.91, 0.84),
@@ -54,7 +55,6 @@ COLOURS = {  # albedo per part (RGB in [0, 1]); the skin's is procedural (skin_a
     "M_ScleraRight": (0.94, 0.93, 0.90),
     "M_IrisLeft": (0.25, 0.35, 0.45),
     "M_IrisRight": (0.25, 0.35, 0.45),
-    "M_EyeLashes": (0.10, 0.08, 0.07),
 }
 SOCKET_COLOUR = (0.30, 0.08, 0.08)
 PUPIL_COLOUR = (0.04, 0.03, 0.03)
@@ -104,27 +104,37 @@ class RenderedHeads:
             colours[eyeball[angle < PUPIL_DEGREES]] = PUPIL_COLOUR
         return colours
 
-    def vertices(self, person: str, expression: str) -> np.ndarray:
+    def vertices(self, person: str, expression: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The head's vertices, and each iris' centre (``iris_right``: the subject's right, at -x)."""
         weights, yaw = EXPRESSIONS[expression] if expression != "neutral" else ({}, 0.0)
         vertices = self.kit.vertices(identity={person: 1.0}, expression=weights)
-        if yaw:
-            for sclera, iris in (("M_ScleraLeft", "M_IrisLeft"), ("M_ScleraRight", "M_IrisRight")):
-                eye = np.isin(self.part_of_vertex, (sclera, iris))
-                centre = sphere_centre(vertices[self.part_of_vertex == sclera])
-                vertices[eye] = (vertices[eye] - centre) @ yaw_matrix(yaw).T + centre
-        return vertices
+        irises = {}
+        for name, sclera, iris in (("iris_left", "M_ScleraLeft", "M_IrisLeft"),
+                                   ("iris_right", "M_ScleraRight", "M_IrisRight")):  # fmt: skip
+            eye = np.isin(self.part_of_vertex, (sclera, iris))
+            ball = vertices[self.part_of_vertex == sclera]
+            centre = sphere_centre(ball)
+            radius = np.linalg.norm(ball - centre, axis=1).max()  # to the cornea's front
+            vertices[eye] = (vertices[eye] - centre) @ yaw_matrix(yaw).T + centre
+            irises[name] = centre + yaw_matrix(yaw) @ [0.0, 0.0, radius]  # the eyes look along +z
+        return vertices, irises
+
+    def pixels(self, points: np.ndarray) -> np.ndarray:
+        centre, right, up, _, span = self.camera
+        offset = np.atleast_2d(points) - centre
+        return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * self.size
 
     def photo(self, person: str, expression: str) -> Photo:
         from stages.core.render import render_front
 
-        vertices = self.vertices(person, expression)
+        vertices, irises = self.vertices(person, expression)
         mesh, _ = sub_mesh(self.kit.neutral.with_vertices(vertices), self.shown)
         bare = Mesh(mesh.vertices, mesh.face_vertex_counts, mesh.face_vertex_indices)
         centre, right, up, front, span = self.camera
         image, _ = render_front(bare, front, up, self.size, (centre, span), colours=self.albedo[self.shown])
-        marks = vertices[self.kit.info["idx_to_landmark_verts"]]
-        pixels = np.stack([(marks - centre) @ right / span + 0.5, 0.5 - (marks - centre) @ up / span], 1)
-        return Photo(image.astype(np.float32) / 255, Landmarks(pixels * self.size))
+        marks = self.pixels(vertices[self.kit.info["idx_to_landmark_verts"]])
+        return Photo(image.astype(np.float32) / 255,
+                     Landmarks(marks, {name: self.pixels(p)[0] for name, p in irises.items()}))  # fmt: skip
 
 
 def skin_albedo(kit: ICTFaceKit) -> np.ndarray:
@@ -202,15 +212,17 @@ def region_masks(landmarks: Landmarks, shape: tuple[int, int]) -> dict[str, np.n
 
 
 def transfer_scores(source: Photo, expressive: Photo, target: Photo, truth: Photo) -> dict[str, dict]:
-    """Method -> region -> (PSNR, SSIM) of A's expression mapped onto B, against B's own."""
-    from stages.analogy2d import eri_appearance, frame_geometry, vtc_appearance
+    """Method -> region -> (PSNR, SSIM) of A's expression mapped onto B, against B's own; and the images."""
+    from stages.analogy2d import eri_appearance, fill_openings, frame_geometry, vtc_appearance
     from stages.evaluation.metrics import image_scores
 
     geometry = frame_geometry(source.image, source.landmarks, expressive.image, expressive.landmarks,
                               target.image, target.landmarks)  # fmt: skip
+    vtc = vtc_appearance(geometry)
     results = {
-        "vtc": vtc_appearance(geometry),
-        "eri": eri_appearance(geometry),
+        "vtc": fill_openings(vtc, geometry),  # what the 2D stage writes (stages.analogy2d.analogy)
+        "eri": fill_openings(eri_appearance(geometry), geometry),
+        "vtc without openings": vtc,
         "warp": geometry.target_warped,
         "nothing": target.image,
     }
@@ -224,7 +236,7 @@ def transfer_scores(source: Photo, expressive: Photo, target: Photo, truth: Phot
     return {"scores": scores, "images": results}
 
 
-METHODS = ("vtc", "eri", "warp", "nothing")
+METHODS = ("vtc", "eri", "vtc without openings", "warp", "nothing")
 COLUMNS = ["expression", "method"] + [f"{region} {figure}" for region in REGIONS
                                       for figure in ("PSNR mean", "PSNR worst", "SSIM mean")]  # fmt: skip
 

@@ -27,6 +27,13 @@ neutral photo T:
    face's luminance (up to 6 % darker on the London Set pairs of
    ``benchmarks/bench_2d.py``).
 
+6. openings (beyond the paper): where the source's mouth opens and the target's
+   is closed, or the source closes an eye, neither step 5 can show what the
+   target's photo lacks (teeth, lid skin over an open eye): those pixels come
+   from the source's own photo through the landmark correspondence, matched to
+   the target's brightness and blended at the region's contour
+   (``fill_openings``).
+
 ``method="eri"`` replaces step 5 by expression ratio images (Liu et al. 2001):
 the target is multiplied by the source's per-channel ratio S' / S_warped, on
 the same landmarks and warp (without the original's adaptive filter).
@@ -48,6 +55,7 @@ from stages.core.cli import run_stage
 from stages.core.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
 from stages.core.landmarks import (
     JAW,
+    N_IBUG,
     STILL_IN_EXPRESSIONS,
     LandmarkError,
     Landmarks,
@@ -169,6 +177,9 @@ class FrameGeometry:
     target_to_source: np.ndarray  # per target pixel, the source pixel it corresponds to (H_t, W_t, 2)
     face: np.ndarray  # target pixels that are solved for: the landmarks' hull and a margin (H_t, W_t) bool
     features: np.ndarray  # target pixels inside the landmarks' hull, where the source's transforms apply
+    # where the source shows what the target's photo cannot (its mouth opens, its eye closes): region
+    # name -> (target pixels that take the source's, ring width in pixels); see fill_openings
+    openings: dict[str, tuple[np.ndarray, int]]
 
 
 def frame_geometry(
@@ -194,6 +205,10 @@ def frame_geometry(
     expressive_aligned = cv2.warpAffine(expressive, e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
     e_in_s = apply_transform(e_to_s, e)
+    for iris, eye in zip(("iris_right", "iris_left"), EYES.values(), strict=True):
+        # a closed eye shows no iris: what was found there is noise, so it keeps its neutral place
+        if iris in names and eye_opening(e_in_s, eye) < EYE_CLOSED * eye_opening(s, eye):
+            e_in_s[N_IBUG + names.index(iris)] = s[N_IBUG + names.index(iris)]
     s_pulled, e_pulled = pull_contour_inwards(s), pull_contour_inwards(e_in_s)
     source_warped = warp(source, s_pulled, e_pulled)
     # the feature motion, carried into T's face frame by the S -> T similarity's linear part
@@ -210,7 +225,93 @@ def frame_geometry(
     )
     face = face_mask(t_moved_pulled, (ht, wt))
     features = face_mask(t_moved_pulled, (ht, wt), margin=0)
-    return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features)
+    openings = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], t[:N_IBUG], t_moved[:N_IBUG], (ht, wt))
+    return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features,
+                         openings)  # fmt: skip
+
+
+# -- what the source shows and the target's photo cannot (beyond the paper) ------------------------
+
+# A mouth is open where its inner lips' polygon covers more than this share of the mouth's width squared
+# (teeth or the mouth's inside may show); closed lips measure about 0.
+MOUTH_OPEN = 0.03
+# An eye has closed where its opening (height over width, the eye aspect ratio) falls below this share
+# of the neutral's.
+EYE_CLOSED = 0.45
+EYES = {"right eye": list(range(36, 42)), "left eye": list(range(42, 48))}
+INNER_LIPS = list(range(60, 68))
+
+
+def polygon_area(points: np.ndarray) -> float:
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))))
+
+
+def mouth_opening(points: np.ndarray) -> float:
+    """The inner lips' area over the mouth's width (corners 48, 54) squared."""
+    return polygon_area(points[INNER_LIPS]) / float(np.sum((points[54] - points[48]) ** 2))
+
+
+def eye_opening(points: np.ndarray, eye: list[int]) -> float:
+    """The eye aspect ratio: the lids' two gaps over the corners' distance, halved."""
+    p = points[eye]
+    gaps = np.linalg.norm(p[1] - p[5]) + np.linalg.norm(p[2] - p[4])
+    return float(gaps / (2 * np.linalg.norm(p[0] - p[3])))
+
+
+def polygon_mask(points: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillPoly(mask, [np.round(points * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+    return mask.astype(bool)
+
+
+def opening_regions(s, e, t, t_moved, shape) -> dict[str, tuple[np.ndarray, int]]:
+    """The target pixels to take from the source: its opened mouth (where the source's inner lips part
+    and the target's are closed: a target that shows its teeth keeps them), and each eye the source
+    closes (where the target's eye was and where its lids now meet). 68 points each, pixels."""
+    regions = {}
+    if mouth_opening(e) > max(MOUTH_OPEN, mouth_opening(s)) and mouth_opening(t) <= MOUTH_OPEN:
+        ring = max(2, round(0.06 * np.linalg.norm(t_moved[54] - t_moved[48])))
+        regions["mouth"] = (polygon_mask(t_moved[INNER_LIPS], shape), ring)
+    for name, eye in EYES.items():
+        if eye_opening(e, eye) < EYE_CLOSED * eye_opening(s, eye):
+            import cv2
+
+            width = np.linalg.norm(t[eye[3]] - t[eye[0]])
+            where = polygon_mask(t[eye], shape) | polygon_mask(t_moved[eye], shape)
+            # grown by a tenth of the eye: the warp's triangles at the corners squeeze the eye's white a
+            # few pixels past its lids' points
+            grow = max(1, round(0.1 * width))
+            where = cv2.dilate(where.astype(np.uint8), np.ones((2 * grow + 1,) * 2, np.uint8)).astype(bool)
+            regions[name] = (where, max(2, round(0.15 * width)))
+    return regions
+
+
+def fill_openings(image: np.ndarray, geometry: FrameGeometry) -> np.ndarray:
+    """The source's own pixels where its mouth opened or its eye closed (``FrameGeometry.openings``):
+    read through the landmark correspondence (so warped by the inner lips' and lids' points), matched to
+    the target's brightness by the ratio of the ring around the region (per channel, in the result and
+    in the source), and blended over a pixel at the region's contour. Neither VTC nor ERI can show
+    teeth the target's photo lacks or lid skin over an eye it shows open: each carries changes of the
+    target's own appearance."""
+    import cv2
+
+    if not geometry.openings:
+        return image
+    source = remap(geometry.source_expressive.astype(np.float32), geometry.target_to_source)
+    out = image.copy()
+    for where, ring in geometry.openings.values():
+        grown = cv2.dilate(where.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        reach = np.ones((2 * ring + 1,) * 2, np.uint8)
+        around = cv2.dilate(where.astype(np.uint8), reach).astype(bool) & ~grown
+        if not around.any():
+            continue
+        gain = np.clip(image[around].mean(0) / np.maximum(source[around].mean(0), 1e-3), 0.5, 2.0)
+        alpha = np.clip(cv2.GaussianBlur(grown.astype(np.float32), (0, 0), 1.0) * grown, 0, 1)[..., None]
+        out = alpha * np.clip(source * gain, 0, 1) + (1 - alpha) * out
+    return out.astype(image.dtype)
 
 
 def crop_box(mask: np.ndarray, pad: int) -> tuple[slice, slice]:
@@ -283,6 +384,12 @@ def eri_appearance(geometry: FrameGeometry, blur: float = 1.0) -> np.ndarray:
     return out
 
 
+def analogy(geometry: FrameGeometry, method: str) -> np.ndarray:
+    """One frame's result: the appearance step of ``method`` (``vtc`` or ``eri``), then the openings."""
+    appearance = vtc_appearance(geometry) if method == "vtc" else eri_appearance(geometry)
+    return fill_openings(appearance, geometry)
+
+
 # -- command line ----------------------------------------------------------------------------------
 
 
@@ -320,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
             write_landmarks(target_landmarks, keep / "landmarks" / "target.json")
         for path, image, landmarks in frames:
             geometry = frame_geometry(source, source_landmarks, image, landmarks, target, target_landmarks)
-            result = vtc_appearance(geometry) if args.method == "vtc" else eri_appearance(geometry)
+            result = analogy(geometry, args.method)
             write_image(args.out_dir / f"{path.stem}{args.suffix}", result, info)
             if keep:
                 write_landmarks(landmarks, keep / "landmarks" / f"{path.stem}.json")

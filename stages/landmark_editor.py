@@ -63,7 +63,8 @@ PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
 GROUPS = [  # iBUG 68 ranges by the paper's groups, for colouring and naming
     ("jaw", 0, 17), ("brows", 17, 27), ("nose", 27, 36), ("eyes", 36, 48), ("mouth", 48, 68),
 ]  # fmt: skip
-EXTRA_GROUPS = {"forehead": "forehead", "cheek_left": "cheeks", "cheek_right": "cheeks"}
+EXTRA_GROUPS = {"forehead": "forehead", "cheek_left": "cheeks", "cheek_right": "cheeks", "iris_left": "eyes",
+                "iris_right": "eyes"}  # fmt: skip
 MAX_BODY = 1 << 20  # a landmarks file is a few kB: anything bigger is not one
 
 

@@ -178,27 +178,65 @@ def test_the_warps_map_is_piecewise_affine_over_the_points_triangles_on_every_pi
 
 @pytest.fixture(scope="module")
 def rendered_pair(ict):
-    """Person A (identity001) neutral and expressions, person B (identity003) the same: B's is the answer."""
+    """A = identity001 and B = identity003, rendered neutral and with expressions: B's is the answer."""
     from benchmarks.rendered_heads import RenderedHeads
 
     heads = RenderedHeads(ict, size=256)
-    return {
-        (p, e): heads.photo(p, e)
-        for p in ("identity001", "identity003")
-        for e in ("neutral", "smile", "jaw_open")
-    }
+    expressions = ("neutral", "smile", "jaw_open", "smile_open", "blink", "look_left")
+    return {(p, e): heads.photo(p, e) for p in ("identity001", "identity003") for e in expressions}
 
 
-@pytest.mark.parametrize("expression", ["smile", "jaw_open"])
-def test_an_expression_onto_another_person_comes_closer_to_their_own(rendered_pair, expression):
+def scored(rendered_pair, expression):
     from benchmarks.rendered_heads import transfer_scores
 
     a, b = "identity001", "identity003"
     photos = [rendered_pair[a, "neutral"], rendered_pair[a, expression], rendered_pair[b, "neutral"]]
-    out = transfer_scores(*photos, rendered_pair[b, expression])["scores"]
-    assert out["vtc"]["face"][0] > out["nothing"]["face"][0] + 1.0, out  # dB over B's unchanged neutral
+    return transfer_scores(*photos, rendered_pair[b, expression])["scores"]
+
+
+@pytest.mark.parametrize("expression", ["smile", "jaw_open"])
+def test_an_expression_onto_another_person_comes_closer_to_their_own(rendered_pair, expression):
+    out = scored(rendered_pair, expression)
+    assert out["vtc"]["face"][0] > out["nothing"]["face"][0] + 3.0, out  # dB over B's unchanged neutral
     assert out["vtc"]["mouth"][0] > out["nothing"]["mouth"][0] + 6.0, out
-    # the photos' alignment uses the points expressions leave in place: over all 68 points the smile's
-    # mouth and the open jaw pulled it, and B's eyes, which the answer keeps still, came out 11 dB
-    # (smile) and 20 dB (jaw open) below B's unchanged neutral; 5 and 9 dB now (resampling blurs them)
-    assert out["vtc"]["eyes"][0] > out["nothing"]["eyes"][0] - (5.0 if expression == "smile" else 11.0), out
+    # The photos' alignment uses the points expressions leave in place. Over all 68 the smile's mouth and
+    # the open jaw pulled it, moving B's eyes, which the answer keeps still: 20.5 and 18.6 dB there (26.7
+    # and 29.7 now; the warp's resampling alone costs B's sharp eyes a few dB).
+    assert out["vtc"]["eyes"][0] > 24.0, out
+
+
+def test_an_opening_mouth_shows_the_sources_teeth_and_a_blink_closes_the_targets_eyes(rendered_pair):
+    # B's photo has neither teeth nor lids over its eyes: the appearance step alone cannot show them
+    opened, blinked = scored(rendered_pair, "smile_open"), scored(rendered_pair, "blink")
+    assert opened["vtc"]["mouth"][0] > opened["vtc without openings"]["mouth"][0] + 2.5, opened  # 29.3 / 26.0
+    assert blinked["vtc"]["eyes"][0] > blinked["vtc without openings"]["eyes"][0] + 1.5, blinked  # 33.3/30.9
+    assert blinked["vtc"]["mouth"][0] == blinked["vtc without openings"]["mouth"][0]  # a blink opens no mouth
+
+
+def test_the_irises_are_found_and_the_warp_moves_the_targets_iris_by_the_sources_gaze(rendered_pair):
+    from stages.core.photo_landmarks import detect_landmarks_2d
+
+    for (person, expression), photo in rendered_pair.items():
+        if expression == "blink":
+            continue  # no iris to find (frame_geometry keeps a closed eye's iris where it was)
+        found = detect_landmarks_2d(photo.image, person)
+        for iris in ("iris_left", "iris_right"):  # 1.8 pixels at most, of 256, where the eyes turn 20 degrees
+            assert np.linalg.norm(found.extra[iris] - photo.landmarks.extra[iris]) < 2.5, (person, expression)
+    a, b = "identity001", "identity003"
+    source, looking = rendered_pair[a, "neutral"], rendered_pair[a, "look_left"]
+    target, answer = rendered_pair[b, "neutral"], rendered_pair[b, "look_left"]
+    geometry = frame_geometry(source.image, source.landmarks, looking.image, looking.landmarks, target.image,
+                              target.landmarks)  # fmt: skip
+
+    def pupil(image, near):  # the middle of the black pupil near a point
+        y = rgb_to_yuv(image)[..., 0]
+        rows, cols = np.mgrid[0 : y.shape[0], 0 : y.shape[1]]
+        dark = (y < 0.12) & (np.hypot(cols - near[0], rows - near[1]) < 10)
+        return np.array([cols[dark].mean(), rows[dark].mean()])
+
+    for iris in ("iris_left", "iris_right"):
+        truth = answer.landmarks.extra[iris]
+        before = np.linalg.norm(pupil(target.image, truth) - truth)
+        after = np.linalg.norm(pupil(geometry.target_warped, truth) - truth)
+        print(f"{iris}: B's pupil {before:.1f} pixels from the answer's, warped {after:.1f}")
+        assert before > 6.0 and after < 0.5 * before  # B's pupil follows A's gaze (triangles stretch it)

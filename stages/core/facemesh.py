@@ -32,6 +32,11 @@ MESH_SIZE = 192
 MIN_FACE_SCORE = 0.5  # BlazeFace's and FaceMesh's own thresholds in MediaPipe's graphs
 OVERLAP = 0.3  # detections overlapping the best by this intersection over union are merged with it
 CROP_SCALE = 1.5
+IRIS_SIZE = 64  # the iris model's crop
+IRIS_CROP_SCALE = 2.3  # its crop's side over the eye's corner distance (MediaPipe's iris graph)
+# Each eye's corners among the 468, image left to right: the subject's right eye (outer, inner), then the
+# left eye (inner, outer)
+EYE_CORNERS = {"iris_right": (33, 133), "iris_left": (362, 263)}
 
 # The FaceMesh point taken for each iBUG point: for each of the 68, the one of
 # the 468 nearest on average to ICT FaceKit's own landmark vertices on five
@@ -122,15 +127,17 @@ def detect_face(image: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return (box.reshape(2, 2) * side - unpad).ravel(), keypoints * side - unpad
 
 
-def crop_frame(centre: np.ndarray, size: float, level_from: np.ndarray, level_to: np.ndarray):
-    """The (2, 3) affine map from a MESH_SIZE crop's pixels to the picture's: a square of ``size`` pixels
-    about ``centre``, turned so that the direction ``level_from -> level_to`` is the crop's x axis."""
+def crop_frame(
+    centre: np.ndarray, size: float, level_from: np.ndarray, level_to: np.ndarray, pixels: int = MESH_SIZE
+):
+    """The (2, 3) affine map from a crop's ``pixels`` x ``pixels`` to the picture's: a square of ``size``
+    pixels about ``centre``, turned so that the direction ``level_from -> level_to`` is the crop's x axis."""
     across = level_to - level_from
     across = across / max(float(np.linalg.norm(across)), 1e-12)
     down = np.array([-across[1], across[0]])
-    scale = size / MESH_SIZE
+    scale = size / pixels
     linear = np.stack([across, down], axis=1) * scale
-    return np.column_stack([linear, centre - linear @ np.full(2, MESH_SIZE / 2)])
+    return np.column_stack([linear, centre - linear @ np.full(2, pixels / 2)])
 
 
 def mesh_in_crop(image: np.ndarray, to_picture: np.ndarray) -> tuple[np.ndarray, float]:
@@ -144,6 +151,29 @@ def mesh_in_crop(image: np.ndarray, to_picture: np.ndarray) -> tuple[np.ndarray,
     points = points.reshape(468, 3)[:, :2]
     score = float(1 / (1 + np.exp(-np.clip(float(flag.ravel()[0]), -100, 100))))
     return points @ to_picture[:, :2].T + to_picture[:, 2], score
+
+
+def iris_centres(image: np.ndarray, points: np.ndarray) -> dict[str, np.ndarray]:
+    """Each iris' centre in the picture's pixels, by MediaPipe's iris model on a crop about the eye's
+    corners (``points``: FaceMesh's 468 in pixels). The model was trained on one eye side: each eye's
+    centre is the mean of the crop read as it is and mirrored, which on rendered ICT heads with a known
+    answer came within 2 pixels of 384 either way (``benchmarks/rendered_heads.py``)."""
+    import cv2
+
+    centres = {}
+    for name, (outer, inner) in EYE_CORNERS.items():
+        a, b = points[outer], points[inner]
+        size = IRIS_CROP_SCALE * float(np.linalg.norm(b - a))
+        to_picture = crop_frame((a + b) / 2, size, a, b, IRIS_SIZE)
+        crop = cv2.warpAffine(image, cv2.invertAffineTransform(to_picture), (IRIS_SIZE, IRIS_SIZE),
+                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+        found = []
+        for mirrored in (False, True):
+            tensor = np.ascontiguousarray(crop[:, ::-1] if mirrored else crop).astype(np.float32) / 255.0
+            centre = _run("iris_landmark.tflite", tensor)[1].reshape(5, 3)[0, :2].astype(np.float64)
+            found.append([IRIS_SIZE - centre[0], centre[1]] if mirrored else centre)
+        centres[name] = to_picture[:, :2] @ np.mean(found, axis=0) + to_picture[:, 2]
+    return centres
 
 
 def facemesh_points(image: np.ndarray) -> np.ndarray | None:
@@ -168,14 +198,13 @@ def facemesh_points(image: np.ndarray) -> np.ndarray | None:
     return points / [width, height]
 
 
-def facemesh_landmarks(pixels: np.ndarray, points: np.ndarray) -> Landmarks:
-    """The iBUG 68 and the extras out of FaceMesh's 468 (``points``: their positions, 2D or 3D)."""
+def facemesh_landmarks(pixels: np.ndarray, points: np.ndarray, irises: dict | None = None) -> Landmarks:
+    """The iBUG 68 and the extras out of FaceMesh's 468 (``points``: their positions, 2D or 3D), with
+    ``irises`` (iris_centres) the iris centres too."""
     cheeks = sorted(FACEMESH_CHEEKS, key=lambda i: pixels[i, 0])  # image left is the subject's right
-    return Landmarks(
-        points[FACEMESH_TO_IBUG68],
-        {
-            "forehead": points[FACEMESH_FOREHEAD],
-            "cheek_right": points[cheeks[0]],
-            "cheek_left": points[cheeks[1]],
-        },
-    )
+    extra = {
+        "forehead": points[FACEMESH_FOREHEAD],
+        "cheek_right": points[cheeks[0]],
+        "cheek_left": points[cheeks[1]],
+    }
+    return Landmarks(points[FACEMESH_TO_IBUG68], extra | dict(irises or {}))

@@ -11,14 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.facemesh import facemesh_landmarks, facemesh_points
+from stages.core.facemesh import facemesh_landmarks, facemesh_points, iris_centres
 from stages.core.landmarks import LandmarkError, Landmarks, read_landmarks
 
 FACE_MARGIN = 8  # pixels around the landmarks' hull solved for; the rest is held fixed
 
 
 def detect_landmarks_2d(rgb: np.ndarray, source: str) -> Landmarks:
-    """68 iBUG points (+ forehead, cheeks) in pixels, by FaceMesh."""
+    """68 iBUG points (+ forehead, cheeks, iris centres) in pixels, by FaceMesh and MediaPipe's iris model."""
     image = (np.clip(rgb, 0, 1) * 255).astype(np.uint8)
     pixels = facemesh_points(image)
     if pixels is None:
@@ -26,7 +26,7 @@ def detect_landmarks_2d(rgb: np.ndarray, source: str) -> Landmarks:
             f"{source}: no face found; write a landmarks.json beside the photo (schema in the README)"
         )
     in_pixels = pixels * [image.shape[1], image.shape[0]]
-    return facemesh_landmarks(pixels, in_pixels)
+    return facemesh_landmarks(pixels, in_pixels, iris_centres(image, in_pixels))
 
 
 def given_landmarks_2d(photo: Path) -> Landmarks | None:
