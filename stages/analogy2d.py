@@ -271,14 +271,14 @@ def opening_regions(s, e, t, t_moved, shape) -> dict[str, tuple[np.ndarray, int]
     """The target pixels to take from the source: its opened mouth (where the source's inner lips part
     and the target's are closed: a target that shows its teeth keeps them), and each eye the source
     closes (where the target's eye was and where its lids now meet). 68 points each, pixels."""
+    import cv2
+
     regions = {}
     if mouth_opening(e) > max(MOUTH_OPEN, mouth_opening(s)) and mouth_opening(t) <= MOUTH_OPEN:
         ring = max(2, round(0.06 * np.linalg.norm(t_moved[54] - t_moved[48])))
         regions["mouth"] = (polygon_mask(t_moved[INNER_LIPS], shape), ring)
     for name, eye in EYES.items():
         if eye_opening(e, eye) < EYE_CLOSED * eye_opening(s, eye):
-            import cv2
-
             width = np.linalg.norm(t[eye[3]] - t[eye[0]])
             where = polygon_mask(t[eye], shape) | polygon_mask(t_moved[eye], shape)
             # grown by a tenth of the eye: the warp's triangles at the corners squeeze the eye's white a

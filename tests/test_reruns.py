@@ -28,10 +28,18 @@ def command(workdir: Path) -> list[str]:
             "--quiet", "all", "--config", *DEMO_CONFIG, f"pairs=[{pairs}]"]  # fmt: skip
 
 
+# What a capture's folder holds beside its pairs' folders, and a target's (results/targets/<target>/)
+CAPTURE_OWN = {"checks", "cylindrical", "landmarks.json", "landmarks.png", "parts.json", "weights.json"}
+
+
 def of_pairs(parts: tuple[str, ...]) -> bool:
-    """Whether a path under results/ is PAIRS': in a pair's folder, or its capture's input checks."""
-    captures = {pair.split("/")[0] for pair in PAIRS}
-    return "/".join(parts[:2]) in PAIRS or (parts[0] in captures and parts[1] == "checks")
+    """Whether a path under results/ is PAIRS': in a pair's folder, or its capture's or target's own."""
+    captures, targets = ({pair.split("/")[k] for pair in PAIRS} for k in (0, 1))
+    if len(parts) < 2:
+        return False
+    if parts[0] == "targets":
+        return parts[1] in targets
+    return "/".join(parts[:2]) in PAIRS or (parts[0] in captures and parts[1] in CAPTURE_OWN)
 
 
 def result_files(workdir: Path) -> dict[str, bytes]:
