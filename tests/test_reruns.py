@@ -44,10 +44,7 @@ def of_pairs(parts: tuple[str, ...]) -> bool:
 
 def result_files(workdir: Path) -> dict[str, bytes]:
     """Every result file of PAIRS' captures and pairs but the logs and the solve times (and the tables
-    over all pairs, which show them).
-
-    EXR headers carry the write time (OpenImageIO's DateTime): their pixels are compared.
-    """
+    over all pairs, which show them), as bytes: the EXRs too (no write time in their headers)."""
     files = {}
     for path in sorted((workdir / "results").rglob("*")):
         if (
@@ -56,13 +53,7 @@ def result_files(workdir: Path) -> dict[str, bytes]:
             and "logs" not in path.parts
             and "timing" not in path.parts
         ):
-            data = path.read_bytes()
-            if path.suffix == ".exr":
-                from stages.core.mesh_image_file import read_exr
-
-                xyz, covered, _ = read_exr(path)
-                data = xyz.tobytes() + covered.tobytes()
-            files[str(path.relative_to(workdir))] = data
+            files[str(path.relative_to(workdir))] = path.read_bytes()
     return files
 
 

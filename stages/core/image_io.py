@@ -80,7 +80,9 @@ def write_image(path: str | os.PathLike, rgb: np.ndarray, info: ImageInfo | None
     fmt = info.format if path.suffix.lower() in (".png", ".tif", ".tiff", ".exr") else "uint8"
     if path.suffix.lower() == ".exr" and fmt in ("uint8", "uint16"):
         fmt = "half"
-    buffer = oiio.ImageBuf(oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], fmt))
+    spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], fmt)
+    spec.attribute("DateTime", "")  # else OpenImageIO stamps the write time: two runs would differ
+    buffer = oiio.ImageBuf(spec)
     buffer.set_pixels(oiio.ROI(), np.ascontiguousarray(pixels, dtype=np.float32))
     with atomic_path(path) as tmp:
         if not buffer.write(str(tmp)):

@@ -63,6 +63,7 @@ def write_exr(path: Path, xyz: np.ndarray, covered: np.ndarray, extent: ImageExt
     spec.channelnames = ("R", "G", "B", "A")
     spec.attribute("compression", "zip")
     spec.attribute("expression_analogy:extent", json.dumps(extent.to_json()))
+    spec.attribute("DateTime", "")  # else OpenImageIO stamps the write time: two runs would differ
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None or not out.open(str(tmp), spec):
