@@ -240,3 +240,28 @@ def test_the_irises_are_found_and_the_warp_moves_the_targets_iris_by_the_sources
         after = np.linalg.norm(pupil(geometry.target_warped, truth) - truth)
         print(f"{iris}: B's pupil {before:.1f} pixels from the answer's, warped {after:.1f}")
         assert before > 6.0 and after < 0.5 * before  # B's pupil follows A's gaze (triangles stretch it)
+
+
+def test_the_rendered_heads_are_workflow_inputs_with_their_answers_and_exact_landmarks(ict, tmp_path):
+    from stages.core.landmarks import read_landmarks
+    from stages.datasets import ict_photos
+    from stages.datasets.registry import resolve_inputs
+
+    pair = ict_photos.PAIRS[:1]
+    captures, targets = tmp_path / "captures", tmp_path / "targets"
+    ict_photos.write_inputs(ict, captures, targets, pairs=pair, size=128)
+    ((capture, (neutral, frames)),) = ict_photos.capture_paths(captures, pair).items()
+    ((target, target_neutral),) = ict_photos.target_paths(targets, pair).items()
+    references = ict_photos.reference_paths(targets, pair)[capture, target]
+    written = sorted(p for p in tmp_path.rglob("*") if p.is_file())
+    assert written == sorted([neutral, *frames, target_neutral, *references,
+                              *ict_photos.landmark_paths(captures, targets, pair)])  # fmt: skip
+    for photo in (neutral, *frames, target_neutral, *references):
+        points = read_landmarks(ict_photos.landmarks_path(photo), dims=2)
+        assert set(points.extra) == {"iris_left", "iris_right"}
+        assert (points.points >= 0).all() and (points.points < 128).all()  # inside, the open jaw's chin too
+    assert [f.stem for f in frames] == [r.stem for r in references] == list(ict_photos.EXPRESSIONS)
+    # what the workflow's build_inputs rule runs and expects (config/ict_photos.yaml)
+    inputs = resolve_inputs({"inputs": "ict_photos", "ict_facekit_dir": "ict", "results_dir": "r"})
+    assert inputs.command.startswith("python -m stages.datasets.ict_photos --ict ict")
+    assert len(inputs.captures) == 5 and len(inputs.targets) == 5 and len(inputs.built_references) == 8

@@ -7,6 +7,7 @@ The configuration key ``inputs`` picks one::
     ict_capture        a 300-frame ICT FaceKit performance (ict_capture.py): ict/
     ict_evaluation     the ICT FaceKit evaluation set, references too (ict_evaluation.py): evaluation/
     london_evaluation  the London Set photos, references too (london.py): london/
+    ict_photos         ICT FaceKit heads rendered as photos, a known answer across people (ict_photos.py)
 
 A built set is written by one command (the workflow's ``build_inputs`` rule)
 into a folder of its own, relative to the working directory; ``captures_dir``
@@ -24,7 +25,7 @@ from pathlib import Path
 from stages.core.mesh_io import MeshError
 from stages.core.usd_io import sample_names, time_samples
 from stages.core.video import VIDEO_SUFFIXES, VideoError, frame_names, video_info
-from stages.datasets import ict_capture, ict_evaluation, london, sample_demo
+from stages.datasets import ict_capture, ict_evaluation, ict_photos, london, sample_demo
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".usd", ".usda", ".usdc")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
@@ -296,6 +297,19 @@ def london_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
     return Inputs(capture_set, target_set, references, built, shlex.join(command))
 
 
+def ict_photos_inputs(config: dict, captures: Path, targets: Path) -> Inputs:
+    what = "the ICT FaceKit folder (holding FaceXModel/)"
+    ict = model_folder(config, "ict_facekit_dir", "ict_photos", what)
+    capture_set = ict_photos.capture_paths(captures)
+    target_set = ict_photos.target_paths(targets)
+    references = ict_photos.reference_paths(targets)
+    built = written(capture_set, target_set, references, landmarks=False)
+    built += ict_photos.landmark_paths(captures, targets)  # exact, beside every photo
+    command = ["python", "-m", "stages.datasets.ict_photos", "--ict", ict]
+    command += ["--captures-dir", str(captures), "--targets-dir", str(targets)]
+    return Inputs(capture_set, target_set, references, built, shlex.join(command))
+
+
 @dataclass(frozen=True)
 class Dataset:
     folder: str  # where it is built, relative to the working directory
@@ -307,6 +321,7 @@ DATASETS = {
     "ict_capture": Dataset("ict", ict_capture_inputs),
     "ict_evaluation": Dataset("evaluation", ict_evaluation_inputs),
     "london_evaluation": Dataset("london", london_inputs),
+    "ict_photos": Dataset("ict_photos", ict_photos_inputs),
 }
 
 

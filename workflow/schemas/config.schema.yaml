@@ -7,7 +7,7 @@ type: object
 additionalProperties: false
 properties:
   inputs:
-    enum: [folders, demo, ict_capture, ict_evaluation, london_evaluation]
+    enum: [folders, demo, ict_capture, ict_evaluation, london_evaluation, ict_photos]
     default: demo
     description: >-
       where captures and targets come from: `folders` (your `captures_dir` and
@@ -16,7 +16,8 @@ properties:
       `ict_capture` (a 300-frame ICT FaceKit performance onto two identities,
       into `ict/`), `ict_evaluation` (ICT FaceKit actors, targets and their known
       answers, into `evaluation/`), `london_evaluation` (London Set photos, into
-      `london/`)
+      `london/`), `ict_photos` (ICT FaceKit heads rendered as photos, each
+      person's expressions the answer for another's, into `ict_photos/`)
   captures_dir:
     type: string
     minLength: 1
@@ -33,7 +34,7 @@ properties:
   ict_facekit_dir:
     type: string
     minLength: 1
-    description: "with `inputs: ict_capture` or `ict_evaluation`: the ICT FaceKit folder (holding `FaceXModel/`)"
+    description: "with `inputs: ict_capture`, `ict_evaluation` or `ict_photos`: the ICT FaceKit folder (holding `FaceXModel/`)"
   ict_capture_frames:
     type: integer
     minimum: 2
