@@ -5,9 +5,11 @@
 
 Builds the ICT capture (300 frames of the 9.4k-vertex face region; two target
 identities, one remeshed) in a temporary working directory, then times
-``snakemake --cores 2`` from empty results, a rerun with nothing changed, and
-a rerun after changing the content of one frame (the middle one), each for
-one target and for both.
+``snakemake --cores 2`` from empty results, a rerun with nothing changed, a
+rerun after changing the content of one frame (the middle one, which is
+pictured: its job's pictures and sheets rerun too), and one after changing
+the last frame (not pictured; at 30 frames its job holds no pictured frame,
+the common case of a long capture), each for one target and for both.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ def main() -> None:
         "runs",
         "Wall time of `snakemake` on the ICT configuration",
         ["targets", "frames", "frames per job", "cores", "cold (s)", "no-op rerun (s)",
-         "one frame edited (s)"],
+         "one frame edited (s)", "the last frame edited (s)"],
     )  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
@@ -69,21 +71,25 @@ def main() -> None:
         print(f"building the ICT inputs ({args.frames} frames, {len(TARGETS)} targets): "
               f"{built:.1f} s (not counted below)")  # fmt: skip
         figures.number("building the ICT inputs, not counted in the runs (s)", round(built, 1))
-        frame = workdir / "ict" / "captures" / CAPTURE / "frames" / f"f{args.frames // 2:04d}.ply"  # f0150
+        frames = workdir / "ict" / "captures" / CAPTURE / "frames"
+        frame = frames / f"f{args.frames // 2:04d}.ply"  # f0150: a pictured frame
+        last = frames / f"f{args.frames - 1:04d}.ply"
         for targets in ([next(iter(TARGETS))], list(TARGETS)):
             pairs = "[" + ", ".join(f"{{capture: {CAPTURE}, target: {t}}}" for t in targets) + "]"
             pair_config = workdir / f"pairs{len(targets)}.yaml"
             pair_config.write_text(config.read_text() + f"pairs: {pairs}\n")
             cold = run(workdir, args.cores, pair_config, [])
             noop = run(workdir, args.cores, pair_config, [])
-            mesh = read_mesh(frame)
-            write_mesh(mesh.with_vertices(mesh.vertices * 1.0001), frame)
-            edit = run(workdir, args.cores, pair_config, [])
+            edits = []
+            for edited in (frame, last):
+                mesh = read_mesh(edited)
+                write_mesh(mesh.with_vertices(mesh.vertices * 1.0001), edited)
+                edits.append(run(workdir, args.cores, pair_config, []))
             print(f"{len(targets)} target(s), {args.frames} frames in jobs of {args.frames_per_job}, "
-                  f"--cores {args.cores}: cold {cold:.1f} s, "
-                  f"no-op rerun {noop:.1f} s, one frame edited {edit:.1f} s")  # fmt: skip
+                  f"--cores {args.cores}: cold {cold:.1f} s, no-op rerun {noop:.1f} s, "
+                  f"one frame edited {edits[0]:.1f} s, the last frame edited {edits[1]:.1f} s")  # fmt: skip
             rows.append([len(targets), args.frames, args.frames_per_job, args.cores,
-                         round(cold, 1), round(noop, 1), round(edit, 1)])  # fmt: skip
+                         round(cold, 1), round(noop, 1), round(edits[0], 1), round(edits[1], 1)])  # fmt: skip
             for path in (workdir / "results").glob("*"):
                 subprocess.run(["rm", "-rf", str(path)], check=True)
     figures.write(args.out)
