@@ -177,13 +177,17 @@ def test_the_warps_map_is_piecewise_affine_over_the_points_triangles_on_every_pi
 
 
 @pytest.fixture(scope="module")
-def rendered_pair(ict):
-    """A = identity001 and B = identity003, rendered neutral and with expressions: B's is the answer."""
-    from benchmarks.rendered_heads import RenderedHeads
+def rendered_heads(ict):
+    from stages.datasets.ict_photos import RenderedHeads
 
-    heads = RenderedHeads(ict, size=256)
+    return RenderedHeads(ict, size=256)  # each photo rendered once, for every test here
+
+
+@pytest.fixture(scope="module")
+def rendered_pair(rendered_heads):
+    """A = identity001 and B = identity003, rendered neutral and with expressions: B's is the answer."""
     expressions = ("neutral", "smile", "jaw_open", "smile_open", "blink", "look_left")
-    return {(p, e): heads.photo(p, e) for p in ("identity001", "identity003") for e in expressions}
+    return {(p, e): rendered_heads.photo(p, e) for p in ("identity001", "identity003") for e in expressions}
 
 
 def scored(rendered_pair, expression):
@@ -242,14 +246,16 @@ def test_the_irises_are_found_and_the_warp_moves_the_targets_iris_by_the_sources
         assert before > 6.0 and after < 0.5 * before  # B's pupil follows A's gaze (triangles stretch it)
 
 
-def test_the_rendered_heads_are_workflow_inputs_with_their_answers_and_exact_landmarks(ict, tmp_path):
+def test_the_rendered_heads_are_workflow_inputs_with_their_answers_and_exact_landmarks(
+    rendered_heads, tmp_path
+):
     from stages.core.landmarks import read_landmarks
     from stages.datasets import ict_photos
     from stages.datasets.registry import resolve_inputs
 
     pair = ict_photos.PAIRS[:1]
     captures, targets = tmp_path / "captures", tmp_path / "targets"
-    ict_photos.write_inputs(ict, captures, targets, pairs=pair, size=128)
+    ict_photos.write_inputs(rendered_heads, captures, targets, pairs=pair)
     ((capture, (neutral, frames)),) = ict_photos.capture_paths(captures, pair).items()
     ((target, target_neutral),) = ict_photos.target_paths(targets, pair).items()
     references = ict_photos.reference_paths(targets, pair)[capture, target]
@@ -259,7 +265,7 @@ def test_the_rendered_heads_are_workflow_inputs_with_their_answers_and_exact_lan
     for photo in (neutral, *frames, target_neutral, *references):
         points = read_landmarks(ict_photos.landmarks_path(photo), dims=2)
         assert set(points.extra) == {"iris_left", "iris_right"}
-        assert (points.points >= 0).all() and (points.points < 128).all()  # inside, the open jaw's chin too
+        assert (points.points >= 0).all() and (points.points < 256).all()  # inside, the open jaw's chin too
     assert [f.stem for f in frames] == [r.stem for r in references] == list(ict_photos.EXPRESSIONS)
     # what the workflow's build_inputs rule runs and expects (config/ict_photos.yaml)
     inputs = resolve_inputs({"inputs": "ict_photos", "ict_facekit_dir": "ict", "results_dir": "r"})

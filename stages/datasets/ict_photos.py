@@ -76,6 +76,7 @@ class RenderedHeads:
 
     def __init__(self, kit: ICTFaceKit, size: int = SIZE):
         self.kit, self.size = kit, size
+        self.photos: dict[tuple[str, str], Photo] = {}
         names = np.array(obj_face_names(kit.model_dir / "generic_neutral_mesh.obj"))
         mesh = kit.neutral
         corner_face = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
@@ -130,6 +131,12 @@ class RenderedHeads:
         return np.stack([offset @ right / span + 0.5, 0.5 - offset @ up / span], 1) * self.size
 
     def photo(self, person: str, expression: str) -> Photo:
+        """The person's render at the expression (each rendered once per RenderedHeads)."""
+        if (person, expression) not in self.photos:
+            self.photos[person, expression] = self.render(person, expression)
+        return self.photos[person, expression]
+
+    def render(self, person: str, expression: str) -> Photo:
         from stages.core.render import render_front
 
         vertices, irises = self.vertices(person, expression)
@@ -247,9 +254,7 @@ def landmark_paths(captures_dir: Path, targets_dir: Path, pairs=PAIRS) -> list[P
     return [landmarks_path(p) for p in photos]
 
 
-def write_inputs(
-    kit: ICTFaceKit, captures_dir: Path, targets_dir: Path, pairs=PAIRS, size: int = SIZE
-) -> None:
+def write_inputs(heads: RenderedHeads, captures_dir: Path, targets_dir: Path, pairs=PAIRS) -> None:
     """Every photo of ``capture_paths``, ``target_paths`` and ``reference_paths``, each with its landmarks;
     each (person, expression) rendered once."""
     from stages.core.image_io import write_image
@@ -265,7 +270,6 @@ def write_inputs(
     for (_, target), references in reference_paths(targets_dir, pairs).items():
         for expression, reference in zip(EXPRESSIONS, references, strict=True):
             photos.setdefault((person[target], expression), []).append(reference)
-    heads = RenderedHeads(kit, size)
     for (who, expression), paths in photos.items():
         photo = heads.photo(who, expression)
         for path in paths:
@@ -285,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--targets-dir", required=True, type=Path)
 
     def work(args: argparse.Namespace) -> None:
-        write_inputs(ICTFaceKit(args.ict), args.captures_dir, args.targets_dir)
+        write_inputs(RenderedHeads(ICTFaceKit(args.ict)), args.captures_dir, args.targets_dir)
         print(f"ICT photos: {len(PAIRS)} pairs, {len(EXPRESSIONS)} expressions", file=sys.stderr)
 
     return run_stage(parser, argv, work, errors=(FileNotFoundError,))
