@@ -34,7 +34,7 @@ import numpy as np
 from stages.core.cli import run_stage
 from stages.core.landmarks import Landmarks, write_landmarks
 from stages.core.mesh_io import Mesh
-from stages.core.parts import obj_face_names, sub_mesh
+from stages.core.parts import obj_face_names, sphere_fit, sub_mesh
 from stages.datasets.ict_facekit import MOUTH_SOCKET_VERTICES, ICTFaceKit
 
 PEOPLE = ("identity001", "identity003", "identity005", "identity007", "identity009")
@@ -104,7 +104,7 @@ class RenderedHeads:
             # the sclera's cornea covers the iris (a shell, textured in ICT), and drawn opaque it would
             # hide it: colour the eyeball by the angle from its forward axis (ICT's eyes look ahead)
             eyeball = np.flatnonzero(np.isin(self.part_of_vertex, (sclera, iris)))
-            offsets = rest[eyeball] - sphere_centre(rest[self.part_of_vertex == sclera])
+            offsets = rest[eyeball] - sphere_fit(rest[self.part_of_vertex == sclera])[0]
             angle = np.degrees(np.arccos(np.clip(offsets[:, 2] / np.linalg.norm(offsets, axis=1), -1, 1)))
             colours[eyeball[angle < IRIS_DEGREES]] = COLOURS[iris]
             colours[eyeball[angle < PUPIL_DEGREES]] = PUPIL_COLOUR
@@ -119,7 +119,7 @@ class RenderedHeads:
                                    ("iris_right", "M_ScleraRight", "M_IrisRight")):  # fmt: skip
             eye = np.isin(self.part_of_vertex, (sclera, iris))
             ball = vertices[self.part_of_vertex == sclera]
-            centre = sphere_centre(ball)
+            centre = sphere_fit(ball)[0]
             radius = np.linalg.norm(ball - centre, axis=1).max()  # to the cornea's front
             vertices[eye] = (vertices[eye] - centre) @ yaw_matrix(yaw).T + centre
             irises[name] = centre + yaw_matrix(yaw) @ [0.0, 0.0, radius]  # the eyes look along +z
@@ -187,13 +187,6 @@ def distance_to(points: np.ndarray, samples: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     return cKDTree(samples).query(points)[0]
-
-
-def sphere_centre(points: np.ndarray) -> np.ndarray:
-    """The least-squares sphere's centre: |p|^2 = 2 c.p + (r^2 - |c|^2), linear in c."""
-    a = np.column_stack([2 * points, np.ones(len(points))])
-    solution = np.linalg.lstsq(a, (points**2).sum(1), rcond=None)[0]
-    return solution[:3]
 
 
 def yaw_matrix(degrees: float) -> np.ndarray:
