@@ -66,8 +66,11 @@ METHODS = ("vtc", "deformation_transfer", "expression_cloning")
 NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is not trusted
 # What the source keeps still, the target keeps still (hold_still): below STILL_MOTION of the resampled
 # target's size a source point is still, from STILL_MOTION to STILL_FADE its hold fades out
-STILL_MOTION = 2e-4
-STILL_FADE = 1e-3
+STILL_MOTION = 1e-3
+STILL_FADE = 4e-3
+# Visible skin bound farther than UNREACHED eye distances from the resampled target has no partner
+# there (unpartnered)
+UNREACHED = 0.1
 
 
 def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents, sides=None):
@@ -297,24 +300,31 @@ def read_jaw(path: Path, frames: list[str]) -> np.ndarray:
     return matrices
 
 
-def partnered_elsewhere(
-    skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin: np.ndarray, sides=None
-):
-    """(skin vertices,): which of the target's skin vertices (``skin``: in the source's frame) bind to
-    the resampled target where its faces come from another part of the source than its skin.
+def unpartnered(skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin, reach: float, sides=None):
+    """(skin vertices,): which of the target's skin vertices (``skin``: in the source's frame) the
+    correspondence gives no partner on the source's skin, though the cylinder sees them: those that bind to
+    the resampled target where its faces come from another part of the source than its skin
+    (``source_skin``: its skin's vertices; None for a skin-only source), and those that bind farther than
+    ``reach`` from it. Both move as the skin the cylinder cannot see.
 
     A source with parts shows the cylinder its lashes and the eye meshes on its lids, so they take
     partners like its skin; the target's lid margins, next to them, then bound to those faces and
     followed the source's lashes, and VTC folded them (bench_whole_head, a blink: the skin crossed
-    itself on 366 triangles against the reference's 162). They have no partner on the source's skin,
-    like the skin the cylinder cannot see, and are moved as it is. Bound on the skin with its UV seams
-    welded, as the Retargeter binds it, so that a seam's duplicates agree with the welded head; ``sides``
-    (the skin's and the source's lips, core.parts.lip_sides) as the Retargeter takes them."""
+    itself on 366 triangles against the reference's 162). Skin bound far off lies where the resampled
+    target has no surface: the back of the head at the cylinder's seam, and the corners of the eye
+    sockets, which faced away from the surface nearest them and bound to a vertex up to 2.5 cm away
+    that faces their way; there they took the lid's motion where the reference keeps them still (on a
+    look to the left, 0.14 cm). Bound on the skin with its UV seams welded, as the Retargeter binds it,
+    so that a seam's duplicates agree with the welded head; ``sides`` (the skin's and the source's lips,
+    core.parts.lip_sides) as the Retargeter takes them."""
     _, kept, resampled = correspondence
     mesh, keep, unweld = welded(skin_mesh)
     lips = None if sides is None else (sides[0][keep], sides[1][kept])
-    corners, _, _ = bind_to_surface(Tents.of(mesh), skin[keep], resampled, Tents.of(resampled), lips)
-    return ~np.isin(kept[corners], source_skin).all(1)[unweld]
+    corners, _, offsets = bind_to_surface(Tents.of(mesh), skin[keep], resampled, Tents.of(resampled), lips)
+    far = np.linalg.norm(offsets, axis=1) > reach
+    if source_skin is not None:
+        far |= ~np.isin(kept[corners], source_skin).all(1)
+    return far[unweld]
 
 
 def character_motion(
@@ -342,11 +352,13 @@ def character_motion(
     bite = bite_of(target, parts, axes, target_landmarks)
     source_parts = source_parts if len(source_parts) > 1 else []
     elsewhere = None
-    if frame is not None and correspondence is not None and source_parts:
-        skin, source_skin = role_vertices(parts, "skin"), role_vertices(source_parts, "skin")
+    if frame is not None and correspondence is not None:
+        skin = role_vertices(parts, "skin")
+        source_skin = role_vertices(source_parts, "skin") if source_parts else None
         lips = None if sides is None else (sides[0][skin], sides[1])
-        elsewhere = partnered_elsewhere(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin,
-                                        lips)  # fmt: skip
+        reach = UNREACHED * FaceAxes.of(source_landmarks).eye_distance
+        elsewhere = unpartnered(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin, reach,
+                                lips)  # fmt: skip
     return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
                       elsewhere, target_landmarks)  # fmt: skip
 

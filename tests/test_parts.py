@@ -148,15 +148,18 @@ def test_skin_the_source_keeps_still_stays_still_on_a_jaw_open(whole_head):
     """VTC's least squares spread the jaw's motion down the neck: of the 4,686 skin vertices ICT's jaw
     open keeps still (below 0.01 cm), 807 moved more than 0.05 cm with a source with parts, 813 from the
     face region alone. Where the source keeps still the result keeps still (retarget.hold_still): 102
-    and 474 now. What is left lies beyond the source's reach (the face region's border, a whole head's
-    neck past what the cylinder sees), bound to the nearest point it has."""
+    and 474 with the hold fading out by 0.04 cm of source motion, up to 0.21 cm at the neck's base,
+    where the source's points move 0.02-0.05 cm; 2 and 56 with it fading out by 0.17 cm, the worst
+    0.053 cm with parts. A skin-only source leaves the back of the mouth socket (0.17 cm)."""
     source, target, parts, result, reference = whole_head
     k = list(EXPRESSIONS).index("jaw_open")
     skin = np.concatenate([p.vertices for p in by_role(parts, "skin")])
     still = skin[np.linalg.norm(reference[k, skin] - target.vertices[skin], axis=1) < 0.01]
     moved = np.linalg.norm(result[k, still] - target.vertices[still], axis=1)
     share = (moved > 0.05).mean()
-    assert len(still) > 4000 and share <= (0.03 if source == "whole-head source" else 0.11), share
+    assert len(still) > 4000 and share <= (0.002 if source == "whole-head source" else 0.02), share
+    if source == "whole-head source":
+        assert moved.max() <= 0.06, moved.max()
 
 
 def test_the_whole_heads_parts_get_their_roles(whole_head):
@@ -773,3 +776,24 @@ def test_the_mouth_socket_does_not_fold_on_a_smile(whole_head):
     _, posed = triangle_geometry(result[k], triangles)
     flipped = in_socket & (area > 1e-12) & (np.einsum("ij,ij->i", normal, posed) < 0)
     assert flipped.sum() <= 60, flipped.sum()
+
+
+def test_skin_bound_far_from_the_resampled_target_has_no_partner_there():
+    """Skin the cylinder sees but the resampled target does not reach (the eye sockets' corners, the
+    head's back at the cylinder's seam) bound up to 2.5 cm away on ICT's heads and took that place's
+    motion: it moves as the skin the cylinder cannot see instead (retarget.unpartnered). So does skin
+    bound to faces that come from the source's other parts."""
+    from stages.retarget import unpartnered
+
+    resampled = quad_grid(12, 10, size=10.0)  # on z = 0; the reduced source is the same grid
+    kept = np.arange(resampled.n_vertices)
+    skin = quad_grid(12, 10, size=10.0)
+    lifted = skin.vertices.copy()
+    lifted[5, 2] = 2.0  # one vertex 2 above the surface, the rest on it
+    far = unpartnered(skin, lifted, (resampled, kept, resampled), None, reach=0.5)
+    assert far.tolist() == [k == 5 for k in range(skin.n_vertices)]
+    # the source's skin is all but the grid's first row: the skin above that row has no skin partner
+    first_row = np.flatnonzero(resampled.vertices[:, 1] == resampled.vertices[:, 1].min())
+    source_skin = np.setdiff1d(kept, first_row)
+    elsewhere = unpartnered(skin, skin.vertices, (resampled, kept, resampled), source_skin, reach=0.5)
+    assert elsewhere[first_row].all() and elsewhere.sum() < 2 * len(first_row)

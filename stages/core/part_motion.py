@@ -989,8 +989,8 @@ class PartMotion:
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
         ``frame``: the cylinder of the paper's correspondence, whose hidden skin :class:`HiddenSkin`
         moves (None where every vertex has a partner: the refined correspondence); ``elsewhere``: per
-        skin vertex, whether its partner lies on another part of the source than its skin
-        (stages.retarget.partnered_elsewhere): moved as the hidden skin is; ``target_landmarks``: the
+        skin vertex, whether the correspondence gives it no partner on the source's skin though the
+        cylinder sees it (stages.retarget.unpartnered): moved as the hidden skin is; ``target_landmarks``: the
         target's, in its own frame, which place the region models (:class:`SkinModel`; None: none)."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
