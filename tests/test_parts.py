@@ -150,16 +150,16 @@ def test_skin_the_source_keeps_still_stays_still_on_a_jaw_open(whole_head):
     face region alone. Where the source keeps still the result keeps still (retarget.hold_still): 102
     and 474 with the hold fading out by 0.04 cm of source motion, up to 0.21 cm at the neck's base,
     where the source's points move 0.02-0.05 cm; 2 and 56 with it fading out by 0.17 cm, the worst
-    0.053 cm with parts. A skin-only source leaves the back of the mouth socket (0.17 cm)."""
+    0.053 cm with parts. A skin-only source's worst was the back wall of its mouth socket (0.17 cm):
+    held to the skull behind the throat depth (HiddenSkin), 20 vertices, the worst 0.06 cm."""
     source, target, parts, result, reference = whole_head
     k = list(EXPRESSIONS).index("jaw_open")
     skin = np.concatenate([p.vertices for p in by_role(parts, "skin")])
     still = skin[np.linalg.norm(reference[k, skin] - target.vertices[skin], axis=1) < 0.01]
     moved = np.linalg.norm(result[k, still] - target.vertices[still], axis=1)
     share = (moved > 0.05).mean()
-    assert len(still) > 4000 and share <= (0.002 if source == "whole-head source" else 0.02), share
-    if source == "whole-head source":
-        assert moved.max() <= 0.06, moved.max()
+    assert len(still) > 4000 and share <= (0.002 if source == "whole-head source" else 0.01), share
+    assert moved.max() <= 0.07, moved.max()
 
 
 def test_the_whole_heads_parts_get_their_roles(whole_head):

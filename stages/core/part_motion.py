@@ -69,6 +69,7 @@ BONE_REACH = 0.2
 # bench_whole_head tried 0.1-10 for each
 FOLLOW_STIFFNESS = 1.0
 BONE_STIFFNESS = 0.1
+THROAT_STIFFNESS = 0.3
 GUIDE_FLOOR = 1e-6  # and to VTC's guess where no guide is: what keeps a piece hidden all round solvable
 CONTACT_ROUNDS = 3  # collision passes: a vertex pushed out of one tooth may land in its neighbour
 JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from the bite (without_closing)
@@ -202,8 +203,14 @@ def skull_shares(local: np.ndarray, bite: float, teeth_back: float | None) -> np
     shares = np.clip((local[:, 1] - bite) / GUM_BAND + 0.5, 0, 1)
     if teeth_back is None:
         return shares
+    return np.maximum(shares, throat_shares(local, teeth_back))
+
+
+def throat_shares(local: np.ndarray, teeth_back: float) -> np.ndarray:
+    """Per point (in the face's axes), how far it lies behind the throat depth (:func:`skull_shares`), 1,
+    where ICT's jaw open keeps everything still, rather than in front of it, 0 (over THROAT_BAND)."""
     behind = teeth_back - local[:, 2] - fitted_model("jaw_model.json")["throat"]["behind the teeth"]
-    return np.maximum(shares, np.clip(behind / THROAT_BAND + 0.5, 0, 1))
+    return np.clip(behind / THROAT_BAND + 0.5, 0, 1)
 
 
 def teeth_frame(local_teeth: np.ndarray, bite: float) -> tuple[np.ndarray, float]:
@@ -792,7 +799,8 @@ class HiddenSkin:
     own hidden skin (may be empty); ``skull_weight``: per hidden vertex, 1 above the bite, 0 below it;
     ``bones``: the target's parts that move rigidly with the skull or the jaw (teeth, eyeballs, gums and
     tongue), whose motion guides only the hidden skin within BONE_REACH of them; ``edges``: the target
-    mesh's edges (core.vtc.Tents ``tail``, ``head``).
+    mesh's edges (core.vtc.Tents ``tail``, ``head``); ``throat``: per hidden vertex, how far it lies
+    behind the throat depth (:func:`throat_shares`; None: no teeth).
 
     The hidden skin's displacement is the smoothest one (uniform graph Laplacian) that starts from the
     visible skin's around it and keeps to its guide as firmly as the guide is trusted: one sparse system,
@@ -800,7 +808,11 @@ class HiddenSkin:
     skin where guided and unguided vertices met (a ragged fold under the chin on a jaw open). The source's
     own hidden skin is a close guide, kept to FOLLOW_STIFFNESS times more firmly inwards from the visible
     skin, wholly where deepest (an eye socket between the lid and the eyeball); a bone is a rough one (the
-    skin does not move with it as one piece), kept to BONE_STIFFNESS as it fades in. bench_whole_head on
+    skin does not move with it as one piece), kept to BONE_STIFFNESS as it fades in, but THROAT_STIFFNESS
+    behind the throat depth, where ICT's jaw open keeps everything still: held as softly as in front, the
+    back wall of a skin-only source's mouth socket, which the reference keeps still, moved 0.17 cm with
+    the jaw-side skin around it (ict_b; 0.06 now, bench_whole_head's eight heads 0.19 -> 0.13 cm at the
+    median head, the socket 36.1 % -> 35.0 % of its motion off). bench_whole_head on
     two heads, against the blend: skin-only source, spikes on a jaw open 289 and 300 -> 209 and 194,
     flipped faces on a smile 372 and 310 -> 348 and 280, the mouth socket 48 % and 46 % -> 40 % and 41 %
     of its motion off; a source with parts, spikes 85 and 117 -> 71 and 77; the face region's worst
@@ -810,6 +822,7 @@ class HiddenSkin:
     def __init__(
         self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
         eye_distance: float, modelled: np.ndarray | None = None, gated: np.ndarray | None = None,
+        throat: np.ndarray | None = None,
     ):  # fmt: skip
         import scipy.sparse as sp
         from scipy.spatial import cKDTree
@@ -853,7 +866,8 @@ class HiddenSkin:
                 follow[rows[~self.gated]] = 1.0
         # the guide: the source's own hidden skin where near, else the bones; trusted as much as either
         deep = fade / np.maximum(1.0 - fade, 1e-3)  # firmer inwards: fully the guide where deepest
-        firm = FOLLOW_STIFFNESS * deep * follow + BONE_STIFFNESS * fade * (1.0 - follow) * on_bone
+        bone = BONE_STIFFNESS + (THROAT_STIFFNESS - BONE_STIFFNESS) * (0.0 if throat is None else throat)
+        firm = FOLLOW_STIFFNESS * deep * follow + bone * fade * (1.0 - follow) * on_bone
         self.pull = firm[:, None]
         trust = follow + (1.0 - follow) * on_bone
         self.guide_rigid = np.where(trust > 0, (1.0 - follow) * on_bone / np.maximum(trust, 1e-300), 0.0)
@@ -1015,6 +1029,11 @@ class PartMotion:
         def skull_weight(vertices):  # 1: with the skull, 0: with the jaw
             return skull_shares(target_axes.local(target.vertices[vertices]), bite, teeth_back)
 
+        def throat_weight(vertices):  # 1: behind the throat depth, where the skull holds all still
+            if teeth_back is None:
+                return None
+            return throat_shares(target_axes.local(target.vertices[vertices]), teeth_back)
+
         if len(teeth) and len(self.gums):
             local = target_axes.local(target.vertices[self.gums])
             self.gum_weight = gum_skull_shares(local, target_axes.local(target.vertices[teeth]), bite)
@@ -1083,7 +1102,8 @@ class PartMotion:
             edges = tents.tail, tents.head
             self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
                                           skull_weight(hidden), bones, edges,
-                                          source_axes.eye_distance, self.modelled, gated)  # fmt: skip
+                                          source_axes.eye_distance, self.modelled, gated,
+                                          throat_weight(hidden))  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
