@@ -396,6 +396,34 @@ def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():
     assert np.array_equal(out[0, :first], before[0, :first])
 
 
+def test_a_push_that_turns_a_thin_face_over_carries_its_other_corners_along():
+    """A lid's margin is a strip of tiny triangles between the lid and the eyeball: pushing the corners
+    on the eyeball's side out along the eyeball's normal turned them over (ICT's head_c on a look to the
+    left: 17 flipped faces, the reference none). The corners not pushed then take the pushed ones' mean
+    push, ring by ring, so the face keeps its side; faces the pass did not turn are left alone."""
+    from stages.core.part_motion import carry_pushes_over_turned_faces
+
+    # two thin triangles facing +z: a strip 0.02 wide; vertex 3 lies apart, on an untouched triangle
+    rest = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.02, 0.0], [1.0, 0.02, 0.0],
+                     [5.0, 0.0, 0.0], [6.0, 0.0, 0.0], [5.0, 1.0, 0.0]])  # fmt: skip
+    triangles = np.array([[0, 1, 2], [1, 3, 2], [4, 5, 6]])
+    corners = rest[triangles]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    before = rest[None].copy()
+    out = before.copy()
+    out[0, 0] += [0.0, 0.05, 0.0]  # pushed across the strip: the first triangle turns over
+    out[0, 4] += [0.0, 0.0, 0.5]  # pushed off its plane without turning its triangle
+    pushed = np.zeros((1, len(rest)), dtype=bool)
+    pushed[0, [0, 4]] = True
+    carry_pushes_over_turned_faces(out, before, pushed, triangles, normals)
+    now = out[0][triangles]
+    sides = np.einsum("fd,fd->f", np.cross(now[:, 1] - now[:, 0], now[:, 2] - now[:, 0]), normals)
+    assert (sides > 0).all()
+    assert np.allclose(out[0, [1, 2]], rest[[1, 2]] + [0.0, 0.05, 0.0])  # carried by vertex 0's push
+    assert np.array_equal(out[0, [5, 6]], rest[[5, 6]])  # its face did not turn: nothing carried
+    assert np.allclose(out[0, 4], rest[4] + [0.0, 0.0, 0.5])
+
+
 def test_a_jaw_does_not_close_past_the_bite():
     """A closing turn is taken out (the teeth meet in the neutral), an opening beyond JAW_RAMP is kept,
     and one within it is scaled with its angle, so that frames do not jump."""

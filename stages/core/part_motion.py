@@ -909,6 +909,43 @@ class HiddenSkin:
         return self.rest + self._solve(rhs).reshape(-1, n, 3).transpose(1, 0, 2)
 
 
+def carry_pushes_over_turned_faces(out, before, pushed, triangles, rest_normals) -> None:
+    """Where the collision pass's pushes (``pushed`` (N, V) of ``out``, from ``before``) turned a face
+    over against the neutral's (``rest_normals``), move its corners that were not pushed by its pushed
+    corners' mean push, in place (then their faces in turn, up to CONTACT_ROUNDS rings).
+
+    Why: a lid's margin is a strip of triangles 0.002-0.004 cm^2 between the lid and the eyeball, and
+    pushing the vertices on the eyeball's side out of a turning eyeball, each along its normal, turned
+    the strip over: on a look to the left 17 faces of ICT's head_c flipped (2 without the pass; the
+    reference: none). Undoing those pushes instead left the lids in the eyeballs: the head crossed
+    itself on 7,849 triangles on a blink against the reference's 7,786."""
+    for _ in range(CONTACT_ROUNDS):
+        frame, face = np.nonzero(pushed[:, triangles].any(axis=2))
+        if len(frame) == 0:
+            return
+        corners = triangles[face]
+        now, was = out[frame[:, None], corners], before[frame[:, None], corners]
+        side_now = np.einsum("fd,fd->f", np.cross(now[:, 1] - now[:, 0], now[:, 2] - now[:, 0]),
+                             rest_normals[face])  # fmt: skip
+        side_was = np.einsum("fd,fd->f", np.cross(was[:, 1] - was[:, 0], was[:, 2] - was[:, 0]),
+                             rest_normals[face])  # fmt: skip
+        turned = np.flatnonzero((side_now < 0) & (side_was >= 0))
+        if len(turned) == 0:
+            return
+        frame, corners = frame[turned], corners[turned]
+        by = pushed[frame[:, None], corners]  # (T, 3): which corners were pushed
+        push = ((now[turned] - was[turned]) * by[:, :, None]).sum(1) / by.sum(1, keepdims=True)
+        rows, columns = np.nonzero(~by)
+        frames, vertices = frame[rows], corners[rows, columns]
+        total = np.zeros((len(out), out.shape[1], 3))
+        count = np.zeros(out.shape[:2])
+        np.add.at(total, (frames, vertices), push[rows])
+        np.add.at(count, (frames, vertices), 1.0)
+        carried = count > 0
+        out[carried] = before[carried] + total[carried] / count[carried][:, None]
+        pushed |= carried
+
+
 def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxes, eye_distance: float):
     """The collision pass (core.contacts): the closed rigid parts (eyeballs, teeth) in obstacles by what
     moves them (the skull, the jaw, an eye's turn), each with the skin, gums and attached parts that must
@@ -1111,6 +1148,9 @@ class PartMotion:
             self.roots = RootCorrection(skin_surface, touching_skin, followed_parts, eye_distance)
         self.coincident = Coincident(aligned, parts)
         self.contacts = contacts(target, aligned, parts, target_axes, source_axes.eye_distance)
+        self.triangles = target.triangles()
+        corners = aligned[self.triangles]
+        self.rest_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray, jaw: np.ndarray | None = None):
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3).
@@ -1164,6 +1204,8 @@ class PartMotion:
             out[:, vertices] = wrapped + ramp * (modelled[:, columns] - wrapped)
         self.coincident.join(out)
         changed = None  # last: nothing may move a vertex back in; then the vertices pushed meanwhile
+        before = out.copy() if self.contacts else None
+        moved = np.zeros(out.shape[:2], dtype=bool)
         for _ in range(CONTACT_ROUNDS if self.contacts else 0):
             pushed = np.concatenate(
                 [obstacle.push_out(out, motions[by], changed) for obstacle, by in self.contacts]
@@ -1172,4 +1214,8 @@ class PartMotion:
                 break
             changed = np.zeros(out.shape[:2], dtype=bool)
             changed.flat[pushed] = True
+            moved |= changed
+        if moved.any():
+            carry_pushes_over_turned_faces(out, before, moved, self.triangles, self.rest_normals)
+            self.coincident.join(out)  # a vertex carried along moves its coincident ones with it
         return out
