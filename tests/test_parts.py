@@ -415,7 +415,10 @@ def test_a_push_that_turns_a_thin_face_over_carries_its_other_corners_along():
     out[0, 4] += [0.0, 0.0, 0.5]  # pushed off its plane without turning its triangle
     pushed = np.zeros((1, len(rest)), dtype=bool)
     pushed[0, [0, 4]] = True
-    carry_pushes_over_turned_faces(out, before, pushed, triangles, normals)
+    import scipy.sparse as sp
+
+    faces_of = sp.csr_matrix((np.ones(9, dtype=bool), (triangles.ravel(), np.repeat(np.arange(3), 3))))
+    carry_pushes_over_turned_faces(out, before, pushed, triangles, normals, faces_of)
     now = out[0][triangles]
     sides = np.einsum("fd,fd->f", np.cross(now[:, 1] - now[:, 0], now[:, 2] - now[:, 0]), normals)
     assert (sides > 0).all()

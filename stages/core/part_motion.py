@@ -909,20 +909,27 @@ class HiddenSkin:
         return self.rest + self._solve(rhs).reshape(-1, n, 3).transpose(1, 0, 2)
 
 
-def carry_pushes_over_turned_faces(out, before, pushed, triangles, rest_normals) -> None:
+def carry_pushes_over_turned_faces(out, before, pushed, triangles, rest_normals, faces_of) -> None:
     """Where the collision pass's pushes (``pushed`` (N, V) of ``out``, from ``before``) turned a face
     over against the neutral's (``rest_normals``), move its corners that were not pushed by its pushed
-    corners' mean push, in place (then their faces in turn, up to CONTACT_ROUNDS rings).
+    corners' mean push, in place (then their faces in turn, up to CONTACT_ROUNDS rings). ``faces_of``:
+    the triangles around each vertex (a V x F sparse incidence matrix, CSR).
 
     Why: a lid's margin is a strip of triangles 0.002-0.004 cm^2 between the lid and the eyeball, and
     pushing the vertices on the eyeball's side out of a turning eyeball, each along its normal, turned
     the strip over: on a look to the left 17 faces of ICT's head_c flipped (2 without the pass; the
     reference: none). Undoing those pushes instead left the lids in the eyeballs: the head crossed
-    itself on 7,849 triangles on a blink against the reference's 7,786."""
+    itself on 7,849 triangles on a blink against the reference's 7,786. Only the faces around the pushed
+    vertices are looked at, then those around the corners carried along: over all faces, each frame, it
+    cost 1.4 ms of a whole head's 7 ms pose (ICT's head_b, 24 frames); so, 0.6 ms."""
+    n_faces = len(triangles)
+    frame, vertex = np.nonzero(pushed)  # where to look: then the corners carried along
     for _ in range(CONTACT_ROUNDS):
-        frame, face = np.nonzero(pushed[:, triangles].any(axis=2))
         if len(frame) == 0:
             return
+        row, face = faces_of[vertex].nonzero()  # each pushed vertex's faces, in its frame
+        keys = np.unique(frame[row] * n_faces + face)
+        frame, face = keys // n_faces, keys % n_faces
         corners = triangles[face]
         now, was = out[frame[:, None], corners], before[frame[:, None], corners]
         side_now = np.einsum("fd,fd->f", np.cross(now[:, 1] - now[:, 0], now[:, 2] - now[:, 0]),
@@ -936,14 +943,12 @@ def carry_pushes_over_turned_faces(out, before, pushed, triangles, rest_normals)
         by = pushed[frame[:, None], corners]  # (T, 3): which corners were pushed
         push = ((now[turned] - was[turned]) * by[:, :, None]).sum(1) / by.sum(1, keepdims=True)
         rows, columns = np.nonzero(~by)
-        frames, vertices = frame[rows], corners[rows, columns]
-        total = np.zeros((len(out), out.shape[1], 3))
-        count = np.zeros(out.shape[:2])
-        np.add.at(total, (frames, vertices), push[rows])
-        np.add.at(count, (frames, vertices), 1.0)
-        carried = count > 0
-        out[carried] = before[carried] + total[carried] / count[carried][:, None]
-        pushed |= carried
+        places, where = np.unique(frame[rows] * out.shape[1] + corners[rows, columns], return_inverse=True)
+        count = np.bincount(where)
+        mean = np.stack([np.bincount(where, push[rows, d]) for d in range(3)], axis=1) / count[:, None]
+        frame, vertex = places // out.shape[1], places % out.shape[1]
+        out[frame, vertex] = before[frame, vertex] + mean
+        pushed[frame, vertex] = True
 
 
 def contacts(target: Mesh, aligned: np.ndarray, parts: list[Part], axes: FaceAxes, eye_distance: float):
@@ -1151,6 +1156,11 @@ class PartMotion:
         self.triangles = target.triangles()
         corners = aligned[self.triangles]
         self.rest_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        import scipy.sparse as sp
+
+        shape = (len(aligned), len(self.triangles))
+        rows, faces = self.triangles.ravel(), np.repeat(np.arange(len(self.triangles)), 3)
+        self.faces_of = sp.csr_matrix((np.ones(len(rows), dtype=bool), (rows, faces)), shape=shape)
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray, jaw: np.ndarray | None = None):
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3).
@@ -1216,6 +1226,8 @@ class PartMotion:
             changed.flat[pushed] = True
             moved |= changed
         if moved.any():
-            carry_pushes_over_turned_faces(out, before, moved, self.triangles, self.rest_normals)
+            carry_pushes_over_turned_faces(
+                out, before, moved, self.triangles, self.rest_normals, self.faces_of
+            )
             self.coincident.join(out)  # a vertex carried along moves its coincident ones with it
         return out
