@@ -313,8 +313,8 @@ def unpartnered(skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin, 
     itself on 366 triangles against the reference's 162). Skin bound far off lies where the resampled
     target has no surface: the back of the head at the cylinder's seam, and the corners of the eye
     sockets, which faced away from the surface nearest them and bound to a vertex up to 2.5 cm away
-    that faces their way; there they took the lid's motion where the reference keeps them still (on a
-    look to the left, 0.14 cm). Bound on the skin with its UV seams welded, as the Retargeter binds it,
+    that faces their way, and took its motion where the reference keeps them still (on a look to the
+    left, 0.14 cm). Bound on the skin with its UV seams welded, as the Retargeter binds it,
     so that a seam's duplicates agree with the welded head; ``sides`` (the skin's and the source's lips,
     core.parts.lip_sides) as the Retargeter takes them."""
     _, kept, resampled = correspondence

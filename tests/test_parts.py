@@ -401,7 +401,7 @@ def test_a_push_that_turns_a_thin_face_over_carries_its_other_corners_along():
     on the eyeball's side out along the eyeball's normal turned them over (ICT's head_c on a look to the
     left: 17 flipped faces, the reference none). The corners not pushed then take the pushed ones' mean
     push, ring by ring, so the face keeps its side; faces the pass did not turn are left alone."""
-    from stages.core.part_motion import carry_pushes_over_turned_faces
+    from stages.core.part_motion import carry_pushes_over_turned_faces, faces_around
 
     # two thin triangles facing +z: a strip 0.02 wide; vertex 3 lies apart, on an untouched triangle
     rest = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.02, 0.0], [1.0, 0.02, 0.0],
@@ -415,9 +415,7 @@ def test_a_push_that_turns_a_thin_face_over_carries_its_other_corners_along():
     out[0, 4] += [0.0, 0.0, 0.5]  # pushed off its plane without turning its triangle
     pushed = np.zeros((1, len(rest)), dtype=bool)
     pushed[0, [0, 4]] = True
-    import scipy.sparse as sp
-
-    faces_of = sp.csr_matrix((np.ones(9, dtype=bool), (triangles.ravel(), np.repeat(np.arange(3), 3))))
+    faces_of = faces_around(triangles, len(rest))
     carry_pushes_over_turned_faces(out, before, pushed, triangles, normals, faces_of)
     now = out[0][triangles]
     sides = np.einsum("fd,fd->f", np.cross(now[:, 1] - now[:, 0], now[:, 2] - now[:, 0]), normals)

@@ -909,11 +909,19 @@ class HiddenSkin:
         return self.rest + self._solve(rhs).reshape(-1, n, 3).transpose(1, 0, 2)
 
 
+def faces_around(triangles: np.ndarray, n_vertices: int):
+    """The triangles around each vertex: a V x F sparse incidence matrix (CSR)."""
+    import scipy.sparse as sp
+
+    rows, faces = triangles.ravel(), np.repeat(np.arange(len(triangles)), 3)
+    return sp.csr_matrix((np.ones(len(rows), dtype=bool), (rows, faces)), shape=(n_vertices, len(triangles)))
+
+
 def carry_pushes_over_turned_faces(out, before, pushed, triangles, rest_normals, faces_of) -> None:
     """Where the collision pass's pushes (``pushed`` (N, V) of ``out``, from ``before``) turned a face
     over against the neutral's (``rest_normals``), move its corners that were not pushed by its pushed
     corners' mean push, in place (then their faces in turn, up to CONTACT_ROUNDS rings). ``faces_of``:
-    the triangles around each vertex (a V x F sparse incidence matrix, CSR).
+    the triangles around each vertex (:func:`faces_around`).
 
     Why: a lid's margin is a strip of triangles 0.002-0.004 cm^2 between the lid and the eyeball, and
     pushing the vertices on the eyeball's side out of a turning eyeball, each along its normal, turned
@@ -1153,14 +1161,11 @@ class PartMotion:
             self.roots = RootCorrection(skin_surface, touching_skin, followed_parts, eye_distance)
         self.coincident = Coincident(aligned, parts)
         self.contacts = contacts(target, aligned, parts, target_axes, source_axes.eye_distance)
+        # what the collision pass's carry looks at (carry_pushes_over_turned_faces)
         self.triangles = target.triangles()
         corners = aligned[self.triangles]
         self.rest_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        import scipy.sparse as sp
-
-        shape = (len(aligned), len(self.triangles))
-        rows, faces = self.triangles.ravel(), np.repeat(np.arange(len(self.triangles)), 3)
-        self.faces_of = sp.csr_matrix((np.ones(len(rows), dtype=bool), (rows, faces)), shape=shape)
+        self.faces_of = faces_around(self.triangles, len(aligned))
 
     def pose(self, skin_result: np.ndarray, source_frames: np.ndarray, jaw: np.ndarray | None = None):
         """Full target vertices (N, V, 3), in the source's frame, from the skin's result (N, skin, 3).
