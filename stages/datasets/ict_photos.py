@@ -240,8 +240,8 @@ def landmarks_path(photo: Path) -> Path:
 
 
 def landmark_paths(captures_dir: Path, targets_dir: Path, pairs=PAIRS) -> list[Path]:
-    photos = [n for n, _ in capture_paths(captures_dir, pairs).values()]
-    photos += [f for _, frames in capture_paths(captures_dir, pairs).values() for f in frames]
+    captures = capture_paths(captures_dir, pairs).values()
+    photos = [neutral for neutral, _ in captures] + [f for _, frames in captures for f in frames]
     photos += list(target_paths(targets_dir, pairs).values())
     photos += [r for refs in reference_paths(targets_dir, pairs).values() for r in refs]
     return [landmarks_path(p) for p in photos]
