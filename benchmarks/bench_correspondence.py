@@ -4,7 +4,9 @@
 
 Source: the ICT face region of one identity, remeshed to ~20k vertices; target:
 another identity, remeshed likewise (another topology). Prints each stage's
-time in-process (files not counted; the landmark render is not part of it),
+time in-process (files not counted; the landmark render is not part of it; nor
+are the libraries the stages import where they use them, scipy's spatial and
+sparse modules, imported first here: a stage's start-up is bench_startup's),
 the sum from alignment through the factored system, and the per-frame cost
 (frames solved in batches, as stages.retarget solves them): for a whole
 capture in one job (the factor serves many frames), for a workflow job of 25
@@ -23,6 +25,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+import scipy.sparse.linalg  # noqa: E402, F401  (see the docstring: imports are not a stage's work)
+import scipy.spatial  # noqa: E402, F401
 
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
 from stages.core.cylinder import (  # noqa: E402

@@ -113,7 +113,7 @@ class Head:
         self.parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
         own = detect_roles(source, find_parts(source, names), source_landmarks).parts if source_parts else []
         self.motion = self.chain.character_motion(target, self.parts, target_landmarks, source, own,
-                                                  source_landmarks)  # fmt: skip
+                                                  source_landmarks, names)  # fmt: skip
         self.retarget = self.chain.retargeter(target, frames=frames, face_names=names, motion=self.motion)
 
     def frames(self, source_frames: np.ndarray) -> np.ndarray:

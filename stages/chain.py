@@ -57,13 +57,16 @@ class Correspondence:
         return skin_retargeter(correspondence, aligned, target, self.frame, motion, method, frames,
                                face_names, self.dense, self.sides_of(target))  # fmt: skip
 
-    def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks):
-        """How the target's parts other than its skin move (stages.retarget.character_motion)."""
+    def character_motion(self, target, parts, target_landmarks, source, source_parts, source_landmarks,
+                         face_names=None):  # fmt: skip
+        """How the target's parts other than its skin move (stages.retarget.character_motion); with the
+        ``face_names`` that :meth:`retargeter` then takes, its skin is bound once for both."""
         aligned = apply_transform(self.to_source, target.vertices)
         frame = None if self.dense else self.frame  # the refined correspondence matches the hidden skin
         correspondence = (self.reduced_source, self.kept, self.resampled_target)
         return character_motion(target, aligned, parts, target_landmarks, source, source_parts,
-                                source_landmarks, frame, correspondence, self.sides_of(target))  # fmt: skip
+                                source_landmarks, frame, correspondence, self.sides_of(target),
+                                face_names)  # fmt: skip
 
     def sides_of(self, target: Mesh):
         """The lips' sides (``sides``) where ``target`` is the mesh they were found on, else None."""

@@ -29,6 +29,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -125,6 +126,34 @@ def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> Non
         snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
 
 
+@dataclass
+class SkinBinding:
+    """The target's mesh, its coincident vertices of one name welded (core.parts.welded), bound to the
+    resampled target (:func:`bind_to_surface`): what the Retargeter carries its frames back through and
+    what :func:`unpartnered` reads. Bound once for both: on a whole head the binding cost 0.77 s of a
+    transfer job, paid twice."""
+
+    tents: Tents  # of the welded mesh
+    keep: np.ndarray  # the mesh's vertices that the welded one keeps
+    unweld: np.ndarray  # per vertex of the mesh, its welded vertex
+    corners: np.ndarray  # per welded vertex: the resampled target's triangle corners it is bound to,
+    weights: np.ndarray  # their weights,
+    offsets: np.ndarray  # and its offset from there
+    face_names: list[str] | None  # what the weld kept apart
+
+    @classmethod
+    def of(cls, mesh: Mesh, points, correspondence, face_names=None, sides=None, resampled_tents=None):
+        """``mesh``'s vertices at ``points`` (in the source's frame); ``correspondence``: (reduced source,
+        kept, resampled target); ``sides``: the mesh's and the source's lips (core.parts.lip_sides)."""
+        _, kept, resampled = correspondence
+        welded_mesh, keep, unweld = welded(mesh, face_names)
+        tents = Tents.of(welded_mesh)
+        lips = None if sides is None else (sides[0][keep], sides[1][kept])
+        surface_tents = Tents.of(resampled) if resampled_tents is None else resampled_tents
+        corners, weights, offsets = bind_to_surface(tents, points[keep], resampled, surface_tents, lips)
+        return cls(tents, keep, unweld, corners, weights, offsets, face_names)
+
+
 class HiddenMotion:
     """Motion of target vertices the cylinder cannot see, from the visible ones around them.
 
@@ -197,13 +226,15 @@ class Retargeter:
         frames: int | None = None,
         face_names: list[str] | None = None,
         sides: tuple[np.ndarray, np.ndarray] | None = None,
+        binding: SkinBinding | None = None,
     ):
         """``frames``: how many frames this will map, where known (it picks the sparse solver).
 
         The target's coincident vertices (of one name, ``face_names``) are solved as one:
         a UV seam split into duplicate vertices stays closed, and gives the welded result.
         ``sides``: the lip of each target vertex and of each source vertex (core.parts.lip_sides),
-        so that one lip binds to that lip alone.
+        so that one lip binds to that lip alone. ``binding``: the target's, made already
+        (:class:`SkinBinding`, the same ``face_names`` and ``sides``): not bound again.
         """
         if not reduced_source.same_topology(resampled_target):
             raise MeshError("the reduced source and the resampled target do not share one topology")
@@ -225,20 +256,22 @@ class Retargeter:
         self.hidden_motion = None
         self.unweld = None
         if aligned_target is not None:
-            target_topology, keep, unweld = welded(target_topology, face_names)
+            made = binding is not None and binding.face_names == face_names
+            if not made or len(binding.unweld) != len(aligned_target):
+                correspondence = (reduced_source, kept, resampled_target)
+                binding = SkinBinding.of(target_topology, aligned_target, correspondence, face_names, sides,
+                                         tents)  # fmt: skip
+            keep = binding.keep
             if len(keep) < len(aligned_target):
-                self.unweld = unweld
+                self.unweld = binding.unweld
                 aligned_target = aligned_target[keep]
                 hidden = None if hidden is None else hidden[keep]
-                sides = None if sides is None else (sides[0][keep], sides[1])
-            target_tents = Tents.of(target_topology)
-            lips = None if sides is None else (sides[0], sides[1][kept])
-            bound = bind_to_surface(target_tents, aligned_target, resampled_target, tents, lips)
-            corners, weights, self.offsets = bound
-            self.binding = SurfacePoints(corners, weights)  # a sparse matrix: faster than gathering corners
+            self.offsets = binding.offsets
+            # a sparse matrix: faster than gathering corners
+            self.binding = SurfacePoints(binding.corners, binding.weights)
             self.aligned_target = aligned_target
             if hidden is not None and hidden.any():
-                self.hidden_motion = HiddenMotion(target_tents, hidden)
+                self.hidden_motion = HiddenMotion(binding.tents, hidden)
 
     def frame(self, source_frame: np.ndarray) -> np.ndarray:
         """Deformed resampled target (reduced source topology), or the target's own vertices."""
@@ -300,12 +333,13 @@ def read_jaw(path: Path, frames: list[str]) -> np.ndarray:
     return matrices
 
 
-def unpartnered(skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin, reach: float, sides=None):
-    """(skin vertices,): which of the target's skin vertices (``skin``: in the source's frame) the
-    correspondence gives no partner on the source's skin, though the cylinder sees them: those that bind to
-    the resampled target where its faces come from another part of the source than its skin
-    (``source_skin``: its skin's vertices; None for a skin-only source), and those that bind farther than
-    ``reach`` from it. Both move as the skin the cylinder cannot see.
+def unpartnered(binding: SkinBinding, kept: np.ndarray, source_skin, reach: float) -> np.ndarray:
+    """(skin vertices,): which of the target's skin vertices (``binding``: the skin's, :class:`SkinBinding`)
+    the correspondence gives no partner on the source's skin, though the cylinder sees them: those that
+    bind to the resampled target (``kept``: its source vertices, topology correction's) where its faces
+    come from another part of the source than its skin (``source_skin``: its skin's vertices; None for a
+    skin-only source), and those that bind farther than ``reach`` from it. Both move as the skin the
+    cylinder cannot see.
 
     A source with parts shows the cylinder its lashes and the eye meshes on its lids, so they take
     partners like its skin; the target's lid margins, next to them, then bound to those faces and
@@ -314,17 +348,12 @@ def unpartnered(skin_mesh: Mesh, skin: np.ndarray, correspondence, source_skin, 
     target has no surface: the back of the head at the cylinder's seam, and the corners of the eye
     sockets, which faced away from the surface nearest them and bound to a vertex up to 2.5 cm away
     that faces their way, and took its motion where the reference keeps them still (on a look to the
-    left, 0.14 cm). Bound on the skin with its UV seams welded, as the Retargeter binds it,
-    so that a seam's duplicates agree with the welded head; ``sides`` (the skin's and the source's lips,
-    core.parts.lip_sides) as the Retargeter takes them."""
-    _, kept, resampled = correspondence
-    mesh, keep, unweld = welded(skin_mesh)
-    lips = None if sides is None else (sides[0][keep], sides[1][kept])
-    corners, _, offsets = bind_to_surface(Tents.of(mesh), skin[keep], resampled, Tents.of(resampled), lips)
-    far = np.linalg.norm(offsets, axis=1) > reach
+    left, 0.14 cm). The skin's own binding, the one its Retargeter carries frames back through, so that
+    a UV seam's duplicates agree with the welded skin."""
+    far = np.linalg.norm(binding.offsets, axis=1) > reach
     if source_skin is not None:
-        far |= ~np.isin(kept[corners], source_skin).all(1)
-    return far[unweld]
+        far |= ~np.isin(kept[binding.corners], source_skin).all(1)
+    return far[binding.unweld]
 
 
 def character_motion(
@@ -338,6 +367,7 @@ def character_motion(
     frame: CylinderFrame | None = None,
     correspondence=None,
     sides=None,
+    face_names: list[str] | None = None,
 ) -> PartMotion | None:
     """How a character's parts move by their roles (core.part_motion); None where the target is one skin.
 
@@ -345,22 +375,27 @@ def character_motion(
     skin-only source; ``frame``: the paper's cylinder, whose hidden skin follows a guide (None with the
     refined correspondence, which matches it); ``correspondence``: (reduced source, kept, resampled
     target), so that skin partnered on the source's other parts moves as hidden skin does; ``sides``:
-    the target's and the source's lips (:func:`lips_of`)."""
+    the target's and the source's lips (:func:`lips_of`); ``face_names``: the target's, as its skin's
+    Retargeter welds by them (:func:`skin_retargeter`), which then takes the skin's binding made here
+    (``skin_binding``)."""
     if len(parts) == 1 and len(parts[0].vertices) == target.n_vertices:
         return None
     axes = FaceAxes.of(target_landmarks)
     bite = bite_of(target, parts, axes, target_landmarks)
     source_parts = source_parts if len(source_parts) > 1 else []
-    elsewhere = None
+    elsewhere = binding = None
     if frame is not None and correspondence is not None:
         skin = role_vertices(parts, "skin")
         source_skin = role_vertices(source_parts, "skin") if source_parts else None
         lips = None if sides is None else (sides[0][skin], sides[1])
+        skin_mesh, skin_names = sub_mesh(target, skin, face_names)
+        binding = SkinBinding.of(skin_mesh, aligned[skin], correspondence, skin_names, lips)
         reach = UNREACHED * FaceAxes.of(source_landmarks).eye_distance
-        elsewhere = unpartnered(sub_mesh(target, skin)[0], aligned[skin], correspondence, source_skin, reach,
-                                lips)  # fmt: skip
-    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
-                      elsewhere, target_landmarks)  # fmt: skip
+        elsewhere = unpartnered(binding, correspondence[1], source_skin, reach)
+    motion = PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
+                        elsewhere, target_landmarks)  # fmt: skip
+    motion.skin_binding = binding
+    return motion
 
 
 def lips_of(target: Mesh, target_landmarks: Landmarks, source: Mesh, source_landmarks: Landmarks):
@@ -398,7 +433,8 @@ def skin_retargeter(
     if not dense and (motion is None or motion.hidden_skin is None):
         known = None if motion is None else motion.skin_hidden
         hidden = known if known is not None else hidden_vertices(skin_mesh.with_vertices(skin), frame)
-    return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names, sides)
+    binding = None if motion is None else motion.skin_binding
+    return Retargeter(*correspondence, skin, skin_mesh, hidden, method, frames, face_names, sides, binding)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -472,7 +508,8 @@ def main(argv: list[str] | None = None) -> int:
                 target_parts = read_parts(args.target_parts, target_neutral.n_vertices)
                 hidden_of = None if args.correspondence == "refined" else frame
                 parts = character_motion(target_neutral, aligned, target_parts, landmarks[0], source_neutral,
-                                         own, landmarks[1], hidden_of, correspondence, sides)  # fmt: skip
+                                         own, landmarks[1], hidden_of, correspondence, sides,
+                                         face_names)  # fmt: skip
             retarget = skin_retargeter(
                 correspondence,
                 aligned,

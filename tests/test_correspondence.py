@@ -11,7 +11,7 @@ from stages.chain import correspond
 from stages.core.cylinder import cylindrical_mesh, face_frame
 from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks, snap_to_surface
 from stages.core.mesh_image_file import ImageExtent
-from stages.core.similarity import AlignmentError, apply_transform, similarity_transform
+from stages.core.similarity import AlignmentError, apply_transform, rigid_motions, similarity_transform
 from stages.datasets.demo import BROAD, actor, demo_weights, grid_face
 from stages.datasets.remesh import remesh
 from stages.evaluation.metrics import error_bins, per_vertex_error
@@ -36,6 +36,21 @@ def test_similarity_is_recovered_exactly_and_never_reflects():
     assert np.linalg.det(similarity_transform(points, mirrored)[:3, :3]) > 0
     with pytest.raises(AlignmentError, match="collinear"):
         similarity_transform(np.outer(np.arange(5.0), [1, 2, 3]), np.outer(np.arange(5.0), [3, 2, 1]))
+
+
+def test_a_batch_of_rigid_motions_is_each_frames_own_fit():
+    """Parts' per-frame motions (teeth, eyeballs, the jaw model's skin) are fitted as one batch."""
+    rng = np.random.default_rng(1)
+    points = rng.normal(size=(40, 3))
+    motions = [random_rigid(k) for k in range(6)]
+    frames = np.stack([apply_transform(m, points) + 1e-3 * rng.normal(size=points.shape) for m in motions])
+    frames[0] = points * [-1, 1, 1]  # a mirror image: the nearest rotation, never a reflection
+    batch = rigid_motions(points, frames)
+    each = np.stack([similarity_transform(points, frame, scale=False) for frame in frames])
+    np.testing.assert_allclose(batch, each, atol=1e-12)
+    assert (np.linalg.det(batch[:, :3, :3]) > 0).all()
+    with pytest.raises(AlignmentError, match="collinear"):
+        rigid_motions(np.outer(np.arange(5.0), [1, 2, 3]), np.outer(np.arange(5.0), [3, 2, 1])[None])
 
 
 @pytest.mark.parametrize(

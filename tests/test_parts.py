@@ -129,7 +129,7 @@ def whole_head(request):
     if whole_source:
         source_parts = detect_roles(source, find_parts(source, names), source_landmarks).parts
     motion = chain.character_motion(
-        target, roles.parts, target_landmarks, source, source_parts, source_landmarks
+        target, roles.parts, target_landmarks, source, source_parts, source_landmarks, names
     )
     skin = chain.retargeter(target, frames=len(frames), face_names=names, motion=motion).frames(list(frames))
     posed = motion.pose(np.asarray(skin), frames)
@@ -214,8 +214,10 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
     source, target, _, result, reference = whole_head
     # measured (bench_whole_head): whole-head source 4.5 %, 34 % and 7.2 %, skin-only source 36 %, 112 % and
     # 57 %; the skin-only source's eye sockets guided by the lid model (core.part_motion.SkinModel): 29.6 %,
-    # the goal of issue #30 30 %, and its mouth socket on the smile by the mouth model: 11.8 %
-    bounds = {"whole-head source": (0.1, 0.5, 0.1), "skin-only source": (0.4, 0.3, 0.15)}[source]
+    # the goal of issue #30 30 %; its mouth socket on the jaw open by the open-mouth model, which reads the
+    # jaw too (core.part_motion.jaw_terms), 10.2 % (the goal 15 %; by the bones' rule 35 %), and on the smile
+    # by the mouth model 10.2 %
+    bounds = {"whole-head source": (0.1, 0.5, 0.1), "skin-only source": (0.15, 0.3, 0.15)}[source]
     frames = (("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES),
               ("smile_brows", MOUTH_SOCKET_VERTICES))  # fmt: skip
     for (frame, vertices), bound in zip(frames, bounds, strict=True):
@@ -354,7 +356,7 @@ def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(whole_source):
     chain = correspond(source, source_landmarks, target, target_landmarks)
     parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
     own = detect_roles(source, find_parts(source, names), source_landmarks).parts if whole_source else []
-    motion = chain.character_motion(target, parts, target_landmarks, source, own, source_landmarks)
+    motion = chain.character_motion(target, parts, target_landmarks, source, own, source_landmarks, names)
     frame = kit.vertices(identity=ACTOR, expression={"jawOpen": 1.0})[: source.n_vertices]
     skin = chain.retargeter(target, frames=1, face_names=names, motion=motion).frames([frame])
     result = chain.to_target_frame(motion.pose(np.asarray(skin), frame[None])[0])
@@ -769,6 +771,42 @@ def test_gums_the_reference_keeps_still_stay_still_beside_its_step_on_a_jaw_open
     assert error.mean() <= 0.06 * motion.mean(), (error.mean(), motion.mean())
 
 
+def test_the_open_mouth_model_poses_the_socket_on_a_held_out_face_from_its_skin_and_its_jaw():
+    """The open-mouth model (stages/core/mouth_open_model.json) reads the jaw's motion as well as the skin
+    the cylinder sees: on the ICT capture's actor, which it was not fitted on, posed on that face's own skin
+    and lower teeth, a jaw open leaves its mouth socket 4.1 % of its motion off (measured); the neutral,
+    none. The mouth model, off the skin alone, 4.6 %, but through the chain 44 % (docs/method.md)."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.core.cylinder import face_frame, hidden_vertices
+    from stages.core.part_motion import MOUTH_SKIN_REACH, SkinModel, skin_of
+    from stages.core.similarity import rigid_motions
+    from stages.datasets.ict_capture import ACTOR
+    from stages.datasets.ict_facekit import FACE_REGION_VERTICES, MOUTH_SOCKET_VERTICES, ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    neutral = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
+    frames = np.stack([neutral.vertices, kit.vertices(identity=ACTOR, expression=EXPRESSIONS["jaw_open"])])
+    landmarks = Landmarks(neutral.vertices[kit.info["idx_to_landmark_verts"]])
+    hidden = np.flatnonzero(hidden_vertices(kit.face_region(neutral.vertices), face_frame(landmarks)))
+    corner_face = np.repeat(np.arange(neutral.n_faces), neutral.face_vertex_counts)
+    corners_hidden = np.isin(neutral.face_vertex_indices, hidden)
+    touches = np.bincount(corner_face, corners_hidden, minlength=neutral.n_faces)
+    first = neutral.face_vertex_indices[neutral.face_starts]
+    seen = skin_of(neutral, np.flatnonzero((first < FACE_REGION_VERTICES) & (touches == 0)))
+    socket = SkinModel("mouth_open_model.json", neutral.vertices, neutral, landmarks, seen, [],
+                       MOUTH_SOCKET_VERTICES, MOUTH_SKIN_REACH)  # fmt: skip
+    assert len(socket.vertices) == len(MOUTH_SOCKET_VERTICES)
+    lower_teeth = np.arange(19247, 21451)  # ICT's (its README's vertex ranges)
+    jaw = rigid_motions(neutral.vertices[lower_teeth], frames[:, lower_teeth])
+    posed = socket.pose(frames, np.repeat(np.eye(4)[None], 2, axis=0), jaw)
+    rest = neutral.vertices[socket.vertices]
+    assert np.abs(posed[0] - rest).max() <= 1e-9  # a still skin and a still jaw: a still socket
+    error = np.linalg.norm(posed[1] - frames[1, socket.vertices], axis=1).mean()
+    motion = np.linalg.norm(frames[1, socket.vertices] - rest, axis=1).mean()
+    assert motion > 1.0 and error <= 0.06 * motion, error / motion
+
+
 def test_a_lid_part_moves_by_the_lid_model_card_by_card_as_a_whole_or_not_at_all():
     """A target's piece (a lash card) takes the lid model's points of the model's card matched to it. A
     card lying off the model by more than LID_REACH on the mean keeps the wrap as a whole: taking the
@@ -812,17 +850,18 @@ def test_skin_bound_far_from_the_resampled_target_has_no_partner_there():
     head's back at the cylinder's seam) bound up to 2.5 cm away on ICT's heads and took that place's
     motion: it moves as the skin the cylinder cannot see instead (retarget.unpartnered). So does skin
     bound to faces that come from the source's other parts."""
-    from stages.retarget import unpartnered
+    from stages.retarget import SkinBinding, unpartnered
 
     resampled = quad_grid(12, 10, size=10.0)  # on z = 0; the reduced source is the same grid
     kept = np.arange(resampled.n_vertices)
+    correspondence = (resampled, kept, resampled)
     skin = quad_grid(12, 10, size=10.0)
     lifted = skin.vertices.copy()
     lifted[5, 2] = 2.0  # one vertex 2 above the surface, the rest on it
-    far = unpartnered(skin, lifted, (resampled, kept, resampled), None, reach=0.5)
+    far = unpartnered(SkinBinding.of(skin, lifted, correspondence), kept, None, reach=0.5)
     assert far.tolist() == [k == 5 for k in range(skin.n_vertices)]
     # the source's skin is all but the grid's first row: the skin above that row has no skin partner
     first_row = np.flatnonzero(resampled.vertices[:, 1] == resampled.vertices[:, 1].min())
     source_skin = np.setdiff1d(kept, first_row)
-    elsewhere = unpartnered(skin, skin.vertices, (resampled, kept, resampled), source_skin, reach=0.5)
+    elsewhere = unpartnered(SkinBinding.of(skin, skin.vertices, correspondence), kept, source_skin, reach=0.5)
     assert elsewhere[first_row].all() and elsewhere.sum() < 2 * len(first_row)

@@ -43,7 +43,7 @@ from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
 from stages.core.parts import FaceAxes, Part, sheets, sub_mesh, weld_map
-from stages.core.similarity import similarity_transform
+from stages.core.similarity import rigid_motions, similarity_transform
 from stages.core.vtc import Tents, factorize_spd
 
 JAW_LANDMARKS = (7, 8, 9)  # the chin
@@ -81,11 +81,11 @@ JAW_RAMP = 2.0  # degrees of opening over which the jaw's motion fades in from t
 LID_REACH = 0.04
 LID_SKIN_REACH = 0.02
 MOUTH_SKIN_REACH = 0.08  # the mouth model's (ICT's mouth socket lies up to 0.064 from it on ict_b)
-# The mouth model guides the mouth socket while the jaw stays near the bite, and gives way to the bones'
-# rule as it opens, over these degrees of opening (SkinModel). Over a whole jaw open it sent the socket
-# through the teeth (bench_whole_head, eight heads: the head crossing itself on 8,027 triangles against
-# the reference's 7,228, the bones' rule 7,085); on a smile it kept the socket from folding (ict_b, skin
-# only: 51 flipped faces against 314, 10 % of its motion off against 57 %).
+# The mouth socket has two models (SkinModel): the mouth model, read off the skin alone, while the jaw stays
+# near the bite, and the open-mouth model, which reads the jaw's motion too (jaw_terms), as it opens, over
+# these degrees of opening. Over a whole jaw open the mouth model sent the socket through the teeth
+# (bench_whole_head, eight heads: the head crossing itself on 8,027 triangles against the reference's
+# 7,228); on a smile it keeps the socket from folding (ict_b, skin only: 51 flipped faces against 314).
 MOUTH_MODEL_OPENING = (2.0, 8.0)
 # A lid part's motion is the wrap's at its roots and the lid model's from LID_RAMP along it (eye
 # distances, about a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept on
@@ -150,19 +150,18 @@ class RigidRegion:
         """(N, 4, 4): the region's rigid motion from the neutral to each frame."""
         if len(self.vertices) < 3:  # nothing to follow: no motion
             return np.repeat(np.eye(4)[None], len(frames), axis=0)
-        points = neutral[self.vertices]
-        return np.stack([similarity_transform(points, frame[self.vertices], scale=False) for frame in frames])
+        return rigid_motions(neutral[self.vertices], np.take(frames, self.vertices, axis=1))
 
 
 def motion_terms(axes: FaceAxes, centre: np.ndarray, rest: np.ndarray, moved: np.ndarray) -> np.ndarray:
-    """(6,): the rigid motion taking ``rest`` (in the face's axes) to ``moved`` (in the source's frame), as
-    its rotation vector and where it takes ``centre`` less ``centre``, in the face's axes (JawFromSkin)."""
+    """(N, 6): the rigid motions taking ``rest`` (P, 3, in the face's axes) to each of ``moved`` (N, P, 3,
+    in the source's frame), as its rotation vector and where it takes ``centre`` less ``centre``, in the
+    face's axes (JawFromSkin)."""
     from scipy.spatial.transform import Rotation
 
-    fit = similarity_transform(rest, axes.local(moved), scale=False)
-    return np.concatenate(
-        [Rotation.from_matrix(fit[:3, :3]).as_rotvec(), fit[:3, :3] @ centre + fit[:3, 3] - centre]
-    )
+    fit = rigid_motions(rest, axes.local(moved))
+    turn = Rotation.from_matrix(fit[:, :3, :3]).as_rotvec()
+    return np.concatenate([turn, fit[:, :3, :3] @ centre + fit[:, :3, 3] - centre], axis=1)
 
 
 @cache
@@ -272,12 +271,9 @@ class JawFromSkin:
     def features(self, frames: np.ndarray) -> np.ndarray:
         """(N, 6 per region): each region's rigid motion from the neutral, as (rotation vector, where it
         takes the chin's centre less the centre), in the face's axes."""
-        rows = []
-        for frame in frames:
-            row = [motion_terms(self.axes, self.centre, rest, frame[region])
-                   for region, rest in zip(self.regions, self.rest, strict=True)]  # fmt: skip
-            rows.append(np.concatenate(row))
-        return np.array(rows)
+        terms = [motion_terms(self.axes, self.centre, rest, np.take(frames, region, axis=1))
+                 for region, rest in zip(self.regions, self.rest, strict=True)]  # fmt: skip
+        return np.concatenate(terms, axis=1)
 
     def motions(self, neutral: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """(N, 4, 4): the jaw's rigid motion per frame, in the source's frame (``neutral``: unused, as
@@ -302,6 +298,21 @@ def jaw_turn(skull: np.ndarray, jaw: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return relative, Rotation.from_matrix(relative[:, :3, :3]).as_rotvec()
 
 
+JAW_TERMS = 6  # a region model's terms of the jaw's motion (jaw_terms)
+
+
+def jaw_terms(relative: np.ndarray, origin: np.ndarray, to_units: np.ndarray) -> np.ndarray:
+    """(N, JAW_TERMS): the jaw's motions within the skull (N, 4, 4; :func:`jaw_turn`) in a region's units
+    (SkinModel): the turn as a rotation vector, and where it takes the region's ``origin`` less the origin;
+    ``to_units``: offsets -> the region's units (a scaled rotation, no mirror)."""
+    from scipy.spatial.transform import Rotation
+
+    scale = np.cbrt(np.linalg.det(to_units))
+    turns = Rotation.from_matrix(relative[:, :3, :3]).as_rotvec() @ to_units.T / scale
+    shifts = (relative[:, :3, :3] @ origin + relative[:, :3, 3] - origin) @ to_units.T
+    return np.concatenate([turns, shifts], axis=1)
+
+
 def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """The jaw's motions (N, 4, 4), held at the neutral's bite where they would close it further.
 
@@ -323,9 +334,9 @@ def without_closing(skull: np.ndarray, jaw: np.ndarray, axis: np.ndarray) -> np.
 
 
 def mouth_model_share(opening: np.ndarray) -> np.ndarray:
-    """Per frame, the mouth model's share of the mouth socket's guide from the jaw's ``opening``
-    (degrees about the hinge, :func:`jaw_turn`): 1 below MOUTH_MODEL_OPENING[0] (or a closing), none
-    past [1]."""
+    """Per frame, the mouth model's share of the mouth socket's guide against the open-mouth model's, from
+    the jaw's ``opening`` (degrees about the hinge, :func:`jaw_turn`): 1 below MOUTH_MODEL_OPENING[0] (or a
+    closing), none past [1]."""
     first, last = MOUTH_MODEL_OPENING
     return np.clip((last - opening) / (last - first), 0.0, 1.0)
 
@@ -484,7 +495,8 @@ class SkinModel:
     """Parts and hidden skin moved by the visible skin around them, through a region model fitted on ICT
     FaceKit (workflow/scripts/fit_region_models.py; docs/method.md has its figures), for a source without
     them: the *lid model* (``lid_model.json``: lashes, eye meshes, eye sockets) and the *mouth model*
-    (``mouth_model.json``: the mouth socket, while the jaw is near closed: MOUTH_MODEL_OPENING).
+    (``mouth_model.json``: the mouth socket while the jaw is near closed, ``mouth_open_model.json`` as it
+    opens, from the skin and the jaw: :func:`jaw_terms`; MOUTH_MODEL_OPENING).
 
     A model holds ICT's parts and hidden skin of its region as points in the region's units
     (:func:`region_units`; both eyes as the left one), visible skin points around them (its *handles*)
@@ -511,6 +523,7 @@ class SkinModel:
         self.region = model["region"]
         handles, points = np.asarray(model["handles"]), np.asarray(model["points"])
         size = int(model["basis size"])
+        self.jaw_terms = int(model.get("jaw terms", 0))  # after the basis's, in each point's map
         self.basis = handles[:, 3:].reshape(3 * len(handles), size)  # a handle's x, y, z rows in turn
         # aligned offsets = linear @ the target's own offsets (a similarity: exact)
         centre, aligned_centre = target.vertices.mean(0), aligned.mean(0)
@@ -526,26 +539,32 @@ class SkinModel:
             at = handles[:, :3] @ np.linalg.inv(matrix).T + origin  # in the target's frame
             snapped, corners, weights = closest_points(skin, (at - centre) @ linear.T + aligned_centre)
             to_units = matrix @ np.linalg.inv(linear)  # aligned offsets -> the region's units
-            # each point's map back in aligned offsets: (point, basis, 3)
-            maps = points[row, 4:].reshape(-1, size, 3) @ np.linalg.inv(to_units).T
-            maps = maps.transpose(1, 0, 2).reshape(size, -1)  # (basis, point x 3): one matrix product
-            self.sides.append((SurfacePoints(corners, weights), snapped, to_units, maps))
+            terms = size + self.jaw_terms
+            # each point's map back in aligned offsets: (point, terms, 3)
+            maps = points[row, 4:].reshape(-1, terms, 3) @ np.linalg.inv(to_units).T
+            maps = maps.transpose(1, 0, 2).reshape(terms, -1)  # (terms, point x 3): one matrix product
+            aligned_origin = (origin - centre) @ linear.T + aligned_centre
+            self.sides.append((SurfacePoints(corners, weights), snapped, to_units, maps, aligned_origin))
             chosen.append(near)
         self.vertices = np.concatenate(chosen) if chosen else np.zeros(0, dtype=np.int64)
         self.rest = aligned[self.vertices]
 
-    def pose(self, posed: np.ndarray, skull: np.ndarray) -> np.ndarray:
-        """(N, K, 3): :attr:`vertices` posed, from the frames' visible skin ``posed`` (N, V, 3) and the
-        skull's motion (N, 4, 4)."""
+    def pose(self, posed: np.ndarray, skull: np.ndarray, jaw: np.ndarray | None = None) -> np.ndarray:
+        """(N, K, 3): :attr:`vertices` posed, from the frames' visible skin ``posed`` (N, V, 3), the
+        skull's motion (N, 4, 4) and, for a model with jaw terms, the jaw's (N, 4, 4)."""
         still_skull = (skull == np.eye(4)).all()
+        relative = None if not self.jaw_terms else jaw_turn(skull, jaw)[0]
         moved = []
-        for handles, rest, to_units, maps in self.sides:
+        for handles, rest, to_units, maps, origin in self.sides:
             at = handles.on(posed)
             if not still_skull:  # the handles' motion within the skull
                 inverse = np.linalg.inv(skull)
                 at = at @ inverse[:, :3, :3].transpose(0, 2, 1) + inverse[:, None, :3, 3]
             offsets = ((at - rest) @ to_units.T).reshape(len(posed), -1)
-            moved.append(((offsets @ self.basis) @ maps).reshape(len(posed), -1, 3))
+            terms = offsets @ self.basis
+            if relative is not None:
+                terms = np.concatenate([terms, jaw_terms(relative, origin, to_units)], axis=1)
+            moved.append((terms @ maps).reshape(len(posed), -1, 3))
         out = self.rest + np.concatenate(moved, axis=1)
         if still_skull:
             return out
@@ -821,7 +840,7 @@ class HiddenSkin:
 
     def __init__(
         self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
-        eye_distance: float, modelled: np.ndarray | None = None, gated: np.ndarray | None = None,
+        eye_distance: float, modelled: np.ndarray | None = None, yielding: np.ndarray | None = None,
         throat: np.ndarray | None = None,
     ):  # fmt: skip
         import scipy.sparse as sp
@@ -853,17 +872,17 @@ class HiddenSkin:
         # from its eye sockets. On a blink onto ict_b (skin-only source), the eye sockets were 112 % of
         # their motion off guided by it, 39 % by the lid model blended with it as it fades, 25 % by the
         # lid model alone.
-        # A gated model (the mouth model, per modelled vertex in ``gated``) blends in over its rule's guide
-        # frame by frame (pose's ``share``), kept to as firmly as that guide.
-        self.model_rows = self.model_columns = self.gated = None
+        self.model_rows = self.model_columns = None
         if modelled is not None:
             rows = np.flatnonzero(np.isin(hidden, modelled) & (follow < 1))
             if len(rows):
                 self.model_rows = rows
                 self.model_columns = positions_in(hidden[rows], modelled)
-                self.gated = np.zeros(len(rows), dtype=bool) if gated is None else gated[self.model_columns]
+                # a yielding model's guide gives way to the source's own hidden skin as that nears
+                yields = np.zeros(len(rows), dtype=bool) if yielding is None else yielding[self.model_columns]
+                self.model_keep = np.where(yields, follow[rows], 0.0)[None, :, None]
                 follow = follow.copy()
-                follow[rows[~self.gated]] = 1.0
+                follow[rows] = 1.0
         # the guide: the source's own hidden skin where near, else the bones; trusted as much as either
         deep = fade / np.maximum(1.0 - fade, 1e-3)  # firmer inwards: fully the guide where deepest
         bone = BONE_STIFFNESS + (THROAT_STIFFNESS - BONE_STIFFNESS) * (0.0 if throat is None else throat)
@@ -883,11 +902,11 @@ class HiddenSkin:
         self._solve = factorize_spd(system.tocsc())
 
     def pose(self, posed: np.ndarray, guessed: np.ndarray, skull, jaw, source_frames: np.ndarray,
-             modelled: np.ndarray | None = None, share: np.ndarray | None = None):  # fmt: skip
+             modelled: np.ndarray | None = None, yielding: np.ndarray | None = None):  # fmt: skip
         """(N, H, 3): the hidden vertices, from the frames' skin so far ``posed`` (N, V, 3; the visible skin
         VTC's), VTC's guess ``guessed`` (N, H, 3), the rigid motions, the region models' vertices
-        (:class:`SkinModel`, N x ``modelled`` x 3; None without them) and per frame the gated models'
-        share of the guide (N,)."""
+        (:class:`SkinModel`, N x ``modelled`` x 3; None without them) and per frame how far the yielding
+        models' guides give way (N,; None: wholly)."""
         # blends as a + w (b - a): fewer passes over (N, H, 3) than w b + (1 - w) a
         with_jaw = transform_points(jaw, self.rest)
         rigid = with_jaw + self.skull_weight * (transform_points(skull, self.rest) - with_jaw)
@@ -897,10 +916,8 @@ class HiddenSkin:
             guide = followed + self.guide_rigid[None, :, None] * (rigid - followed)
         if self.model_rows is not None:
             taken = modelled[:, self.model_columns]
-            if self.gated.any():
-                own = guide[:, self.model_rows[self.gated]]
-                taken[:, self.gated] = own + share[:, None, None] * (taken[:, self.gated] - own)
-            guide[:, self.model_rows] = taken
+            keep = self.model_keep if yielding is None else self.model_keep * yielding[:, None, None]
+            guide[:, self.model_rows] = taken + keep * (guide[:, self.model_rows] - taken)
         n = len(posed)
         shift = (guide - self.rest) * self.pull + GUIDE_FLOOR * (guessed - self.rest)
         around = np.take(posed, self.around, axis=1) - self.aligned_around
@@ -1104,6 +1121,7 @@ class PartMotion:
         skin_surface = skin_of(surface, skin_faces)  # what wrapped parts and roots bind to
         touching_skin = on_skin(aligned, self.skin)
         self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
+        self.skin_binding = None  # the skin's binding to the resampled target, where stages.retarget made one
         hidden = np.zeros(0, dtype=np.int64)
         if frame is not None:
             self.skin_hidden = hidden_vertices(sub_mesh(surface, self.skin)[0], frame)
@@ -1114,7 +1132,8 @@ class PartMotion:
         # (SkinModel), read off the visible skin
         self.skin_models: list[SkinModel] = []
         self.modelled = np.zeros(0, dtype=np.int64)  # their vertices, in the order of their poses
-        gated = np.zeros(0, dtype=bool)  # per modelled vertex: the mouth model's, which the jaw gates
+        yielding = np.zeros(0, dtype=bool)  # per modelled vertex: the mouth models' (HiddenSkin)
+        self.mouth_open = None  # (the open-mouth model, its vertices' columns among the modelled)
         lid_parts: list[np.ndarray] = []  # per wrapped part, its vertices the lid model moves
         if target_landmarks is not None and (wrapped or len(hidden)):
             corner_face = np.repeat(np.arange(target.n_faces), target.face_vertex_counts)
@@ -1127,8 +1146,14 @@ class PartMotion:
                 model = SkinModel(name, aligned, target, target_landmarks, seen, model_parts, free, reach)
                 if len(model.vertices):
                     self.skin_models.append(model)
+                    columns = np.arange(len(self.modelled), len(self.modelled) + len(model.vertices))
                     self.modelled = np.concatenate([self.modelled, model.vertices])
-                    gated = np.r_[gated, np.full(len(model.vertices), model.region == "mouth")]
+                    yielding = np.r_[yielding, np.full(len(model.vertices), model.region == "mouth")]
+                    if model.region == "mouth":  # its points are the mouth model's, so are its vertices
+                        opened = SkinModel("mouth_open_model.json", aligned, target, target_landmarks, seen,
+                                           model_parts, free, reach)  # fmt: skip
+                        assert (opened.vertices == model.vertices).all()
+                        self.mouth_open = (opened, columns)
             lid_parts = [v[np.isin(v, self.modelled)] for v in wrapped]
             lid_parts = [v for v in lid_parts if len(v)]
         self.attached = np.sort(np.concatenate(wrapped)) if wrapped else np.zeros(0, dtype=np.int64)
@@ -1152,7 +1177,7 @@ class PartMotion:
             edges = tents.tail, tents.head
             self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
                                           skull_weight(hidden), bones, edges,
-                                          source_axes.eye_distance, self.modelled, gated,
+                                          source_axes.eye_distance, self.modelled, yielding,
                                           throat_weight(hidden))  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
@@ -1180,14 +1205,19 @@ class PartMotion:
             jaw = without_closing(skull, jaw, self.hinge_axis)
         modelled = None  # off the visible skin: first
         if self.skin_models:
-            modelled = np.concatenate([model.pose(out, skull) for model in self.skin_models], axis=1)
+            modelled = np.concatenate([model.pose(out, skull, jaw) for model in self.skin_models], axis=1)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             guessed = np.take(out, hidden, axis=1)
-            share = None  # only where the mouth model guides some of it
-            if self.hidden_skin.gated is not None and self.hidden_skin.gated.any():
+            yielding = None
+            if self.mouth_open is not None:  # the mouth models by the opening (MOUTH_MODEL_OPENING)
+                opened, columns = self.mouth_open
                 share = mouth_model_share(np.degrees(jaw_turn(skull, jaw)[1] @ self.hinge_axis))
-            out[:, hidden] = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled, share)
+                posed_open = opened.pose(out, skull, jaw)
+                modelled[:, columns] = posed_open + share[:, None, None] * (modelled[:, columns] - posed_open)
+                yielding = 1.0 - share
+            posed_hidden = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled, yielding)
+            out[:, hidden] = posed_hidden
         with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
         out[:, with_skull] = transform_points(skull, self.aligned[with_skull])
         out[:, with_jaw] = transform_points(jaw, self.aligned[with_jaw])

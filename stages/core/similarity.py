@@ -44,6 +44,31 @@ def similarity_transform(moving: np.ndarray, fixed: np.ndarray, scale: bool = Tr
     return matrix
 
 
+def rigid_motions(rest: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(N, 4, 4): :func:`similarity_transform` with ``scale=False`` from ``rest`` (P, 3) to each of
+    ``frames`` (N, P, 3), as one batch: a capture's per-frame part motions (teeth, eyeballs, the jaw
+    model's skin regions) cost a Python loop of small SVDs otherwise (bench_whole_head's speed table)."""
+    rest, frames = np.asarray(rest, dtype=np.float64), np.asarray(frames, dtype=np.float64)
+    if len(rest) < 3 or frames.shape[1:] != rest.shape or rest.shape[1] != 3:
+        shapes = f"{rest.shape} and {frames.shape}"
+        raise AlignmentError(f"need (P >= 3, 3) points and (N, P, 3) frames of them, got {shapes}")
+    if not (np.isfinite(rest).all() and np.isfinite(frames).all()):
+        raise AlignmentError("corresponding points contain NaN or infinite values")
+    mu_m, mu_f = rest.mean(0), frames.mean(1)
+    a, b = rest - mu_m, frames - mu_f[:, None]
+    u, sigma, vt = np.linalg.svd(np.einsum("npi,pj->nij", b, a) / len(a))
+    if (sigma[:, 1] <= 1e-12 * np.maximum(sigma[:, 0], 1e-300)).any():
+        raise AlignmentError("the corresponding points are (nearly) collinear; rotation is undefined")
+    flip = np.sign(np.linalg.det(u @ vt))
+    flip[flip == 0] = 1.0
+    u[:, :, 2] *= flip[:, None]  # u @ diag(1, 1, flip): no reflection
+    rotation = u @ vt
+    matrix = np.repeat(np.eye(4)[None], len(frames), axis=0)
+    matrix[:, :3, :3] = rotation
+    matrix[:, :3, 3] = mu_f - rotation @ mu_m
+    return matrix
+
+
 def apply_transform(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (N, 3) mapped by a 4 x 4 affine matrix, or (N, 2) by a 3 x 3 one."""
     d = len(matrix) - 1

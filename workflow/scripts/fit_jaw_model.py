@@ -110,7 +110,7 @@ def samples(kit: ICTFaceKit, identity: dict[str, float], expressions, regions):
     jaw = JawFromSkin(neutral, SKIN, landmarks, FaceAxes.of(landmarks), unfitted)
     frames = np.stack([kit.vertices(identity=identity, expression=w) for w in expressions])
     rest = jaw.axes.local(neutral[LOWER_TEETH])  # the teeth's own rigid motion, in the same terms
-    teeth = np.array([motion_terms(jaw.axes, jaw.centre, rest, frame[LOWER_TEETH]) for frame in frames])
+    teeth = motion_terms(jaw.axes, jaw.centre, rest, frames[:, LOWER_TEETH])
     return jaw.features(frames), teeth, jaw, neutral, frames
 
 

@@ -45,10 +45,11 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from fit_jaw_model import EXPRESSIONS as JAW_EXPRESSIONS  # noqa: E402
-from fit_jaw_model import expression_mixes, identity_mixes  # noqa: E402
+from fit_jaw_model import LOWER_TEETH, expression_mixes, identity_mixes  # noqa: E402
 
 from stages.core.mesh_io import Mesh  # noqa: E402
-from stages.core.part_motion import REGION_SIDES, region_units  # noqa: E402
+from stages.core.part_motion import JAW_TERMS, REGION_SIDES, jaw_terms, region_units  # noqa: E402
+from stages.core.similarity import rigid_motions  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, landmarks_of  # noqa: E402
 from stages.datasets.ict_facekit import (  # noqa: E402
     EYE_SOCKET_VERTICES,
@@ -84,6 +85,8 @@ class Region:
     handle_stride: int
     expressions: list[dict]
     scored: dict[str, dict]
+    jaw: bool = False  # whether each point's motion takes the jaw's too (core.part_motion.jaw_terms)
+    seen_handles: bool = False  # handles only on skin the cylinder sees (face_hidden)
 
 
 REGIONS = {
@@ -115,12 +118,50 @@ REGIONS = {
         list(JAW_EXPRESSIONS),
         {"smile": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0}, "jaw open": {"jawOpen": 1.0}},
     ),
+    "mouth_open_model.json": Region(  # the mouth model's points and handles, and the jaw's terms
+        "mouth",
+        8,  # bench_whole_head's six heads on the model's mesh, skin-only source, the socket on a jaw open
+        # (median, worst head): 8, 13.6 % and 16.7 % off; 12, 14.3 % and 21.1 %; 16, 16.2 % and 22.5 %,
+        # and the worst head's socket folded on 67 and 78 faces against 12
+        {},
+        {"mouth socket": MOUTH_SOCKET_VERTICES},
+        None,
+        0.35,
+        2,
+        list(JAW_EXPRESSIONS),
+        {"smile": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0}, "jaw open": {"jawOpen": 1.0}},
+        jaw=True,
+        # on skin the cylinder sees, which VTC moves: with handles on the inner lips too, which a target's
+        # handles cannot bind to, the socket was 44 % of its motion off on ict_b's jaw open, not 18 %
+        seen_handles=True,
+    ),
 }
 
 
 def in_units(kit: ICTFaceKit, vertices: np.ndarray, region: str, side: int) -> np.ndarray:
     origin, matrix = region_units(landmarks_of(kit, kit.neutral.with_vertices(vertices)), region, side)
     return (vertices - origin) @ matrix.T
+
+
+def face_hidden(kit: ICTFaceKit, vertices: np.ndarray) -> np.ndarray:
+    """Per face region vertex, whether the cylinder cannot see it (the inner lips, the nostrils): skin
+    that VTC does not move, so no handle lies there (a target's handles bind to the skin it sees,
+    core.part_motion.PartMotion)."""
+    from stages.core.cylinder import face_frame, hidden_vertices
+
+    frame = face_frame(landmarks_of(kit, kit.neutral.with_vertices(vertices)))
+    return hidden_vertices(kit.face_region(vertices), frame)
+
+
+def seen_skin(kit: ICTFaceKit, mesh: Mesh) -> Mesh:
+    """The face region's faces that touch no hidden vertex (:func:`face_hidden`), as the handles' skin."""
+    from stages.core.part_motion import skin_of
+
+    hidden = np.flatnonzero(face_hidden(kit, mesh.vertices))
+    corner_face = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    touches = np.bincount(corner_face, np.isin(mesh.face_vertex_indices, hidden), minlength=mesh.n_faces) > 0
+    first = mesh.face_vertex_indices[mesh.face_starts]
+    return skin_of(mesh, np.flatnonzero((first < FACE_REGION_VERTICES) & ~touches))
 
 
 def chosen_vertices(kit: ICTFaceKit, model: Region) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -135,7 +176,8 @@ def chosen_vertices(kit: ICTFaceKit, model: Region) -> dict[int, tuple[np.ndarra
     points = every
     if model.point_radius is not None:
         points = every[np.linalg.norm(first[every], axis=1) < model.point_radius]
-    handles = FACE[np.linalg.norm(first[FACE], axis=1) < model.handle_radius][:: model.handle_stride]
+    skin = FACE[~face_hidden(kit, neutral)] if model.seen_handles else FACE
+    handles = skin[np.linalg.norm(first[skin], axis=1) < model.handle_radius][:: model.handle_stride]
     chosen = {sides[-1]: (points, handles)}
     for side in sides[:-1]:
         other = in_units(kit, neutral, model.region, side)
@@ -163,12 +205,17 @@ def sheet_ids(kit: ICTFaceKit, model: Region, points: np.ndarray) -> np.ndarray:
     return ids
 
 
+def jaw_motions(neutral: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(N, 4, 4): ICT's lower teeth's rigid motion per frame (its skull stays)."""
+    return rigid_motions(neutral[LOWER_TEETH], frames[:, LOWER_TEETH])
+
+
 def fit(kit: ICTFaceKit, model: Region, training: list[dict], chosen) -> dict:
-    offsets, answers, point_places, handle_places = [], [], [], []
+    offsets, answers, jaws, point_places, handle_places = [], [], [], [], []
     for k, identity in enumerate(training):
         neutral = kit.vertices(identity=identity)
         expressions = model.expressions + expression_mixes(kit, 60, seed=k)
-        frames = [kit.vertices(identity=identity, expression=w) for w in expressions]
+        frames = np.stack([kit.vertices(identity=identity, expression=w) for w in expressions])
         for side, (points, handles) in chosen.items():
             origin, matrix = region_units(
                 landmarks_of(kit, kit.neutral.with_vertices(neutral)), model.region, side
@@ -178,14 +225,20 @@ def fit(kit: ICTFaceKit, model: Region, training: list[dict], chosen) -> dict:
             for frame in frames:
                 offsets.append(((frame[handles] - neutral[handles]) @ matrix.T).ravel())
                 answers.append(((frame[points] - neutral[points]) @ matrix.T).ravel())
+            if model.jaw:
+                jaws.append(jaw_terms(jaw_motions(neutral, frames), origin, matrix))
     offsets, answers = np.array(offsets), np.array(answers)
     _, singular, directions = np.linalg.svd(offsets, full_matrices=False)
     size = model.basis_size
     basis = directions[:size].T  # (3 handles, size)
-    maps = np.linalg.lstsq(offsets @ basis, answers, rcond=None)[0]  # (size, 3 points)
+    terms = offsets @ basis
+    if model.jaw:
+        terms = np.concatenate([terms, np.concatenate(jaws)], axis=1)
+    maps = np.linalg.lstsq(terms, answers, rcond=None)[0]  # (terms, 3 points)
     kept = float((singular[:size] ** 2).sum() / (singular**2).sum())
     print(f"{len(offsets)} samples; the basis keeps {kept:.4f} of the handles' motion")
-    per_point = maps.reshape(size, -1, 3).transpose(1, 0, 2).reshape(-1, 3 * size)
+    width = terms.shape[1]
+    per_point = maps.reshape(width, -1, 3).transpose(1, 0, 2).reshape(-1, 3 * width)
     sheet = sheet_ids(kit, model, chosen[REGION_SIDES[model.region][-1]][0])
     point_rows = np.column_stack([np.mean(point_places, axis=0), sheet, per_point])
     handle_rows = np.column_stack([np.mean(handle_places, axis=0), basis.reshape(-1, 3 * size)])
@@ -204,16 +257,20 @@ def scores(kit: ICTFaceKit, name: str, model: Region, held_out: dict) -> list[di
     for face, identity in held_out.items():
         neutral = kit.vertices(identity=identity)
         mesh = Mesh(neutral, kit.neutral.face_vertex_counts, kit.neutral.face_vertex_indices)
-        skin = skin_of(
-            mesh, np.flatnonzero(mesh.face_vertex_indices[mesh.face_starts] < FACE_REGION_VERTICES)
-        )
+        if model.seen_handles:
+            skin = seen_skin(kit, mesh)
+        else:
+            skin = skin_of(
+                mesh, np.flatnonzero(mesh.face_vertex_indices[mesh.face_starts] < FACE_REGION_VERTICES)
+            )
         hidden = np.concatenate(list(model.skin.values()))
         moved = SkinModel(name, neutral, mesh, landmarks_of(kit, mesh), skin, list(model.parts.values()),
                           hidden, reach)  # fmt: skip
         row = {"face": face, "identity": identity}
         for label, expressions in [*((k, [w]) for k, w in model.scored.items()), ("random mixes", mixes)]:
             frames = np.stack([kit.vertices(identity=identity, expression=w) for w in expressions])
-            posed = moved.pose(frames, np.repeat(np.eye(4)[None], len(frames), axis=0))
+            skull = np.repeat(np.eye(4)[None], len(frames), axis=0)
+            posed = moved.pose(frames, skull, jaw_motions(neutral, frames))
             for part, vertices in (model.parts | model.skin).items():
                 columns = np.flatnonzero(np.isin(moved.vertices, vertices))
                 truth = frames[:, moved.vertices[columns]]
@@ -262,12 +319,13 @@ def main() -> None:
             "(core.part_motion.SkinModel), in the region's units (core.part_motion.region_units). handles: "
             "a skin point's place, then its x, y, z rows of the basis (basis size numbers each); the "
             "handles' offsets @ the basis give the projections. points: a point's place, its sheet (ICT's "
-            "piece: a lash strip; -1 on skin), then its map (basis size rows of x, y, z): its displacement "
-            "= the projections @ the map",
+            "piece: a lash strip; -1 on skin), then its map (basis size, then jaw terms, rows of x, y, z): "
+            "its displacement = (the projections, then core.part_motion.jaw_terms) @ the map",
             "made by": "python workflow/scripts/fit_region_models.py (ICT FaceKit, MIT licence)",
             "region": region.region,
             "basis size": region.basis_size,
             "basis keeps of the handles' motion": round(fitted["kept"], 4),
+            **({"jaw terms": JAW_TERMS} if region.jaw else {}),
             "training identities": training,
             "expressions": region.expressions,
             "and per identity 60 random mixes of one to four expressions": "seeds 0-11",
