@@ -502,7 +502,9 @@ class SkinModel:
     (:func:`region_units`; both eyes as the left one), visible skin points around them (its *handles*)
     and a linear map from the handles' motion to each point's: the handles' displacements, in those
     units, projected onto their first principal directions over ICT's expressions, and each point's
-    displacement a linear function of those projections. A target's vertex takes its model point's map
+    displacement a linear function of those projections (and, in a model with ``jaw terms``, the
+    open-mouth model's, of the jaw's motion within the skull, :func:`jaw_terms`, which the skin alone does
+    not tell). A target's vertex takes its model point's map
     (:func:`model_rows`); the handles are the target's closest skin points to the model's; the motion is
     taken within the skull (a stabilised capture's skull stays).
 
