@@ -246,8 +246,9 @@ def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     motion = np.linalg.norm(reference[k][lashes] - target.vertices[lashes], axis=1).mean()
     error = np.linalg.norm(result[k][lashes] - reference[k][lashes], axis=1).mean()
     # measured: 7.6 % of their motion following the source's own lashes; from a skin-only source 43 %
-    # wrapped to the lid, 18 % by the lid model (core.part_motion.SkinModel) ramped in from the roots
-    assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.2) * motion, error / motion
+    # wrapped to the lid, 13.9 % by the lid model (core.part_motion.SkinModel) ramped in from the roots
+    # (LID_RAMP; the goal of issue #30 15 %)
+    assert motion > 0.5 and error <= (0.1 if source == "whole-head source" else 0.15) * motion, error / motion
 
 
 def test_the_eye_meshes_ict_keeps_still_on_a_blink_stay_still_and_the_rest_close_in(whole_head):

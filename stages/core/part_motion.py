@@ -88,10 +88,14 @@ MOUTH_SKIN_REACH = 0.08  # the mouth model's (ICT's mouth socket lies up to 0.06
 # 7,228); on a smile it keeps the socket from folding (ict_b, skin only: 51 flipped faces against 314).
 MOUTH_MODEL_OPENING = (2.0, 8.0)
 # A lid part's motion is the wrap's at its roots and the lid model's from LID_RAMP along it (eye
-# distances, about a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept on
-# the skin, went through the lids: the whole head crossed itself in 7,971 triangles on a blink against the
-# reference's 7,786, and 7,743 with the ramp (ict_b, skin-only source; lashes 10 % and 18 % off).
-LID_RAMP = 0.1
+# distances, about half a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept
+# on the skin, went through the lids: the whole head crossed itself in 7,971 triangles on a blink against
+# the reference's 7,786 (ict_b, skin-only source). Over bench_whole_head's six heads on the model's mesh
+# (skin-only source, blink; median and worst head), ramps of 0.1, 0.085, 0.075, 0.07 and 0.05 left the
+# lashes 16.9 and 19.5, 14.4 and 17.0, 12.6 and 15.4, 11.9 and 14.7, 9.3 and 12.1 % of their motion off,
+# and the head crossed itself on -124 and +21, -102 and -21, -70 and 0, -64 and +50, -70 and +109
+# triangles against the reference (ict_b at 0.075: 13.9 %, 7,773 triangles against 7,786)
+LID_RAMP = 0.075
 WRAP_RADIUS = 0.03  # a wrapped part turns as the skin within twice this turns (eye distances: 0.25 cm on ICT)
 FLAT_PATCH = 0.01  # the posed normal's share in a wrap patch's turn, where the patch says nothing (SkinWrap)
 POLAR_ROUNDS = 6  # Newton rounds for a rotation factor: 6e-15 from SVD's on ICT's lids (4: 1e-5)
