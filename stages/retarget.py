@@ -130,8 +130,7 @@ def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> Non
 class SkinBinding:
     """The target's mesh, its coincident vertices of one name welded (core.parts.welded), bound to the
     resampled target (:func:`bind_to_surface`): what the Retargeter carries its frames back through and
-    what :func:`unpartnered` reads. Bound once for both: on a whole head the binding cost 0.77 s of a
-    transfer job, paid twice."""
+    what :func:`unpartnered` reads. Bound once for both (0.1 s of a whole head's transfer job)."""
 
     tents: Tents  # of the welded mesh
     keep: np.ndarray  # the mesh's vertices that the welded one keeps

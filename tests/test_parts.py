@@ -780,7 +780,7 @@ def test_the_open_mouth_model_poses_the_socket_on_a_held_out_face_from_its_skin_
     if not ICT.is_dir():
         pytest.skip(f"ICT FaceKit data not found at {ICT}")
     from stages.core.cylinder import face_frame, hidden_vertices
-    from stages.core.part_motion import MOUTH_SKIN_REACH, SkinModel, skin_of
+    from stages.core.part_motion import MOUTH_SKIN_REACH, SkinModel, faces_touching, skin_of
     from stages.core.similarity import rigid_motions
     from stages.datasets.ict_capture import ACTOR
     from stages.datasets.ict_facekit import FACE_REGION_VERTICES, MOUTH_SOCKET_VERTICES, ICTFaceKit
@@ -790,11 +790,8 @@ def test_the_open_mouth_model_poses_the_socket_on_a_held_out_face_from_its_skin_
     frames = np.stack([neutral.vertices, kit.vertices(identity=ACTOR, expression=EXPRESSIONS["jaw_open"])])
     landmarks = Landmarks(neutral.vertices[kit.info["idx_to_landmark_verts"]])
     hidden = np.flatnonzero(hidden_vertices(kit.face_region(neutral.vertices), face_frame(landmarks)))
-    corner_face = np.repeat(np.arange(neutral.n_faces), neutral.face_vertex_counts)
-    corners_hidden = np.isin(neutral.face_vertex_indices, hidden)
-    touches = np.bincount(corner_face, corners_hidden, minlength=neutral.n_faces)
     first = neutral.face_vertex_indices[neutral.face_starts]
-    seen = skin_of(neutral, np.flatnonzero((first < FACE_REGION_VERTICES) & (touches == 0)))
+    seen = skin_of(neutral, np.flatnonzero((first < FACE_REGION_VERTICES) & ~faces_touching(neutral, hidden)))
     socket = SkinModel("mouth_open_model.json", neutral.vertices, neutral, landmarks, seen, [],
                        MOUTH_SOCKET_VERTICES, MOUTH_SKIN_REACH)  # fmt: skip
     assert len(socket.vertices) == len(MOUTH_SOCKET_VERTICES)

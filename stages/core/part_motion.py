@@ -406,6 +406,14 @@ def skin_of(mesh: Mesh, skin_faces: np.ndarray) -> Mesh:
     return Mesh(mesh.vertices, counts, np.concatenate(pieces))
 
 
+def faces_touching(mesh: Mesh, vertices: np.ndarray) -> np.ndarray:
+    """Per face of ``mesh``, whether one of its corners is among ``vertices``: with the cylinder's hidden
+    vertices, the faces a region model's handles must not bind to (VTC does not move them)."""
+    corner_face = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
+    corners = np.isin(mesh.face_vertex_indices, vertices).astype(float)
+    return np.bincount(corner_face, corners, minlength=mesh.n_faces) > 0
+
+
 def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Cross products of vectors given components first, (3, ...): several times faster than np.cross's
     components-last on small batches (the wrap deformer's)."""
@@ -1142,10 +1150,7 @@ class PartMotion:
         self.mouth_open = None  # (the open-mouth model, its vertices' columns among the modelled)
         lid_parts: list[np.ndarray] = []  # per wrapped part, its vertices the lid model moves
         if target_landmarks is not None and (wrapped or len(hidden)):
-            corner_face = np.repeat(np.arange(target.n_faces), target.face_vertex_counts)
-            hidden_corners = np.isin(target.face_vertex_indices, hidden).astype(float)
-            touches_hidden = np.bincount(corner_face, hidden_corners, minlength=target.n_faces) > 0
-            seen = skin_of(surface, skin_faces[~touches_hidden[skin_faces]])
+            seen = skin_of(surface, skin_faces[~faces_touching(target, hidden)[skin_faces]])
             for name, model_parts, reach in (("lid_model.json", wrapped, LID_SKIN_REACH),
                                              ("mouth_model.json", [], MOUTH_SKIN_REACH)):  # fmt: skip
                 free = np.setdiff1d(hidden, self.modelled)

@@ -155,11 +155,9 @@ def face_hidden(kit: ICTFaceKit, vertices: np.ndarray) -> np.ndarray:
 
 def seen_skin(kit: ICTFaceKit, mesh: Mesh) -> Mesh:
     """The face region's faces that touch no hidden vertex (:func:`face_hidden`), as the handles' skin."""
-    from stages.core.part_motion import skin_of
+    from stages.core.part_motion import faces_touching, skin_of
 
-    hidden = np.flatnonzero(face_hidden(kit, mesh.vertices))
-    corner_face = np.repeat(np.arange(mesh.n_faces), mesh.face_vertex_counts)
-    touches = np.bincount(corner_face, np.isin(mesh.face_vertex_indices, hidden), minlength=mesh.n_faces) > 0
+    touches = faces_touching(mesh, np.flatnonzero(face_hidden(kit, mesh.vertices)))
     first = mesh.face_vertex_indices[mesh.face_starts]
     return skin_of(mesh, np.flatnonzero((first < FACE_REGION_VERTICES) & ~touches))
 
