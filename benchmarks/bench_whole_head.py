@@ -14,7 +14,13 @@ still (below 0.01 cm); per frame: the largest error outside and inside the
 face region, inside it with a perfect correspondence, the largest gap of
 vertex pairs that coincide in the neutral, and spikes and flipped faces (the
 workflow's metrics) beside the source frame's and the reference's; then each
-figure's median and worst target against issue #30's goals.
+figure's median and worst target against issue #30's goals. Beside the largest
+error outside the face, the same against the reference scaled as an analogy
+scales: T + r (S' - S), r the target's size over the source's (the scale of
+the alignment of their landmarks). The reference moves a larger head's jaw as
+far as the actor's, while the transfer turns it by the same angle, as VTC
+turns the skin around it: onto a head 1.12 times the actor's, lower gums that
+move 4.1 cm then err by 0.5 cm.
 
 Then one identity in detail, in one process. The target is one identity's
 whole head on the model's own mesh: skin (face, head, mouth and eye sockets),
@@ -193,6 +199,7 @@ GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the
     # skin-only source's frame has no gums or eye meshes, where the reference itself spikes and flips
     "still: largest motion": 0.05,
     "outside the face: largest error": 0.5,
+    "outside the face: largest error against the size-scaled reference": 0.5,
     "inside the face: largest error over the perfect correspondence's": 0.1,
     "touching pairs: largest gap": 0.005,
     "spikes over the source frame's": 10,
@@ -237,6 +244,16 @@ def perfect_worst(kit, names, capture: str, identity, frames: np.ndarray) -> np.
     reference = np.stack([kit.vertices(identity=identity, expression=w) for w in FRAMES.values()])
     face = np.arange(FACE_REGION_VERTICES)
     return np.linalg.norm(result[:, face] - reference[:, face], axis=2).max(1)
+
+
+def size_ratio(kit, identity) -> float:
+    """The target's size over the actor's: the scale of the similarity that aligns the target's landmarks
+    onto the actor's, as the correspondence's alignment (stages.chain.correspond) does."""
+    marks = kit.info["idx_to_landmark_verts"]
+    on_source, on_target = shared_feature_points(
+        Landmarks(kit.vertices(identity=ACTOR)[marks]), Landmarks(kit.vertices(identity=identity)[marks])
+    )
+    return float(1.0 / np.cbrt(np.linalg.det(similarity_transform(on_target, on_source)[:3, :3])))
 
 
 def population(kit, figures: Figures, scratch: Path) -> None:
@@ -305,6 +322,8 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     round(float(p), 3) for p in perfect_worst(kit, names, capture, identity, source_frames)
                 ]
             error = np.linalg.norm(result - reference, axis=2)
+            scaled = neutral.vertices + size_ratio(kit, identity) * (reference - neutral.vertices)
+            scaled_error = np.linalg.norm(result - scaled, axis=2)
             motion = np.linalg.norm(result - neutral.vertices, axis=2)
             still = np.linalg.norm(reference - neutral.vertices, axis=2) < STILL_MOTION
             for k, frame in enumerate(FRAMES):
@@ -321,6 +340,9 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                 figures_of_frame = {
                     "still: largest motion": float(motion[k][still[k]].max()),
                     "outside the face: largest error": float(error[k][~inside].max()),
+                    "outside the face: largest error against the size-scaled reference": float(
+                        scaled_error[k][~inside].max()
+                    ),
                     "inside the face: largest error": float(error[k][inside].max()),
                     "touching pairs: largest gap": float(gap.max()) if len(gap) else 0.0,
                     "spikes over the source frame's": row["spikes"] - row["source_spikes"],

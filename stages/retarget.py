@@ -70,19 +70,21 @@ NORMAL_AGREEMENT = 0.5  # cosine: a binding whose surface faces another way is n
 STILL_MOTION = 1e-3
 STILL_FADE = 4e-3
 # Visible skin bound farther than UNREACHED eye distances from the resampled target has no partner
-# there (unpartnered)
+# there (unpartnered); bound past a surface that faces another way, farther than TURNED_REACH times that
 UNREACHED = 0.1
+TURNED_REACH = 0.25
 
 
 def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents, sides=None):
-    """Bind each target vertex to the surface: (corners (N, 3), weights (N, 3), offsets (N, 3)).
+    """Bind each target vertex to the surface.
 
     The closest surface point, unless the surface there faces another way than
     the target does (an upper lip next to a lower one, a lid over an eyeball):
     then the nearest surface vertex whose normal agrees, so that parts that
-    move apart stay apart. ``sides``: (per point, per surface vertex) the lip
-    each lies on (core.parts.lip_sides): a vertex of one lip binds to no face
-    touching the other lip.
+    move apart stay apart (``turned``). ``sides``: (per point, per surface
+    vertex) the lip each lies on (core.parts.lip_sides): a vertex of one lip
+    binds to no face touching the other lip. Returns (corners (N, 3), weights
+    (N, 3), offsets (N, 3), turned (N,)).
     """
     from scipy.spatial import cKDTree
 
@@ -94,6 +96,7 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
     at_binding = np.einsum("nk,nkd->nd", weights, surface_normals[corners])
     at_binding /= np.maximum(np.linalg.norm(at_binding, axis=1, keepdims=True), 1e-300)
     wrong = np.flatnonzero((target_normals * at_binding).sum(1) < NORMAL_AGREEMENT)
+    turned = np.zeros(len(points), dtype=bool)
     if len(wrong):
         k = min(32, surface.n_vertices)
         _, near = cKDTree(surface.vertices).query(points[wrong], k=k)
@@ -105,7 +108,8 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
         corners[rows] = chosen[has, None]
         weights[rows] = [1.0, 0.0, 0.0]
         snapped[rows] = surface.vertices[chosen[has]]
-    return corners, weights, points - snapped
+        turned[rows] = True
+    return corners, weights, points - snapped, turned
 
 
 def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
@@ -138,6 +142,7 @@ class SkinBinding:
     corners: np.ndarray  # per welded vertex: the resampled target's triangle corners it is bound to,
     weights: np.ndarray  # their weights,
     offsets: np.ndarray  # and its offset from there
+    turned: np.ndarray  # whether it is bound past a surface that faces another way (bind_to_surface)
     face_names: list[str] | None  # what the weld kept apart
 
     @classmethod
@@ -149,8 +154,8 @@ class SkinBinding:
         tents = Tents.of(welded_mesh)
         lips = None if sides is None else (sides[0][keep], sides[1][kept])
         surface_tents = Tents.of(resampled) if resampled_tents is None else resampled_tents
-        corners, weights, offsets = bind_to_surface(tents, points[keep], resampled, surface_tents, lips)
-        return cls(tents, keep, unweld, corners, weights, offsets, face_names)
+        bound = bind_to_surface(tents, points[keep], resampled, surface_tents, lips)
+        return cls(tents, keep, unweld, *bound, face_names)
 
 
 class HiddenMotion:
@@ -347,9 +352,14 @@ def unpartnered(binding: SkinBinding, kept: np.ndarray, source_skin, reach: floa
     target has no surface: the back of the head at the cylinder's seam, and the corners of the eye
     sockets, which faced away from the surface nearest them and bound to a vertex up to 2.5 cm away
     that faces their way, and took its motion where the reference keeps them still (on a look to the
-    left, 0.14 cm). The skin's own binding, the one its Retargeter carries frames back through, so that
+    left, 0.14 cm). So has skin bound past a surface that faces another way farther than TURNED_REACH
+    of ``reach``: a skin-only source's lids end at their margins, and there the target's upper-lid
+    margins, whose closest points faced away, bound to the nearest vertex facing their way, on the lower
+    lid 0.17-0.42 cm off, and stayed open on a blink (0.52 cm off at the median of six heads; 0.31 as
+    hidden skin). The skin's own binding, the one its Retargeter carries frames back through, so that
     a UV seam's duplicates agree with the welded skin."""
-    far = np.linalg.norm(binding.offsets, axis=1) > reach
+    distance = np.linalg.norm(binding.offsets, axis=1)
+    far = (distance > reach) | (binding.turned & (distance > TURNED_REACH * reach))
     if source_skin is not None:
         far |= ~np.isin(kept[binding.corners], source_skin).all(1)
     return far[binding.unweld]

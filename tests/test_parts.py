@@ -206,6 +206,23 @@ def test_lower_teeth_follow_the_jaw(whole_head):
     assert motion > 3.0 and error <= (0.1 if source == "whole-head source" else 0.2), error
 
 
+def test_the_lids_close_on_a_blink(whole_head):
+    """A skin-only source's lids end at their margins. The target's upper-lid margins, whose closest points
+    on the resampled target faced away, bound to the nearest vertex facing their way, on the lower lid 0.17
+    to 0.42 cm off, and stayed open on a blink: 0.54 cm off. They have no partner there
+    (retarget.unpartnered) and move as the skin the cylinder cannot see: 0.31 cm."""
+    from stages.datasets.ict_facekit import FACE_REGION_VERTICES
+
+    _, target, _, result, reference = whole_head
+    k = list(EXPRESSIONS).index("blink")
+    face = np.arange(FACE_REGION_VERTICES)
+    lids = face[np.abs(target.vertices[face, 1] - 3.8) < 0.5]  # the band of both eyes
+    motion = np.linalg.norm(reference[k][lids] - target.vertices[lids], axis=1)
+    error = np.linalg.norm(result[k][lids] - reference[k][lids], axis=1)
+    # measured: 0.31 cm from a skin-only source (0.54 before), 0.23 from a source with parts
+    assert motion.max() > 0.8 and error.max() <= 0.35, error.max()
+
+
 def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
     """The mouth bag and the eye sockets have no partner through the cylinder: they follow the source's own
     hidden skin where it has one, else the skull and the jaw (VTC's guess was 123 % and 263 % off)."""
@@ -213,10 +230,10 @@ def test_the_skin_the_cylinder_cannot_see_follows_the_source(whole_head):
 
     source, target, _, result, reference = whole_head
     # measured (bench_whole_head): whole-head source 4.5 %, 34 % and 7.2 %, skin-only source 36 %, 112 % and
-    # 57 %; the skin-only source's eye sockets guided by the lid model (core.part_motion.SkinModel): 29.6 %,
+    # 57 %; the skin-only source's eye sockets guided by the lid model (core.part_motion.SkinModel): 24.8 %,
     # the goal of issue #30 30 %; its mouth socket on the jaw open by the open-mouth model, which reads the
     # jaw too (core.part_motion.jaw_terms), 10.2 % (the goal 15 %; by the bones' rule 35 %), and on the smile
-    # by the mouth model 10.2 %
+    # by the mouth model 11.6 % (10.2 % not yielding to the inner lips: the smile's socket folded)
     bounds = {"whole-head source": (0.1, 0.5, 0.1), "skin-only source": (0.15, 0.3, 0.15)}[source]
     frames = (("jaw_open", MOUTH_SOCKET_VERTICES), ("blink", EYE_SOCKET_VERTICES),
               ("smile_brows", MOUTH_SOCKET_VERTICES))  # fmt: skip
@@ -829,7 +846,9 @@ def test_a_lid_part_moves_by_the_lid_model_card_by_card_as_a_whole_or_not_at_all
 def test_the_mouth_socket_does_not_fold_on_a_smile(whole_head):
     """A skin-only source's smile: the mouth socket, held to guides just behind the lips as their corners
     went back, folded, 314 of its faces flipped (the reference's: none). The mouth model
-    (core.part_motion.SkinModel) guides it while the jaw stays near the bite: 51."""
+    (core.part_motion.SkinModel) guides it while the jaw stays near the bite: 51, nearly all on the seam
+    with the inner lips, which follow the source's own; 14 with the model yielding to them by half there
+    (core.part_motion.MOUTH_MODEL_YIELD)."""
     from stages.datasets.ict_facekit import MOUTH_SOCKET_VERTICES
     from stages.evaluation.metrics import triangle_geometry
 
@@ -840,7 +859,7 @@ def test_the_mouth_socket_does_not_fold_on_a_smile(whole_head):
     area, normal = triangle_geometry(target.vertices, triangles)
     _, posed = triangle_geometry(result[k], triangles)
     flipped = in_socket & (area > 1e-12) & (np.einsum("ij,ij->i", normal, posed) < 0)
-    assert flipped.sum() <= 60, flipped.sum()
+    assert flipped.sum() <= 25, flipped.sum()
 
 
 def test_skin_bound_far_from_the_resampled_target_has_no_partner_there():

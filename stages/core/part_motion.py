@@ -87,6 +87,14 @@ MOUTH_SKIN_REACH = 0.08  # the mouth model's (ICT's mouth socket lies up to 0.06
 # (bench_whole_head, eight heads: the head crossing itself on 8,027 triangles against the reference's
 # 7,228); on a smile it keeps the socket from folding (ict_b, skin only: 51 flipped faces against 314).
 MOUTH_MODEL_OPENING = (2.0, 8.0)
+# Where the source's own hidden skin (its inner lips) nears, the open-mouth model's guide gives way to it
+# wholly (HiddenSkin's yielding), the mouth model's by this share. Not yielding, the mouth model left a step
+# between the socket it guides and the inner lips the source guides: on a smile (skin-only source, six
+# heads of bench_whole_head on the model's mesh, median and worst head) 49 and 54 faces flipped over the
+# reference's, nearly all on that seam. Yielding by 0.25, 0.5, 0.75 and wholly: 29.5 and 43, 8.5 and 24,
+# 1.5 and 24, 23.5 and 44, the socket 9.9 and 13.9 % of its motion off before, then 10.6 and 15.1, 11.9
+# and 16.3, 13.3 and 17.6, 14.8 and 19.0 %.
+MOUTH_MODEL_YIELD = 0.5
 # A lid part's motion is the wrap's at its roots and the lid model's from LID_RAMP along it (eye
 # distances, about half a lash's length; :func:`lid_ramps`). The lid model's lashes alone, their roots kept
 # on the skin, went through the lids: the whole head crossed itself in 7,971 triangles on a blink against
@@ -1226,7 +1234,7 @@ class PartMotion:
                 share = mouth_model_share(np.degrees(jaw_turn(skull, jaw)[1] @ self.hinge_axis))
                 posed_open = opened.pose(out, skull, jaw)
                 modelled[:, columns] = posed_open + share[:, None, None] * (modelled[:, columns] - posed_open)
-                yielding = 1.0 - share
+                yielding = 1.0 - (1.0 - MOUTH_MODEL_YIELD) * share
             posed_hidden = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled, yielding)
             out[:, hidden] = posed_hidden
         with_skull, with_jaw = fast_index(self.with_skull), fast_index(self.with_jaw)
