@@ -65,6 +65,7 @@ import numpy as np
 from stages.core.cli import run_stage
 from stages.core.files import write_json_atomically, write_text_atomically
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
+from stages.core.output_cache import OutputCache, mesh_parts
 
 BIN_EDGES = (0.001, 0.005, 0.02)  # the paper's Fig. 11: < 0.1 %, 0.1-0.5 %, 0.5-2 %, >= 2 %
 BIN_NAMES = ("<0.1%", "0.1-0.5%", "0.5-2%", ">=2%")
@@ -244,8 +245,21 @@ def mesh_metrics(
     target_landmarks: np.ndarray,
     results: list[np.ndarray],
     references: list[np.ndarray] | None = None,
+    cache: OutputCache | None = None,
 ) -> list[dict]:
-    """Per-frame figures of a 3D result sequence (see the module docstring)."""
+    """Per-frame figures of a 3D result sequence (see the module docstring); a frame whose figures
+    ``cache`` holds is not scored again."""
+    cache = cache or OutputCache(None, [])
+    made_of = ("mesh metrics", mesh_parts(source_neutral), source_landmarks, mesh_parts(target_neutral),
+               target_landmarks)  # fmt: skip
+    keys = [
+        cache.key(*made_of, source, result, None if references is None else references[k])
+        for k, (source, result) in enumerate(zip(source_frames, results, strict=True))
+    ]
+    rows = [cache.take_row(key) for key in keys]
+    todo = [k for k, row in enumerate(rows) if row is None]
+    if not todo:
+        return rows
     source_tracker = Tracker.on(source_neutral, source_landmarks)
     target_tracker = Tracker.on(target_neutral, target_landmarks)
     source_rest = source_tracker.points(source_neutral.vertices)
@@ -254,8 +268,8 @@ def mesh_metrics(
     surface = SurfaceCheck(target_neutral, size)
     # the source's own flips and intersections: a model's lids may fold as they close
     source_surface = SurfaceCheck(source_neutral, face_height(source_rest))
-    rows = []
-    for k, (source, result) in enumerate(zip(source_frames, results, strict=True)):
+    for k in todo:
+        source, result = source_frames[k], results[k]
         src = landmark_figures(source_rest, source_tracker.points(source))
         out = landmark_figures(target_rest, target_tracker.points(result))
         row = {f"source_{key}": value for key, value in src.items()}
@@ -273,8 +287,17 @@ def mesh_metrics(
             row["lid_difference_to_reference"] = max(
                 abs(out[f"lid_{eye}"] - truth[f"lid_{eye}"]) for eye in LID_PAIRS
             )
-        rows.append(row)
+        rows[k] = row
+        cache.keep_row(keys[k], row)
     return rows
+
+
+def score_cache(folder: Path | None) -> OutputCache:
+    """What keeps the figures of frames that did not change (core.output_cache): this module and the
+    landmarks' closest points (core.landmarks, by Open3D) make them, with pymeshlab's self-intersections."""
+    from stages.core import landmarks
+
+    return OutputCache(folder, [__file__, landmarks.__file__], ("open3d", "pymeshlab"))
 
 
 # -- 2D --------------------------------------------------------------------------------------------
@@ -390,6 +413,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out-json", required=True, type=Path)
     parser.add_argument("--out-csv", type=Path, help="the per-frame table as CSV too")
+    parser.add_argument("--cache-dir", type=Path, help="3D: keeps the figures of frames that did not change")
 
     def work(args: argparse.Namespace) -> None:
         if not args.merge and not (args.target_neutral and args.target_landmarks):
@@ -431,6 +455,7 @@ def main(argv: list[str] | None = None) -> int:
                 read_landmarks(args.target_landmarks).points,
                 list(results),
                 references,
+                score_cache(args.cache_dir),
             )
         write_outputs(rows, names, info, args.out_json, args.out_csv)
 

@@ -30,6 +30,7 @@ import numpy as np
 from stages.core.cli import run_stage
 from stages.core.files import atomic_path
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
+from stages.core.output_cache import OutputCache, mesh_parts
 
 SIZE = 512
 BIN_COLOURS = np.array([[0.1, 0.7, 0.2], [0.15, 0.35, 0.9], [1.0, 0.55, 0.0], [0.85, 0.1, 0.1]])
@@ -98,34 +99,52 @@ def to_uint8(rgb: np.ndarray) -> np.ndarray:
     return np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
 
 
+def picture_cache(folder: Path | None) -> OutputCache:
+    """What keeps pictures of frames that did not change (core.output_cache): this module and the
+    renderer make them, Open3D draws them and OpenCV labels them."""
+    from stages.core import render as renderer
+
+    return OutputCache(folder, [__file__, renderer.__file__], ("open3d", "opencv-contrib-python-headless"))
+
+
 def views(
     template: Mesh,
     landmarks: np.ndarray,
     frames: dict[str, np.ndarray],
     references: dict[str, np.ndarray] | None,
     out_dir: Path,
+    cache: OutputCache | None = None,
 ) -> list[Path]:
-    """Front and three-quarter shaded views of each frame, and heat maps where a reference is given."""
+    """Front and three-quarter shaded views of each frame, and heat maps where a reference is given;
+    a frame whose pictures ``cache`` holds is not drawn again."""
     from stages.evaluation.metrics import per_vertex_error
 
+    cache = cache or OutputCache(None, [])
     written = []
     cameras = {}
     for view, turn in (("front", 0.0), ("three_quarter", 45.0)):
         front, up = camera_axes(landmarks, turn)
         cameras[view] = (front, up, framing(template, front, up))
     for name, vertices in frames.items():
+        reference = None if references is None else references[name]
+        pictures = {view: out_dir / f"{name}_{view}.png" for view in cameras}
+        if reference is not None:
+            pictures["error"] = out_dir / f"{name}_error.png"
+        made_of = ("views", SIZE, mesh_parts(template), landmarks, vertices, reference)
+        keys = {view: cache.key(*made_of, view) for view in pictures}
+        written += pictures.values()
+        if all(cache.take(keys[view], path) for view, path in pictures.items()):
+            continue
         mesh = template.with_vertices(vertices)
         for view, (front, up, frame) in cameras.items():
-            written.append(out_dir / f"{name}_{view}.png")
-            write_png(written[-1], render(mesh, front, up, frame))
-        if references is not None:
-            error, moving = per_vertex_error(
-                references[name] - template.vertices, vertices - template.vertices
-            )
+            write_png(pictures[view], render(mesh, front, up, frame))
+        if reference is not None:
+            error, moving = per_vertex_error(reference - template.vertices, vertices - template.vertices)
             front, up, frame = cameras["front"]
-            written.append(out_dir / f"{name}_error.png")
             colours = error_colours(template.n_vertices, error, moving)
-            write_png(written[-1], render(mesh, front, up, frame, colours))
+            write_png(pictures["error"], render(mesh, front, up, frame, colours))
+        for view, path in pictures.items():
+            cache.keep(keys[view], path)
     return written
 
 
@@ -149,15 +168,25 @@ def preview(
             writer.release()
 
 
-def mesh_sheet(meshes: list[Mesh], landmarks: list[np.ndarray], labels: list[str]) -> np.ndarray:
-    """Front views side by side; each person keeps the camera of its first mesh (its neutral)."""
+def mesh_sheet(
+    meshes: list[Mesh], landmarks: list[np.ndarray], labels: list[str], cache: OutputCache | None = None
+) -> np.ndarray:
+    """Front views side by side; each person keeps the camera of its first mesh (its neutral). A view
+    that ``cache`` holds is not drawn again: a neutral's is in every sheet of its pairs."""
+    cache = cache or OutputCache(None, [])
     pictures, cameras = [], {}
     for mesh, points in zip(meshes, landmarks, strict=True):
-        key = points.tobytes()
-        if key not in cameras:
+        person = points.tobytes()
+        if person not in cameras:
             front, up = camera_axes(points)
-            cameras[key] = (front, up, framing(mesh, front, up))
-        pictures.append(render(mesh, *cameras[key]))
+            cameras[person] = (front, up, framing(mesh, front, up))
+        front, up, (centre, span) = cameras[person]
+        key = cache.key("sheet view", SIZE, mesh_parts(mesh), front, up, centre, span)
+        picture = cache.take_array(key)
+        if picture is None:
+            picture = render(mesh, *cameras[person])
+            cache.keep_array(key, picture)
+        pictures.append(picture)
     return side_by_side(pictures, labels)
 
 
@@ -177,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     view.add_argument("--frames", required=True, nargs="+", help="names of the frames to picture")
     view.add_argument("--references", nargs="*", type=Path, default=[], help="one per pictured frame")
     view.add_argument("--out-dir", required=True, type=Path)
+    view.add_argument("--cache-dir", type=Path, help="keeps the pictures of frames that did not change")
     video = commands.add_parser("preview", help="an MP4 of the whole sequence, front view")
     video.add_argument("--template", required=True, type=Path)
     video.add_argument("--landmarks", required=True, type=Path)
@@ -189,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     sheet.add_argument("--landmarks", nargs="*", type=Path, default=[], help="one per mesh (its person's)")
     sheet.add_argument("--photos", nargs="*", type=Path, default=[])
     sheet.add_argument("--out", required=True, type=Path)
+    sheet.add_argument("--cache-dir", type=Path, help="keeps a sheet whose pictures did not change")
 
     def work(args: argparse.Namespace) -> None:
         if args.command == "views":
@@ -203,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
             references = None
             if args.references:
                 references = dict(zip(args.frames, read_frames(template, args.references), strict=True))
-            views(template, read_landmarks(args.landmarks).points, frames, references, args.out_dir)
+            landmarks = read_landmarks(args.landmarks).points
+            views(template, landmarks, frames, references, args.out_dir, picture_cache(args.cache_dir))
         elif args.command == "preview":
             template = read_mesh(args.template)
             _, points = read_points(args.points)
@@ -211,10 +243,18 @@ def main(argv: list[str] | None = None) -> int:
         elif args.meshes:
             meshes = [read_mesh(p) for p in args.meshes]
             points = [read_landmarks(p).points for p in args.landmarks]
-            write_png(args.out, mesh_sheet(meshes, points, args.labels))
+            cache = picture_cache(args.cache_dir)
+            key = cache.key("mesh sheet", SIZE, args.labels, [mesh_parts(m) for m in meshes], points)
+            if not cache.take(key, args.out):
+                write_png(args.out, mesh_sheet(meshes, points, args.labels, cache))
+                cache.keep(key, args.out)
         else:
             photos = [to_uint8(read_image(p)[0]) for p in args.photos]
-            write_png(args.out, side_by_side(photos, args.labels))
+            cache = picture_cache(args.cache_dir)
+            key = cache.key("photo sheet", args.labels, photos)
+            if not cache.take(key, args.out):
+                write_png(args.out, side_by_side(photos, args.labels))
+                cache.keep(key, args.out)
 
     return run_stage(parser, argv, work, errors=(MeshError, ImageError, LandmarkError, ValueError))
 

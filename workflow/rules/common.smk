@@ -34,6 +34,9 @@ from stages.core.mesh_io import USD_SUFFIXES, frame_suffix  # noqa: E402
 from stages.datasets.registry import ConfigError, is_photo, resolve_inputs  # noqa: E402
 
 RESULTS = Path(config["results_dir"])
+# pictures and scores kept by the content of what made them (stages/core/output_cache.py): an edited
+# frame's job reruns everything that reads its folder, which then redraws and rescores that frame alone
+OUTPUT_CACHE = RESULTS / ".cache"
 METHODS_3D = ("vtc", "deformation_transfer", "expression_cloning")
 METHODS_2D = ("vtc", "eri")
 
@@ -385,7 +388,7 @@ def chunk_scoring(w, input, output):
     arguments = ["--source-neutral", input.neutral, "--source-frames", *input.frames]
     arguments += ["--source-landmarks", input.source_landmarks, "--target-neutral", input.target]
     arguments += ["--target-landmarks", input.target_landmarks, "--points", output.points]
-    arguments += ["--references", *input.references, "--out-json", output.scores]
+    arguments += ["--references", *input.references, "--out-json", output.scores, "--cache-dir", OUTPUT_CACHE]
     return f"&& python -m stages.evaluation.metrics {shlex.join(map(str, arguments))}"
 
 

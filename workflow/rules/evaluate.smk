@@ -62,13 +62,14 @@ rule pictures:
         CONDA_ENV
     params:
         frames=lambda w: picture_frames(w.capture),
+        cache=OUTPUT_CACHE,
     resources:
         mem_mb=2000,
         runtime=20,
     shell:
         "python -m stages.evaluation.pictures views --template {input.template:q} --landmarks {input.landmarks:q}"
         " --points {input.points:q} --frames {params.frames:q} --references {input.references:q}"
-        " --out-dir {output:q} > {log:q} 2>&1"
+        " --out-dir {output:q} --cache-dir {params.cache:q} > {log:q} 2>&1"
 
 
 rule preview:
@@ -111,12 +112,13 @@ rule sheet:
         results=sheet_results,
         kind=lambda w: "--photos" if is_photo(TARGETS[w.target]) else "--meshes",
         landmarks=lambda w: "" if is_photo(TARGETS[w.target]) else "--landmarks",
+        cache=OUTPUT_CACHE,
     resources:
         mem_mb=2000,
         runtime=10,
     shell:
         "python -m stages.evaluation.pictures sheet --labels {params.names:q} {params.kind} {input.pictured:q} {params.results:q}"
-        " {params.landmarks} {input.landmarks:q} --out {output:q} > {log:q} 2>&1"
+        " {params.landmarks} {input.landmarks:q} --out {output:q} --cache-dir {params.cache:q} > {log:q} 2>&1"
 
 
 rule evaluation:

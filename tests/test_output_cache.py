@@ -1,0 +1,87 @@
+"""An edited frame is pictured and scored again, and no other frame is (stages/core/output_cache.py)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from stages.core.output_cache import OutputCache
+
+
+def test_a_key_changes_with_what_the_output_is_made_of_and_with_the_code(tmp_path):
+    code = tmp_path / "stage.py"
+    code.write_text("A = 1\n")
+    cache = OutputCache(tmp_path / "cache", [str(code)])
+    frame = np.arange(12.0).reshape(4, 3)
+    key = cache.key("views", frame, None)
+    assert key == OutputCache(tmp_path / "cache", [str(code)]).key("views", frame, None)
+    assert key != cache.key("views", frame + 1e-9, None)
+    assert key != cache.key("views", frame.astype(np.float32), None)  # same values, other bytes
+    assert key != cache.key("views", frame.reshape(3, 4), None)
+    assert cache.key("ab", "c") != cache.key("a", "bc")
+    code.write_text("A = 2\n")  # the code that makes the output changed
+    assert key != OutputCache(tmp_path / "cache", [str(code)]).key("views", frame, None)
+
+    out = tmp_path / "out" / "sheet.png"
+    assert not cache.take(key, out) and not out.exists()
+    out.parent.mkdir()
+    out.write_bytes(b"picture")
+    cache.keep(key, out)
+    out.unlink()
+    assert cache.take(key, out) and out.read_bytes() == b"picture"
+    cache.keep_row(key, {"spikes": 3, "E median": 0.25, "blink": False})
+    assert cache.take_row(key) == {"spikes": 3, "E median": 0.25, "blink": False}
+    keeps_nothing = OutputCache(None, [str(code)])
+    keeps_nothing.keep(key, out)
+    assert not keeps_nothing.take(key, tmp_path / "elsewhere.png") and keeps_nothing.take_row(key) is None
+
+
+def test_an_edited_frame_is_pictured_and_scored_again_and_no_other(finished_run, tmp_path, monkeypatch):
+    """A transfer job's frames share one folder, so Snakemake reruns every picture and score that reads
+    it when one of its frames changes. Given the workflow's cache (results/.cache), the stages draw and
+    score the changed frame alone and give the others' files byte for byte as drawing them gives."""
+    from stages.core.frames import read_points
+    from stages.core.landmarks import read_landmarks
+    from stages.core.mesh_io import read_mesh
+    from stages.evaluation import metrics, pictures
+
+    assert any((finished_run / "results" / ".cache").rglob("*.png"))  # the workflow keeps its cache there
+    pair = finished_run / "results" / "actor" / "broad"
+    target = read_mesh(finished_run / "in" / "targets" / "broad" / "neutral.obj")
+    marks = read_landmarks(finished_run / "results" / "targets" / "broad" / "landmarks.json").points
+    names, points = read_points(sorted((pair / "points").glob("*.npz")))
+    kept, edited = names[1], names[2]
+    frames = {kept: points[1], edited: points[2]}
+    drawn = []
+    render = pictures.render
+    monkeypatch.setattr(pictures, "render", lambda *a, **k: drawn.append(1) or render(*a, **k))
+    cache = pictures.picture_cache(tmp_path / "cache")
+    pictures.views(target, marks, frames, None, tmp_path / "before", cache)
+    assert len(drawn) == 4  # two views of each frame
+    frames[edited] = frames[edited] + [0.0, 0.01, 0.0]
+    pictures.views(target, marks, frames, None, tmp_path / "after", cache)
+    assert len(drawn) == 6  # the edited frame's two views alone
+    pictures.views(target, marks, frames, None, tmp_path / "uncached")
+    for view in ("front", "three_quarter"):
+        picture = f"{kept}_{view}.png"
+        assert (tmp_path / "after" / picture).read_bytes() == (tmp_path / "uncached" / picture).read_bytes()
+        picture = f"{edited}_{view}.png"
+        assert (tmp_path / "after" / picture).read_bytes() == (tmp_path / "uncached" / picture).read_bytes()
+        assert (tmp_path / "after" / picture).read_bytes() != (tmp_path / "before" / picture).read_bytes()
+
+    source = read_mesh(finished_run / "in" / "captures" / "actor" / "neutral.obj")
+    source_marks = read_landmarks(finished_run / "results" / "actor" / "landmarks.json").points
+    source_frames = [source.vertices, source.vertices * 1.01]
+    checked = []
+    check = metrics.SurfaceCheck.__call__
+    monkeypatch.setattr(metrics.SurfaceCheck, "__call__", lambda *a: checked.append(1) or check(*a))
+    scores = metrics.score_cache(tmp_path / "cache")
+    results = [points[1], points[2]]
+    first = metrics.mesh_metrics(source, source_frames, source_marks, target, marks, results, None, scores)
+    assert len(checked) == 4  # the source's and the result's surface, per frame
+    results[1] = results[1] + [0.0, 0.01, 0.0]
+    again = metrics.mesh_metrics(source, source_frames, source_marks, target, marks, results, None, scores)
+    assert len(checked) == 6
+    fresh = metrics.mesh_metrics(source, source_frames, source_marks, target, marks, results)
+    assert json.dumps(again) == json.dumps(fresh) and again[0] == first[0]
