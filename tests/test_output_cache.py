@@ -32,6 +32,11 @@ def test_a_key_changes_with_what_the_output_is_made_of_and_with_the_code(tmp_pat
     assert cache.take(key, out) and out.read_bytes() == b"picture"
     cache.keep_row(key, {"spikes": 3, "E median": 0.25, "blink": False})
     assert cache.take_row(key) == {"spikes": 3, "E median": 0.25, "blink": False}
+    cache.keep_array(key, np.eye(3, dtype=np.uint8))
+    assert (cache.take_array(key) == np.eye(3)).all()
+    for stored in (tmp_path / "cache").rglob(f"{key}.*"):  # a damaged entry is made again, not an error
+        stored.write_bytes(b"\x00")
+    assert cache.take_row(key) is None and cache.take_array(key) is None
     keeps_nothing = OutputCache(None, [str(code)])
     keeps_nothing.keep(key, out)
     assert not keeps_nothing.take(key, tmp_path / "elsewhere.png") and keeps_nothing.take_row(key) is None

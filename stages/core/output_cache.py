@@ -67,7 +67,10 @@ class OutputCache:
 
     def take_row(self, key: str) -> dict | None:
         stored = self._entry(key, ".json")
-        return json.loads(stored.read_text()) if stored is not None and stored.is_file() else None
+        try:
+            return json.loads(stored.read_text()) if stored is not None and stored.is_file() else None
+        except (OSError, ValueError):  # unreadable (a disk error, a hand edit): made again
+            return None
 
     def keep_row(self, key: str, row: dict) -> None:
         stored = self._entry(key, ".json")
@@ -76,7 +79,10 @@ class OutputCache:
 
     def take_array(self, key: str) -> np.ndarray | None:
         stored = self._entry(key, ".npy")
-        return np.load(stored) if stored is not None and stored.is_file() else None
+        try:
+            return np.load(stored) if stored is not None and stored.is_file() else None
+        except (OSError, ValueError, EOFError):  # unreadable: made again
+            return None
 
     def keep_array(self, key: str, array: np.ndarray) -> None:
         stored = self._entry(key, ".npy")
