@@ -17,7 +17,7 @@ workflow's metrics) beside the source frame's and the reference's; then each
 figure's median and worst target against issue #30's goals. Beside the largest
 error outside the face, the same against the reference scaled as an analogy
 scales: T + r (S' - S), r the target's size over the source's (the scale of
-the alignment of their landmarks). The reference moves a larger head's jaw as
+the workflow's alignment of their landmarks). The reference moves a larger head's jaw as
 far as the actor's, while the transfer turns it by the same angle, as VTC
 turns the skin around it: onto a head 1.12 times the actor's, lower gums that
 move 4.1 cm then err by 0.5 cm.
@@ -246,16 +246,6 @@ def perfect_worst(kit, names, capture: str, identity, frames: np.ndarray) -> np.
     return np.linalg.norm(result[:, face] - reference[:, face], axis=2).max(1)
 
 
-def size_ratio(kit, identity) -> float:
-    """The target's size over the actor's: the scale of the similarity that aligns the target's landmarks
-    onto the actor's, as the correspondence's alignment (stages.chain.correspond) does."""
-    marks = kit.info["idx_to_landmark_verts"]
-    on_source, on_target = shared_feature_points(
-        Landmarks(kit.vertices(identity=ACTOR)[marks]), Landmarks(kit.vertices(identity=identity)[marks])
-    )
-    return float(1.0 / np.cbrt(np.linalg.det(similarity_transform(on_target, on_source)[:3, :3])))
-
-
 def population(kit, figures: Figures, scratch: Path) -> None:
     """bench_whole_head over ICT whole heads (stages.datasets.ict_whole_heads), through the workflow."""
     from stages.core.frames import read_named_points
@@ -322,7 +312,9 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     round(float(p), 3) for p in perfect_worst(kit, names, capture, identity, source_frames)
                 ]
             error = np.linalg.norm(result - reference, axis=2)
-            scaled = neutral.vertices + size_ratio(kit, identity) * (reference - neutral.vertices)
+            # the target's size over the source's: the alignment the workflow made (its similarity's scale)
+            size_ratio = 1.0 / json.loads((pair / "alignment.json").read_text())["scale"]
+            scaled = neutral.vertices + size_ratio * (reference - neutral.vertices)
             scaled_error = np.linalg.norm(result - scaled, axis=2)
             motion = np.linalg.norm(result - neutral.vertices, axis=2)
             still = np.linalg.norm(reference - neutral.vertices, axis=2) < STILL_MOTION

@@ -250,10 +250,11 @@ def mesh_metrics(
     """Per-frame figures of a 3D result sequence (see the module docstring); a frame whose figures
     ``cache`` holds is not scored again."""
     cache = cache or OutputCache(None, [])
-    made_of = ("mesh metrics", mesh_parts(source_neutral), source_landmarks, mesh_parts(target_neutral),
-               target_landmarks)  # fmt: skip
+    # what every frame's figures share, hashed once
+    source_part, target_part = mesh_parts(source_neutral), mesh_parts(target_neutral)
+    made_of = cache.key("mesh metrics", source_part, source_landmarks, target_part, target_landmarks)
     keys = [
-        cache.key(*made_of, source, result, None if references is None else references[k])
+        cache.key(made_of, source, result, None if references is None else references[k])
         for k, (source, result) in enumerate(zip(source_frames, results, strict=True))
     ]
     rows = [cache.take_row(key) for key in keys]

@@ -125,13 +125,13 @@ def views(
     for view, turn in (("front", 0.0), ("three_quarter", 45.0)):
         front, up = camera_axes(landmarks, turn)
         cameras[view] = (front, up, framing(template, front, up))
+    made_of = cache.key("views", SIZE, mesh_parts(template), landmarks)  # what every frame's views share
     for name, vertices in frames.items():
         reference = None if references is None else references[name]
         pictures = {view: out_dir / f"{name}_{view}.png" for view in cameras}
         if reference is not None:
             pictures["error"] = out_dir / f"{name}_error.png"
-        made_of = ("views", SIZE, mesh_parts(template), landmarks, vertices, reference)
-        keys = {view: cache.key(*made_of, view) for view in pictures}
+        keys = {view: cache.key(made_of, vertices, reference, view) for view in pictures}
         written += pictures.values()
         if all(cache.take(keys[view], path) for view, path in pictures.items()):
             continue
@@ -219,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     sheet.add_argument("--landmarks", nargs="*", type=Path, default=[], help="one per mesh (its person's)")
     sheet.add_argument("--photos", nargs="*", type=Path, default=[])
     sheet.add_argument("--out", required=True, type=Path)
-    sheet.add_argument("--cache-dir", type=Path, help="keeps a sheet whose pictures did not change")
+    sheet.add_argument("--cache-dir", type=Path, help="keeps the views of meshes that did not change")
 
     def work(args: argparse.Namespace) -> None:
         if args.command == "views":
@@ -243,18 +243,10 @@ def main(argv: list[str] | None = None) -> int:
         elif args.meshes:
             meshes = [read_mesh(p) for p in args.meshes]
             points = [read_landmarks(p).points for p in args.landmarks]
-            cache = picture_cache(args.cache_dir)
-            key = cache.key("mesh sheet", SIZE, args.labels, [mesh_parts(m) for m in meshes], points)
-            if not cache.take(key, args.out):
-                write_png(args.out, mesh_sheet(meshes, points, args.labels, cache))
-                cache.keep(key, args.out)
-        else:
+            write_png(args.out, mesh_sheet(meshes, points, args.labels, picture_cache(args.cache_dir)))
+        else:  # nothing to draw: photos put side by side
             photos = [to_uint8(read_image(p)[0]) for p in args.photos]
-            cache = picture_cache(args.cache_dir)
-            key = cache.key("photo sheet", args.labels, photos)
-            if not cache.take(key, args.out):
-                write_png(args.out, side_by_side(photos, args.labels))
-                cache.keep(key, args.out)
+            write_png(args.out, side_by_side(photos, args.labels))
 
     return run_stage(parser, argv, work, errors=(MeshError, ImageError, LandmarkError, ValueError))
 
