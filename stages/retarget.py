@@ -401,10 +401,8 @@ def character_motion(
         binding = SkinBinding.of(skin_mesh, aligned[skin], correspondence, skin_names, lips)
         reach = UNREACHED * FaceAxes.of(source_landmarks).eye_distance
         elsewhere = unpartnered(binding, correspondence[1], source_skin, reach)
-    motion = PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
-                        elsewhere, target_landmarks)  # fmt: skip
-    motion.skin_binding = binding
-    return motion
+    return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
+                      elsewhere, target_landmarks, binding)  # fmt: skip
 
 
 def lips_of(target: Mesh, target_landmarks: Landmarks, source: Mesh, source_landmarks: Landmarks):

@@ -571,11 +571,12 @@ class SkinModel:
         self.vertices = np.concatenate(chosen) if chosen else np.zeros(0, dtype=np.int64)
         self.rest = aligned[self.vertices]
 
-    def pose(self, posed: np.ndarray, skull: np.ndarray, jaw: np.ndarray | None = None) -> np.ndarray:
+    def pose(self, posed: np.ndarray, skull: np.ndarray, jaw_in_skull: np.ndarray | None = None):
         """(N, K, 3): :attr:`vertices` posed, from the frames' visible skin ``posed`` (N, V, 3), the
-        skull's motion (N, 4, 4) and, for a model with jaw terms, the jaw's (N, 4, 4)."""
+        skull's motion (N, 4, 4) and, for a model with jaw terms, the jaw's within the skull (N, 4, 4;
+        :func:`jaw_turn`)."""
         still_skull = (skull == np.eye(4)).all()
-        relative = None if not self.jaw_terms else jaw_turn(skull, jaw)[0]
+        relative = jaw_in_skull if self.jaw_terms else None
         moved = []
         for handles, rest, to_units, maps, origin in self.sides:
             at = handles.on(posed)
@@ -1087,6 +1088,7 @@ class PartMotion:
         frame: CylinderFrame | None = None,
         elsewhere: np.ndarray | None = None,
         target_landmarks: Landmarks | None = None,
+        skin_binding=None,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
@@ -1094,7 +1096,9 @@ class PartMotion:
         moves (None where every vertex has a partner: the refined correspondence); ``elsewhere``: per
         skin vertex, whether the correspondence gives it no partner on the source's skin though the
         cylinder sees it (stages.retarget.unpartnered): moved as the hidden skin is; ``target_landmarks``: the
-        target's, in its own frame, which place the region models (:class:`SkinModel`; None: none)."""
+        target's, in its own frame, which place the region models (:class:`SkinModel`; None: none);
+        ``skin_binding``: the skin's binding to the resampled target where stages.retarget made one, kept for
+        the skin's Retargeter so that the skin is bound once for both."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
@@ -1143,7 +1147,7 @@ class PartMotion:
         skin_surface = skin_of(surface, skin_faces)  # what wrapped parts and roots bind to
         touching_skin = on_skin(aligned, self.skin)
         self.skin_hidden = None  # which skin vertices the cylinder cannot see (the skin's solve uses it too)
-        self.skin_binding = None  # the skin's binding to the resampled target, where stages.retarget made one
+        self.skin_binding = skin_binding
         hidden = np.zeros(0, dtype=np.int64)
         if frame is not None:
             self.skin_hidden = hidden_vertices(sub_mesh(surface, self.skin)[0], frame)
@@ -1222,18 +1226,24 @@ class PartMotion:
         if jaw is None:
             jaw = self.jaw.motions(self.source_neutral, source_frames)
             jaw = without_closing(skull, jaw, self.hinge_axis)
+        jaw_in_skull, jaw_turns = jaw_turn(skull, jaw)
         modelled = None  # off the visible skin: first
         if self.skin_models:
-            modelled = np.concatenate([model.pose(out, skull, jaw) for model in self.skin_models], axis=1)
+            modelled = [model.pose(out, skull, jaw_in_skull) for model in self.skin_models]
+            modelled = np.concatenate(modelled, axis=1)
         if self.hidden_skin is not None:
             hidden = self.hidden_skin.vertices
             guessed = np.take(out, hidden, axis=1)
             yielding = None
             if self.mouth_open is not None:  # the mouth models by the opening (MOUTH_MODEL_OPENING)
                 opened, columns = self.mouth_open
-                share = mouth_model_share(np.degrees(jaw_turn(skull, jaw)[1] @ self.hinge_axis))
-                posed_open = opened.pose(out, skull, jaw)
-                modelled[:, columns] = posed_open + share[:, None, None] * (modelled[:, columns] - posed_open)
+                share = mouth_model_share(np.degrees(jaw_turns @ self.hinge_axis))
+                opening = share < 1.0  # only these frames take any of the open-mouth model
+                if opening.any():
+                    posed_open = opened.pose(out[opening], skull[opening], jaw_in_skull[opening])
+                    closed = modelled[opening][:, columns]
+                    blended = posed_open + share[opening, None, None] * (closed - posed_open)
+                    modelled[np.ix_(opening, columns)] = blended
                 yielding = 1.0 - (1.0 - MOUTH_MODEL_YIELD) * share
             posed_hidden = self.hidden_skin.pose(out, guessed, skull, jaw, source_frames, modelled, yielding)
             out[:, hidden] = posed_hidden

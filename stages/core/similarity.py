@@ -25,23 +25,7 @@ def similarity_transform(moving: np.ndarray, fixed: np.ndarray, scale: bool = Tr
         raise AlignmentError(
             f"need two (N, 3) or (N, 2) point sets of one shape, got {moving.shape} and {fixed.shape}"
         )
-    dimension = moving.shape[1]
-    if len(moving) < dimension:
-        raise AlignmentError(f"need at least {dimension} corresponding points, got {len(moving)}")
-    if not (np.isfinite(moving).all() and np.isfinite(fixed).all()):
-        raise AlignmentError("corresponding points contain NaN or infinite values")
-    mu_m, mu_f = moving.mean(0), fixed.mean(0)
-    a, b = moving - mu_m, fixed - mu_f
-    u, sigma, vt = np.linalg.svd(b.T @ a / len(a))
-    if sigma[1] <= 1e-12 * max(sigma[0], 1e-300):
-        raise AlignmentError("the corresponding points are (nearly) collinear; rotation is undefined")
-    reflect = np.diag([1.0] * (dimension - 1) + [np.sign(np.linalg.det(u @ vt)) or 1.0])
-    rotation = u @ reflect @ vt
-    factor = np.trace(np.diag(sigma) @ reflect) / (a**2).sum(1).mean() if scale else 1.0
-    matrix = np.eye(dimension + 1)
-    matrix[:dimension, :dimension] = factor * rotation
-    matrix[:dimension, dimension] = mu_f - factor * rotation @ mu_m
-    return matrix
+    return _umeyama(moving, fixed[None], scale)[0]
 
 
 def rigid_motions(rest: np.ndarray, frames: np.ndarray) -> np.ndarray:
@@ -49,23 +33,37 @@ def rigid_motions(rest: np.ndarray, frames: np.ndarray) -> np.ndarray:
     ``frames`` (N, P, 3), as one batch: a capture's per-frame part motions (teeth, eyeballs, the jaw
     model's skin regions) cost a Python loop of small SVDs otherwise (bench_whole_head's speed table)."""
     rest, frames = np.asarray(rest, dtype=np.float64), np.asarray(frames, dtype=np.float64)
-    if len(rest) < 3 or frames.shape[1:] != rest.shape or rest.shape[1] != 3:
+    if frames.ndim != 3 or frames.shape[1:] != rest.shape or rest.shape[1:] != (3,):
         shapes = f"{rest.shape} and {frames.shape}"
         raise AlignmentError(f"need (P >= 3, 3) points and (N, P, 3) frames of them, got {shapes}")
-    if not (np.isfinite(rest).all() and np.isfinite(frames).all()):
+    return _umeyama(rest, frames, scale=False)
+
+
+def _umeyama(moving: np.ndarray, fixed: np.ndarray, scale: bool) -> np.ndarray:
+    """(N, d + 1, d + 1): the least-squares similarity (or rigid motion) from ``moving`` (P, d) to each
+    of ``fixed`` (N, P, d), the one core of both callers above."""
+    dimension = moving.shape[1]
+    if len(moving) < dimension:
+        raise AlignmentError(f"need at least {dimension} corresponding points, got {len(moving)}")
+    if not (np.isfinite(moving).all() and np.isfinite(fixed).all()):
         raise AlignmentError("corresponding points contain NaN or infinite values")
-    mu_m, mu_f = rest.mean(0), frames.mean(1)
-    a, b = rest - mu_m, frames - mu_f[:, None]
+    mu_m, mu_f = moving.mean(0), fixed.mean(1)
+    a, b = moving - mu_m, fixed - mu_f[:, None]
     u, sigma, vt = np.linalg.svd(np.einsum("npi,pj->nij", b, a) / len(a))
     if (sigma[:, 1] <= 1e-12 * np.maximum(sigma[:, 0], 1e-300)).any():
         raise AlignmentError("the corresponding points are (nearly) collinear; rotation is undefined")
-    flip = np.sign(np.linalg.det(u @ vt))
-    flip[flip == 0] = 1.0
-    u[:, :, 2] *= flip[:, None]  # u @ diag(1, 1, flip): no reflection
+    # u @ diag(1, ..., 1, sign det(u vt)): the nearest rotation, never a reflection
+    reflect = np.sign(np.linalg.det(u @ vt))
+    reflect[reflect == 0] = 1.0
+    u[:, :, -1] *= reflect[:, None]
     rotation = u @ vt
-    matrix = np.repeat(np.eye(4)[None], len(frames), axis=0)
-    matrix[:, :3, :3] = rotation
-    matrix[:, :3, 3] = mu_f - rotation @ mu_m
+    factor = np.ones(len(fixed))
+    if scale:
+        sigma[:, -1] *= reflect
+        factor = sigma.sum(1) / (a**2).sum(1).mean()
+    matrix = np.repeat(np.eye(dimension + 1)[None], len(fixed), axis=0)
+    matrix[:, :dimension, :dimension] = factor[:, None, None] * rotation
+    matrix[:, :dimension, dimension] = mu_f - factor[:, None] * (rotation @ mu_m)
     return matrix
 
 
