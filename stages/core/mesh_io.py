@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -197,30 +198,74 @@ def _obj_polygons(
     UVs in float32. So the ``f`` and ``vt`` lines are read here (vertices still
     come from pymeshlab, which parses and checks the file).
     """
-    counts, vertex_refs, uv_refs = [], [], []
-    for line in OBJ_FACE_LINES.findall(data):
-        corners = line.split()
-        counts.append(len(corners))
-        for corner in corners:
+    lines = OBJ_FACE_LINES.findall(data)
+    counts = np.fromiter((len(line.split()) for line in lines), dtype=np.int64, count=len(lines))
+    corners = _uniform_obj_corners(b" ".join(lines), int(counts.sum()))
+    if corners is None:  # corners written in more than one way: one by one
+        vertex_refs, uv_refs = [], []
+        for corner in b" ".join(lines).split():
             refs = corner.split(b"/")
             vertex_refs.append(int(refs[0]))
             uv_refs.append(int(refs[1]) if len(refs) > 1 and refs[1] else 0)
-    if any(c < 3 for c in counts):
+        corners = np.array(vertex_refs, dtype=np.int64), np.array(uv_refs, dtype=np.int64)
+    if (counts < 3).any():
         raise MeshError(f"{path}: a face has fewer than 3 corners")
-    indices = np.array(vertex_refs, dtype=np.int64)
+    indices, uv_index = corners
     indices = np.where(indices < 0, n_vertices + indices, indices - 1)  # negative: relative to the end
     if len(indices) and (indices.min() < 0 or indices.max() >= n_vertices):
         raise MeshError(f"{path}: a face refers to a vertex that does not exist")
-    uv_index = np.array(uv_refs, dtype=np.int64)
     corner_uvs = None
     if len(uv_index) and (uv_index != 0).all():
         rows = OBJ_TEXTURE_LINES.findall(data)
-        uvs = np.array([[float(v) for v in row.split()[:2]] for row in rows], dtype=np.float64).reshape(-1, 2)
+        uvs = _uniform_rows(rows)
+        if uvs is None:  # rows of more than one width: one by one
+            uvs = [[float(v) for v in row.split()[:2]] for row in rows]
+        uvs = np.array(uvs, dtype=np.float64)[..., :2].reshape(-1, 2)
         uv_index = np.where(uv_index < 0, len(uvs) + uv_index, uv_index - 1)
         if uv_index.min() < 0 or uv_index.max() >= len(uvs):
             raise MeshError(f"{path}: a face refers to a texture coordinate that does not exist")
         corner_uvs = uvs[uv_index]
-    return np.array(counts, dtype=np.int64), indices, corner_uvs
+    return counts, indices, corner_uvs
+
+
+def _uniform_rows(rows: list[bytes]) -> np.ndarray | None:
+    """Rows of numbers (``vt`` lines) as one (N, width) array, in one vectorized parse; None where the rows
+    are not all of one width or hold a word that is no number."""
+    if not rows:
+        return None
+    width = len(rows[0].split())
+    with warnings.catch_warnings():  # a word that is no number ends the parse with a warning
+        warnings.simplefilter("error")
+        try:
+            values = np.fromstring(b" ".join(rows), dtype=np.float64, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+    return values.reshape(len(rows), width) if width and len(values) == width * len(rows) else None
+
+
+def _uniform_obj_corners(corners: bytes, n_corners: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vertex refs, texture refs, 0 where none) of OBJ face corners (``v``, ``v/vt``, ``v//vn`` or
+    ``v/vt/vn`` words) written all alike, in one vectorized parse: a Python loop over a 9.4k-vertex face's
+    corners took 0.19 s, and every stage reads such files. None where they are not all alike."""
+    first = corners[: corners.find(b" ")] if b" " in corners else corners
+    slashes = first.count(b"/")
+    if corners.count(b"/") != slashes * n_corners:
+        return None
+    no_texture = slashes == 2 and b"//" in first
+    if corners.count(b"//") != (n_corners if no_texture else 0):
+        return None
+    fields = 1 if slashes == 0 else 2 if no_texture else slashes + 1
+    with warnings.catch_warnings():  # a word that is no integer ends the parse with a warning
+        warnings.simplefilter("error")
+        try:
+            values = np.fromstring(corners.replace(b"/", b" "), dtype=np.int64, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+    if len(values) != fields * n_corners:
+        return None
+    values = values.reshape(n_corners, fields)
+    texture = values[:, 1] if fields > 1 and not no_texture else np.zeros(n_corners, dtype=np.int64)
+    return values[:, 0], texture
 
 
 PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
