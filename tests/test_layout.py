@@ -6,6 +6,7 @@ stages/evaluation/    metrics, pictures, tables                      imports sta
 stages/datasets/      the demo and the ICT / London builders         imports stages.core, stages.datasets
 stages/chain.py       the whole correspondence chain in one process  the one module that imports stages
                       (tests and benchmarks; no rule runs it)
+stages/one_process.py stages one after another in one process        names them at run time, imports none
 """
 
 from __future__ import annotations

@@ -193,3 +193,22 @@ def test_a_pairs_frames_are_gathered_as_links_made_anew_each_time(tmp_path):
     (jobs[1] / "f0000.obj").write_text("again\n")
     with pytest.raises(ValueError, match="another job already made f0000.obj"):
         collect_frames(jobs, out)
+
+
+def test_stages_in_one_process_run_in_order_and_the_first_failure_ends_the_job(tmp_path, capsys):
+    """stages.one_process (a transfer job maps its frames, then scores them, in one process): each stage
+    as `python -m` runs it; a stage's error stops the stages after it, with its exit status."""
+    from stages.one_process import main
+
+    job = tmp_path / "chunk_000"
+    job.mkdir()
+    (job / "f0000.obj").write_text("frame 0\n")
+    first, second = tmp_path / "first", tmp_path / "second"
+    gather = ["stages.collect_frames", "--out"]
+    assert main([*gather, str(first), str(job), "--then", *gather, str(second), str(first)]) == 0
+    assert (second / "f0000.obj").read_text() == "frame 0\n"  # the second read what the first made
+    missing, third = tmp_path / "no_such_job", tmp_path / "third"
+    assert main([*gather, str(second), str(missing), "--then", *gather, str(third), str(job)]) == 2
+    assert "error:" in capsys.readouterr().err and not third.exists()
+    with pytest.raises(SystemExit, match="usage"):
+        main(["--then", "stages.collect_frames"])

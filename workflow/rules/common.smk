@@ -382,14 +382,14 @@ def transfer_job(w):
 
 
 def chunk_scoring(w, input, output):
-    """The transfer job's second command, which scores its frames, where mesh results are scored."""
+    """The transfer job's second stage, which scores its frames, where mesh results are scored."""
     if not SCORED_MESHES:
         return ""
     arguments = ["--source-neutral", input.neutral, "--source-frames", *input.frames]
     arguments += ["--source-landmarks", input.source_landmarks, "--target-neutral", input.target]
     arguments += ["--target-landmarks", input.target_landmarks, "--points", output.points]
     arguments += ["--references", *input.references, "--out-json", output.scores, "--cache-dir", OUTPUT_CACHE]
-    return f"&& python -m stages.evaluation.metrics {shlex.join(map(str, arguments))}"
+    return f"--then stages.evaluation.metrics {shlex.join(map(str, arguments))}"
 
 
 def metrics_inputs(w):

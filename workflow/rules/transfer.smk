@@ -1,7 +1,8 @@
 # The frames of a pair, in jobs of `frames_per_job` ({chunk}): a 3D job factors the pair's
 # VTC system once and solves its frames (paper Sect. IV), then scores them where results are scored
-# (stages/evaluation/metrics.py, a second command of the same job: a job of its own per chunk was 480
-# of 1,882 planned jobs at 10 captures x 300 frames x 4 targets); a 2D job maps its photos (Sect. VI).
+# (stages/evaluation/metrics.py, a second stage of the same job and process, stages/one_process.py: a
+# job of its own per chunk was 480 of 1,882 planned jobs at 10 captures x 300 frames x 4 targets); a 2D
+# job maps its photos (Sect. VI).
 # A job writes its frames into chunks/{chunk}/ (a rule's outputs cannot depend on the chunk), and
 # `frames` links them all into frames/, where users find them; later rules read chunks/ themselves.
 
@@ -47,7 +48,8 @@ rule transfer:
     group:
         "frames"
     shell:
-        "(python -m stages.retarget --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
+        "python -m stages.one_process"
+        " stages.retarget --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
         " --reduced-source {input.reduced:q} --resampled-target {input.resampled:q}"
         " --index-map {input.kept:q} --target-neutral {input.target:q} --alignment {input.alignment:q}"
         " --frame {input.frame:q} --out-dir {output.frames:q} --topology {params.topology}"
@@ -55,7 +57,7 @@ rule transfer:
         " --correspondence {params.correspondence}"
         " --target-parts {input.target_parts:q} --target-landmarks {input.target_landmarks:q}"
         " --source-parts {input.source_parts:q} --source-landmarks {input.source_landmarks:q} {params.jaw}"
-        " {params.score}) 2> {log:q}"
+        " {params.score} 2> {log:q}"
 
 
 rule analogy2d:
