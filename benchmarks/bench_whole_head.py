@@ -17,10 +17,13 @@ workflow's metrics) beside the source frame's and the reference's; then each
 figure's median and worst target against issue #30's goals. Beside the largest
 error outside the face, the same against the reference scaled as an analogy
 scales: T + r (S' - S), r the target's size over the source's (the scale of
-the workflow's alignment of their landmarks). The reference moves a larger head's jaw as
-far as the actor's, while the transfer turns it by the same angle, as VTC
-turns the skin around it: onto a head 1.12 times the actor's, lower gums that
-move 4.1 cm then err by 0.5 cm.
+the workflow's alignment of their landmarks). ICT's expression shapes are one
+set of offsets for every identity (a target's own jaw open is T + (S' - S) to
+1e-15 cm, measured on head_b and head_d), so the reference moves a larger
+head's jaw as far as the actor's, while the transfer turns it by the same
+angle, as VTC turns the skin around it: onto head_d, 1.12 times the actor's
+size, lower teeth and gums that move 4.1 cm move 4.6 cm and err by 0.47 and
+0.50 cm.
 
 Then one identity in detail, in one process. The target is one identity's
 whole head on the model's own mesh: skin (face, head, mouth and eye sockets),
