@@ -18,8 +18,8 @@ figure's median and worst target against issue #30's goals. Beside the largest
 error outside the face, the same against the reference scaled as an analogy
 scales: T + r (S' - S), r the target's size over the source's (the scale of
 the workflow's alignment of their landmarks). ICT's expression shapes are one
-set of offsets for every identity (a target's own jaw open is T + (S' - S) to
-1e-15 cm, measured on head_b and head_d), so the reference moves a larger
+set of offsets for every identity (a target's own frames are T + (S' - S) to
+1e-14 cm, measured on head_b and head_d), so the reference moves a larger
 head's jaw as far as the actor's, while the transfer turns it by the same
 angle, as VTC turns the skin around it: onto head_d, 1.12 times the actor's
 size, lower teeth and gums that move 4.1 cm move 4.6 cm and err by 0.47 and
