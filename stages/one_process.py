@@ -6,11 +6,15 @@ Each stage runs as ``python -m <stage> ARGS`` would (its own ``main``), in order
 fails ends the job with its exit status. A 3D transfer job maps its frames and then scores them:
 as two processes the scoring imported scipy, Open3D and pymeshlab again, about a second and a half
 of each job's 8-9 s (25 ICT frames onto one target, measured twice each way); the results are
-byte-identical.
+byte-identical. Between stages the process gives back what the last one freed (a garbage collection,
+then glibc's ``malloc_trim``), so the job's peak memory is its largest stage's: on that job 330.0-332.8
+MB in five runs, the mapping alone 330.2-332.6 MB in four, and 335.6-337.9 MB without giving back.
 """
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import importlib
 import sys
 from collections.abc import Sequence
@@ -32,6 +36,15 @@ def commands_of(argv: Sequence[str]) -> list[list[str]]:
     return commands
 
 
+def give_back_memory() -> None:
+    """Return the freed heap to the system, where the C library can (glibc); elsewhere collect only."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv in (["-h"], ["--help"]):
@@ -41,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         status = importlib.import_module(stage).main(arguments)
         if status:
             return status
+        give_back_memory()
     return 0
 
 

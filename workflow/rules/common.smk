@@ -374,7 +374,8 @@ SCORING_JOB = {"mem_mb": 2000, "runtime": 20}  # what the scoring asked for as a
 
 
 def transfer_job(w):
-    """A transfer job's memory (the larger of its two commands') and time (theirs together)."""
+    """A transfer job's memory (the larger of its two stages', stages/one_process.py) and time (theirs
+    together)."""
     solve = mesh_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))
     if not SCORED_MESHES:
         return solve
