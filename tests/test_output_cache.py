@@ -87,6 +87,13 @@ def test_an_edited_frame_is_pictured_and_scored_again_and_no_other(finished_run,
     assert len(checked) == 4  # the source's and the result's surface, per frame
     results[1] = results[1] + [0.0, 0.01, 0.0]
     again = metrics.mesh_metrics(source, source_frames, source_marks, target, marks, results, None, scores)
-    assert len(checked) == 6
+    assert len(checked) == 5  # the edited result's surface alone: its source frame's is kept
     fresh = metrics.mesh_metrics(source, source_frames, source_marks, target, marks, results)
     assert json.dumps(again) == json.dumps(fresh) and again[0] == first[0]
+    # a target added later: the source frames' surfaces are the same for it, and are not checked again
+    other, marked = target.with_vertices(target.vertices * 1.1), marks * 1.1
+    theirs = [r * 1.1 for r in results]
+    added = metrics.mesh_metrics(source, source_frames, source_marks, other, marked, theirs, None, scores)
+    assert len(checked) == 5 + 4 + 2  # the uncached scoring's four, then the added target's two results
+    alone = metrics.mesh_metrics(source, source_frames, source_marks, other, marked, theirs)
+    assert json.dumps(added) == json.dumps(alone)

@@ -267,8 +267,11 @@ def mesh_metrics(
     target_rest = target_tracker.points(target_neutral.vertices)
     size = face_height(target_rest)
     surface = SurfaceCheck(target_neutral, size)
-    # the source's own flips and intersections: a model's lids may fold as they close
-    source_surface = SurfaceCheck(source_neutral, face_height(source_rest))
+    # the source's own flips and intersections: a model's lids may fold as they close. They are the same
+    # for every target of the capture (pymeshlab's intersection test is 48 ms a frame on ICT's face), so
+    # they are kept by the source frame alone: a target added later takes them from the cache
+    source_made_of = cache.key("source surface", source_part, source_landmarks)
+    source_surface = None
     for k in todo:
         source, result = source_frames[k], results[k]
         src = landmark_figures(source_rest, source_tracker.points(source))
@@ -277,9 +280,14 @@ def mesh_metrics(
         row |= {f"target_{key}": value for key, value in out.items()}
         row["lid_difference"] = max(abs(out[f"lid_{eye}"] - src[f"lid_{eye}"]) for eye in LID_PAIRS)
         row["blink"] = min(src["lid_left"], src["lid_right"]) < BLINK_GAP
-        row |= {
-            f"source_{key}": value for key, value in source_surface(source).items() if key != "max_departure"
-        }
+        source_key = cache.key(source_made_of, source)
+        source_figures = cache.take_row(source_key)
+        if source_figures is None:
+            if source_surface is None:
+                source_surface = SurfaceCheck(source_neutral, face_height(source_rest))
+            source_figures = source_surface(source)
+            cache.keep_row(source_key, source_figures)
+        row |= {f"source_{key}": value for key, value in source_figures.items() if key != "max_departure"}
         row |= surface(result)
         if references is not None:
             row |= reference_figures(target_neutral.vertices, result, references[k], size)
