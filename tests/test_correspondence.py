@@ -39,7 +39,8 @@ def test_similarity_is_recovered_exactly_and_never_reflects():
 
 
 def test_a_batch_of_rigid_motions_is_each_frames_own_fit():
-    """Parts' per-frame motions (teeth, eyeballs, the jaw model's skin) are fitted as one batch."""
+    """Parts' per-frame motions (teeth, eyeballs, the jaw model's skin) are fitted as one batch, by the
+    same arithmetic as one frame's fit (core.similarity's one core): the same bits."""
     rng = np.random.default_rng(1)
     points = rng.normal(size=(40, 3))
     motions = [random_rigid(k) for k in range(6)]
@@ -47,7 +48,7 @@ def test_a_batch_of_rigid_motions_is_each_frames_own_fit():
     frames[0] = points * [-1, 1, 1]  # a mirror image: the nearest rotation, never a reflection
     batch = rigid_motions(points, frames)
     each = np.stack([similarity_transform(points, frame, scale=False) for frame in frames])
-    np.testing.assert_allclose(batch, each, atol=1e-12)
+    assert np.array_equal(batch, each)
     assert (np.linalg.det(batch[:, :3, :3]) > 0).all()
     with pytest.raises(AlignmentError, match="collinear"):
         rigid_motions(np.outer(np.arange(5.0), [1, 2, 3]), np.outer(np.arange(5.0), [3, 2, 1])[None])

@@ -49,7 +49,8 @@ def _umeyama(moving: np.ndarray, fixed: np.ndarray, scale: bool) -> np.ndarray:
         raise AlignmentError("corresponding points contain NaN or infinite values")
     mu_m, mu_f = moving.mean(0), fixed.mean(1)
     a, b = moving - mu_m, fixed - mu_f[:, None]
-    u, sigma, vt = np.linalg.svd(np.einsum("npi,pj->nij", b, a) / len(a))
+    # a matrix product per item: the same bits as one item's b.T @ a (a batched einsum sums otherwise)
+    u, sigma, vt = np.linalg.svd(np.swapaxes(b, 1, 2) @ a / len(a))
     if (sigma[:, 1] <= 1e-12 * np.maximum(sigma[:, 0], 1e-300)).any():
         raise AlignmentError("the corresponding points are (nearly) collinear; rotation is undefined")
     # u @ diag(1, ..., 1, sign det(u vt)): the nearest rotation, never a reflection
@@ -62,8 +63,9 @@ def _umeyama(moving: np.ndarray, fixed: np.ndarray, scale: bool) -> np.ndarray:
         sigma[:, -1] *= reflect
         factor = sigma.sum(1) / (a**2).sum(1).mean()
     matrix = np.repeat(np.eye(dimension + 1)[None], len(fixed), axis=0)
-    matrix[:, :dimension, :dimension] = factor[:, None, None] * rotation
-    matrix[:, :dimension, dimension] = mu_f - factor[:, None] * (rotation @ mu_m)
+    linear = factor[:, None, None] * rotation
+    matrix[:, :dimension, :dimension] = linear
+    matrix[:, :dimension, dimension] = mu_f - linear @ mu_m
     return matrix
 
 
