@@ -173,17 +173,8 @@ def obj_face_lines(data: bytes) -> bytes:
 def obj_vertices(data: bytes) -> np.ndarray | None:
     """An OBJ's vertex positions (N, 3) from its ``v`` lines in one vectorized parse; None where
     the lines are not all alike (a reader then reads the file in full)."""
-    rows = OBJ_VERTEX_LINES.findall(data)
-    if not rows:
-        return None
-    fields = b" ".join(rows).split()
-    width = len(rows[0].split())
-    if width < 3 or len(fields) != width * len(rows):
-        return None
-    try:
-        return np.array(fields).astype(np.float64).reshape(len(rows), width)[:, :3]
-    except ValueError:
-        return None
+    table = _uniform_rows(OBJ_VERTEX_LINES.findall(data))
+    return table[:, :3] if table is not None and table.shape[1] >= 3 else None
 
 
 def _obj_polygons(
@@ -200,10 +191,11 @@ def _obj_polygons(
     """
     lines = OBJ_FACE_LINES.findall(data)
     counts = np.fromiter((len(line.split()) for line in lines), dtype=np.int64, count=len(lines))
-    corners = _uniform_obj_corners(b" ".join(lines), int(counts.sum()))
+    joined = b" ".join(lines)
+    corners = _uniform_obj_corners(joined, int(counts.sum()))
     if corners is None:  # corners written in more than one way: one by one
         vertex_refs, uv_refs = [], []
-        for corner in b" ".join(lines).split():
+        for corner in joined.split():
             refs = corner.split(b"/")
             vertex_refs.append(int(refs[0]))
             uv_refs.append(int(refs[1]) if len(refs) > 1 and refs[1] else 0)
@@ -228,19 +220,26 @@ def _obj_polygons(
     return counts, indices, corner_uvs
 
 
-def _uniform_rows(rows: list[bytes]) -> np.ndarray | None:
-    """Rows of numbers (``vt`` lines) as one (N, width) array, in one vectorized parse; None where the rows
-    are not all of one width or hold a word that is no number."""
-    if not rows:
-        return None
-    width = len(rows[0].split())
+def _numbers(text: bytes, dtype) -> np.ndarray | None:
+    """The whitespace-separated numbers of ``text`` in one vectorized parse; None where a word is none."""
     with warnings.catch_warnings():  # a word that is no number ends the parse with a warning
         warnings.simplefilter("error")
         try:
-            values = np.fromstring(b" ".join(rows), dtype=np.float64, sep=" ")
+            return np.fromstring(text, dtype=dtype, sep=" ")
         except (ValueError, DeprecationWarning):
             return None
-    return values.reshape(len(rows), width) if width and len(values) == width * len(rows) else None
+
+
+def _uniform_rows(rows: list[bytes]) -> np.ndarray | None:
+    """Rows of numbers (``v`` or ``vt`` lines) as one (N, width) array; None where the rows are not all
+    of one width or hold a word that is no number."""
+    if not rows:
+        return None
+    width = len(rows[0].split())
+    values = _numbers(b" ".join(rows), np.float64)
+    if values is None or not width or len(values) != width * len(rows):
+        return None
+    return values.reshape(len(rows), width)
 
 
 def _uniform_obj_corners(corners: bytes, n_corners: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -255,13 +254,8 @@ def _uniform_obj_corners(corners: bytes, n_corners: int) -> tuple[np.ndarray, np
     if corners.count(b"//") != (n_corners if no_texture else 0):
         return None
     fields = 1 if slashes == 0 else 2 if no_texture else slashes + 1
-    with warnings.catch_warnings():  # a word that is no integer ends the parse with a warning
-        warnings.simplefilter("error")
-        try:
-            values = np.fromstring(corners.replace(b"/", b" "), dtype=np.int64, sep=" ")
-        except (ValueError, DeprecationWarning):
-            return None
-    if len(values) != fields * n_corners:
+    values = _numbers(corners.replace(b"/", b" "), np.int64)
+    if values is None or len(values) != fields * n_corners:
         return None
     values = values.reshape(n_corners, fields)
     texture = values[:, 1] if fields > 1 and not no_texture else np.zeros(n_corners, dtype=np.int64)
