@@ -56,9 +56,15 @@ def main() -> None:
     add_out_argument(parser, "bench_editor")
     args = parser.parse_args()
     figures = Figures("bench_editor")
-    work = Path(tempfile.mkdtemp(prefix="bench_editor_"))
+    with tempfile.TemporaryDirectory(prefix="bench_editor_") as scratch:
+        measure(Path(scratch), args.ict, figures)
+    figures.write(args.out)
+
+
+def measure(work: Path, ict: Path, figures: Figures) -> None:
+    """The first run, time to interactive and the drag, save and rerun cycle, in ``work``."""
     write_demo(work / "in", n_frames=2)
-    kit = ICTFaceKit(args.ict)
+    kit = ICTFaceKit(ict)
     head = work / "in" / "targets" / "ict_head"
     head.mkdir()
     write_mesh(kit.neutral, head / "neutral.obj")
@@ -102,7 +108,6 @@ def main() -> None:
     finally:
         driver.quit()
         httpd.shutdown()
-    figures.write(args.out)
 
 
 if __name__ == "__main__":

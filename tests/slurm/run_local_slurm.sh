@@ -4,7 +4,8 @@
 # locally with identical results, and each job's peak memory (SLURM
 # accounting) against what its rule declares. It refuses to run beside
 # daemons or a SLURM configuration of this machine's, and on exit stops every
-# daemon it started by the id it recorded, and removes every file it wrote.
+# daemon it started by the id it recorded, and removes every file it wrote
+# (its working folder too, unless the check failed: then it says where the logs are).
 #
 #   bash tests/slurm/run_local_slurm.sh          (as root, on Debian; installs slurm-wlm, munge,
 #                                                 slurmdbd, mariadb-server and the executor plugin)
@@ -32,7 +33,7 @@ pidfiles=()  # each daemon this check started, by the pid file it wrote
 
 stop_all() {
   # in the reverse order of starting, each by its recorded id; never by name
-  local k pid
+  local status=$? k pid
   for (( k=${#pidfiles[@]}-1; k>=0; k-- )); do
     [ -s "${pidfiles[k]}" ] || continue
     pid=$(cat "${pidfiles[k]}")
@@ -40,6 +41,11 @@ stop_all() {
     for _ in $(seq 60); do kill -0 "$pid" 2>/dev/null || break; sleep 0.5; done
   done
   for f in "${wrote[@]}"; do rm -f "$f"; done
+  if [ "$status" -eq 0 ]; then
+    rm -rf "$WORK"  # both runs' results and the daemons' state: 0.4 GB a run
+  else
+    echo "the check failed; its runs and daemon logs are kept in $WORK" >&2
+  fi
 }
 trap stop_all EXIT
 
