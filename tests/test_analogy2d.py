@@ -204,9 +204,34 @@ def test_an_expression_onto_another_person_comes_closer_to_their_own(rendered_pa
     assert out["vtc"]["face"][0] > out["nothing"]["face"][0] + 3.0, out  # dB over B's unchanged neutral
     assert out["vtc"]["mouth"][0] > out["nothing"]["mouth"][0] + 6.0, out
     # The photos' alignment uses the points expressions leave in place. Over all 68 the smile's mouth and
-    # the open jaw pulled it, moving B's eyes, which the answer keeps still: 20.5 and 18.6 dB there (26.7
-    # and 29.7 now; the warp's resampling alone costs B's sharp eyes a few dB).
-    assert out["vtc"]["eyes"][0] > 24.0, out
+    # the open jaw pulled it, moving B's eyes, which the answer keeps still: 20.5 and 18.6 dB there; over
+    # the nine still points, with the jaw line's ends that moved all the same, 26.7 and 29.7; without
+    # those (still_alignment), 35.5 and 39.3.
+    assert out["vtc"]["eyes"][0] > 34.0, out
+
+
+def test_points_that_moved_with_the_expression_are_left_out_of_the_photos_alignment():
+    """S' onto S: a head turned and scaled between the shots, and an open jaw that moves the jaw line's
+    ends (iBUG 0 and 16) too, as on ICT's rendered jaw open. The fit over the nine still points moves the
+    eyes' corners, which did not move; refitted without the two, it finds the head's motion."""
+    from stages.core.landmarks import STILL_IN_EXPRESSIONS, still_alignment
+    from stages.core.similarity import apply_transform, similarity_transform
+
+    rng = np.random.default_rng(3)
+    neutral = rng.uniform(50, 250, (68, 2))
+    neutral[[36, 45]] = [100, 120], [200, 120]  # the eyes' outer corners, 100 pixels apart
+    angle, scale, shift = np.radians(4.0), 1.05, np.array([6.0, -3.0])
+    head = scale * np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    expressive = neutral @ head.T + shift
+    expressive[[0, 16]] += [[-1.5, 2.5], [1.5, 2.5]]  # the jaw opens
+    plain = similarity_transform(expressive[STILL_IN_EXPRESSIONS], neutral[STILL_IN_EXPRESSIONS])
+    eyes = [36, 39, 42, 45]
+    assert np.abs(apply_transform(plain, expressive[eyes]) - neutral[eyes]).max() > 0.3
+    fitted = still_alignment(expressive, neutral)
+    np.testing.assert_allclose(apply_transform(fitted, expressive[eyes]), neutral[eyes], atol=1e-9)
+    # where nothing moved but the head, every point stays in the fit
+    turned_only = still_alignment(neutral @ head.T + shift, neutral)
+    np.testing.assert_allclose(turned_only[:2, :2], np.linalg.inv(head))
 
 
 def test_an_opening_mouth_shows_the_sources_teeth_and_a_blink_closes_the_targets_eyes(rendered_pair):

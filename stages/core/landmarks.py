@@ -66,6 +66,32 @@ LOWER_LID = {"right": [41, 40], "left": [47, 46]}
 # aligned onto its neutral by these: over all 68, an open jaw pulls the fit (scale 0.91 on ICT's
 # jawOpen, rendered) and so moves eyes that did not move by up to 8 pixels of 384.
 STILL_IN_EXPRESSIONS = [0, 16, 28, 31, 35, 36, 39, 42, 45]
+# Of those, a point whose miss after the fit exceeds STILL_SPREAD times the median miss (at least
+# STILL_FLOOR eye distances) moved with the expression after all, and the fit is made again without it
+# (still_alignment), keeping at least STILL_KEPT points.
+STILL_SPREAD = 2.0
+STILL_FLOOR = 0.002
+STILL_KEPT = 5
+
+
+def still_alignment(moving: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    """The similarity taking one photo's 68 points (``moving``) onto another's of the same face (``fixed``)
+    over the points expressions leave in place, fitted again without those that moved anyway.
+
+    ICT's jaw open, rendered, moves the jaw line's ends (0 and 16) by 2.5 pixels of 384 with the jaw: fitted
+    over all nine, the eyes, which did not move, moved 0.8 pixels, and the warp that followed lost 12 dB
+    in the eyes against the answer."""
+    from stages.core.similarity import apply_transform, similarity_transform
+
+    kept = np.array(STILL_IN_EXPRESSIONS)
+    floor = STILL_FLOOR * float(np.linalg.norm(fixed[45] - fixed[36]))
+    while True:
+        matrix = similarity_transform(moving[kept], fixed[kept])
+        miss = np.linalg.norm(apply_transform(matrix, moving[kept]) - fixed[kept], axis=1)
+        stays = miss <= STILL_SPREAD * max(float(np.median(miss)), floor)
+        if stays.all() or stays.sum() < STILL_KEPT:
+            return matrix
+        kept = kept[stays]
 
 
 class LandmarkError(ValueError):
