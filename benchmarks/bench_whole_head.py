@@ -12,8 +12,9 @@ and by the same actor as skin only (face, head and neck), through six frames
 mean and largest error and the largest motion of what the reference keeps
 still (below 0.01 cm); per frame: the largest error outside and inside the
 face region, inside it with a perfect correspondence, the largest gap of
-vertex pairs that coincide in the neutral, and spikes and flipped faces (the
-workflow's metrics) beside the source frame's and the reference's; then each
+vertex pairs that coincide in the neutral, spikes and flipped faces (the
+workflow's metrics) beside the source frame's and the reference's, and the
+whole head's self-intersecting triangles beside the reference's; then each
 figure's median and worst target against issue #30's goals. Beside the largest
 error outside the face, the same against the reference scaled as an analogy
 scales: T + r (S' - S), r the target's size over the source's (the scale of
@@ -63,7 +64,7 @@ from stages.chain import Correspondence, correspond  # noqa: E402
 from stages.core.cylinder import face_frame, hidden_vertices  # noqa: E402
 from stages.core.landmarks import Landmarks, ray_casting_scene, shared_feature_points  # noqa: E402
 from stages.core.mesh_io import Mesh  # noqa: E402
-from stages.core.parts import detect_roles, find_parts, obj_face_names  # noqa: E402
+from stages.core.parts import detect_roles, find_parts, obj_face_names, weld_map  # noqa: E402
 from stages.core.similarity import apply_transform, off_rigid, similarity_transform  # noqa: E402
 from stages.core.vtc import frames_per_solve  # noqa: E402
 from stages.datasets.ict_capture import ACTOR, TARGETS, performance_weights  # noqa: E402
@@ -183,15 +184,16 @@ def crossing_groups(parts) -> dict[str, np.ndarray]:
     return {name: np.concatenate(vertices) for name, vertices in groups.items()}
 
 
-def crossings_between(vertices: np.ndarray, triangles: np.ndarray, of_group: np.ndarray, names) -> dict:
+def crossings_between(vertices: np.ndarray, triangles: np.ndarray, of_group: np.ndarray, names, welded):
     """Per pair of groups (a group with itself too), how many of their triangles cross one of the other's:
-    the triangles crossing within both together, less those crossing within either alone."""
-    alone = {a: set(self_intersecting(vertices, triangles[of_group == a]).tolist()) for a in names}
+    the triangles crossing within both together, less those crossing within either alone; ``welded``: the
+    neutral's weld map (self_intersecting)."""
+    alone = {a: set(self_intersecting(vertices, triangles[of_group == a], welded).tolist()) for a in names}
     counts = {(a, a): len(alone[a]) for a in names}
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
             both = triangles[(of_group == a) | (of_group == b)]
-            counts[(a, b)] = len(self_intersecting(vertices, both)) - len(alone[a]) - len(alone[b])
+            counts[(a, b)] = len(self_intersecting(vertices, both, welded)) - len(alone[a]) - len(alone[b])
     return counts
 
 
@@ -209,6 +211,7 @@ GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the
     "flipped faces over the source frame's": 10,
     "spikes over the reference's": 10,
     "flipped faces over the reference's": 10,
+    "self-intersecting triangles over the reference's": 0,
 }
 
 
@@ -255,7 +258,7 @@ def population(kit, figures: Figures, scratch: Path) -> None:
     from stages.core.landmarks import read_landmarks
     from stages.core.mesh_io import read_mesh
     from stages.core.parts import read_named_mesh, read_parts
-    from stages.evaluation.metrics import SurfaceCheck, Tracker, face_height
+    from stages.evaluation.metrics import SurfaceCheck, Tracker, face_height, self_intersecting
 
     captures, targets, results = scratch / "captures", scratch / "targets", scratch / "results"
     write_captures(kit, captures)
@@ -282,11 +285,12 @@ def population(kit, figures: Figures, scratch: Path) -> None:
         "keeps still, the largest error outside and inside the face region and inside it with a perfect "
         "correspondence (targets on the model's mesh), the largest gap of vertex pairs that coincide in the "
         "neutral (cm); spikes and flipped faces of the result and of the source frame (the workflow's "
-        "metrics)",
+        "metrics); the whole head's self-intersecting triangles (pymeshlab), the result's and the "
+        "reference's",
         ["source", "target", "frame", "still: largest motion", "outside the face: largest error",
          "inside the face: largest error", "inside, perfect correspondence", "touching pairs: largest gap",
          "spikes", "source spikes", "reference spikes", "flipped faces", "source flipped faces",
-         "reference flipped faces"],
+         "reference flipped faces", "self-intersecting triangles", "reference self-intersecting"],
     )  # fmt: skip
     worst: dict[tuple[str, str], dict[str, float]] = {}  # (source, target): figure: worst over frames
     for capture in CAPTURES:
@@ -321,7 +325,9 @@ def population(kit, figures: Figures, scratch: Path) -> None:
             scaled_error = np.linalg.norm(result - scaled, axis=2)
             motion = np.linalg.norm(result - neutral.vertices, axis=2)
             still = np.linalg.norm(reference - neutral.vertices, axis=2) < STILL_MOTION
+            triangles, welded = neutral.triangles(), weld_map(neutral)
             for k, frame in enumerate(FRAMES):
+                crossing = [len(self_intersecting(v[k], triangles, welded)) for v in (result, reference)]
                 for role in sorted({p.role for p in parts}):
                     chosen = np.concatenate([p.vertices for p in parts if p.role == role])
                     kept = chosen[still[k][chosen]]
@@ -345,6 +351,7 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     - row["source_flipped_faces"],
                     "spikes over the reference's": row["spikes"] - answer["spikes"],
                     "flipped faces over the reference's": row["flipped_faces"] - answer["flipped_faces"],
+                    "self-intersecting triangles over the reference's": crossing[0] - crossing[1],
                 }
                 if perfect[k] is not None:
                     over = figures_of_frame["inside the face: largest error"] - perfect[k]
@@ -357,7 +364,8 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                                       "inside the face: largest error")),
                                   perfect[k], f"{figures_of_frame['touching pairs: largest gap']:.1e}",
                                   row["spikes"], row["source_spikes"], answer["spikes"], row["flipped_faces"],
-                                  row["source_flipped_faces"], answer["flipped_faces"]])  # fmt: skip
+                                  row["source_flipped_faces"], answer["flipped_faces"],
+                                  *crossing])  # fmt: skip
                 mine = worst.setdefault((capture, target_name), {})
                 for name, value in figures_of_frame.items():
                     mine[name] = max(mine.get(name, -np.inf), value)
@@ -407,7 +415,8 @@ def main() -> None:
         "the collision pass, the result",
         ["source", "frame", "neutral", "reference", "result without the pass", "result"],
     )
-    neutral_crossings = len(self_intersecting(target.vertices, target.triangles()))
+    welded = weld_map(target)  # parts that touch by design meet at shared corners (self_intersecting)
+    neutral_crossings = len(self_intersecting(target.vertices, target.triangles(), welded))
     by_parts = figures.table(
         "self_intersections_by_parts",
         f"Where the result crosses more than the reference: triangles of one group of parts crossing a "
@@ -483,13 +492,13 @@ def main() -> None:
         for name, vertices in groups.items():
             group_of[vertices] = name
         of_triangle, group_names = group_of[triangles[:, 0]], sorted(groups)
-        in_neutral = crossings_between(target.vertices, triangles, of_triangle, group_names)
+        in_neutral = crossings_between(target.vertices, triangles, of_triangle, group_names, welded)
         for k, frame in enumerate(EXPRESSIONS):
             compared = (reference[k], without_contacts[k], result[k])
-            counts = [len(self_intersecting(v, triangles)) for v in compared]
+            counts = [len(self_intersecting(v, triangles, welded)) for v in compared]
             crossings.append([label, frame, neutral_crossings, *counts])
             entering.append([label, frame] + [entering_rigid_parts(target, head.parts, v) for v in compared])
-            in_reference, in_result = (crossings_between(v, triangles, of_triangle, group_names)
+            in_reference, in_result = (crossings_between(v, triangles, of_triangle, group_names, welded)
                                        for v in (reference[k], result[k]))  # fmt: skip
             for pair, count in in_result.items():
                 if count - in_reference[pair] > EXCESS:
@@ -516,8 +525,8 @@ def main() -> None:
             compared = (reference[k], result[k], paired[k])
             errors = [float(np.linalg.norm(v[face_vertices] - reference[k][face_vertices], axis=1).mean())
                       for v in compared[1:]]  # fmt: skip
-            everything = [len(self_intersecting(v, triangles)) for v in compared]
-            skin_only = [len(self_intersecting(v, skin_triangles)) for v in compared]
+            everything = [len(self_intersecting(v, triangles, welded)) for v in compared]
+            skin_only = [len(self_intersecting(v, skin_triangles, welded)) for v in compared]
             perfect.append([label, frame, *(round(e, 4) for e in errors), *everything, *skin_only])
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])

@@ -320,8 +320,12 @@ SAME_CROSSINGS = 10  # triangles of some 7,700: as many as the reference's (the 
 
 
 def test_the_whole_head_crosses_itself_no_more_than_the_reference_on_a_blink_and_a_smile(whole_head):
-    """Self-intersecting triangles of the whole head (pymeshlab), against the reference's 7786 and 7696,
-    give or take SAME_CROSSINGS. Measured: a skin-only source 7702 and 7596, its lashes wrapped to the
+    """Self-intersecting triangles of the whole head (pymeshlab; vertices that coincide in the neutral
+    taken as one corner, metrics.self_intersecting), against the reference's 7522 and 7156, give or take
+    SAME_CROSSINGS: a skin-only source 7391 and 7155, a source with parts 7469 and 6975.
+
+    Counted without that weld, so that touching parts crossed where their vertices coincide exactly (the
+    reference's 7786 and 7696): a skin-only source 7702 and 7596, its lashes wrapped to the
     lids and turning as the skin around their roots turns (one triangle's frame per lash gave 8072 and
     7780); a source with parts 7788 and 7520, each lash card following its own card and the lid margins
     next to the source's lashes moved as hidden skin (the lids bound to the source's lashes folded: 8096
@@ -329,13 +333,14 @@ def test_the_whole_head_crosses_itself_no_more_than_the_reference_on_a_blink_and
     by the 0.038 cm the source's and the reference's gums move on a blink: 4 skin triangles more,
     1787 as many as the reference's. A skin-only source's lashes and eye meshes by the lid model: 7971 on
     the blink, through the lids; ramped in from their roots over a lash's length (LID_RAMP), 7743."""
+    from stages.core.parts import weld_map
     from stages.evaluation.metrics import self_intersecting
 
     _, target, _, result, reference = whole_head
-    triangles = target.triangles()
+    triangles, welded = target.triangles(), weld_map(target)
     for frame in ("blink", "smile_brows"):
         k = list(EXPRESSIONS).index(frame)
-        ours, theirs = (len(self_intersecting(v[k], triangles)) for v in (result, reference))
+        ours, theirs = (len(self_intersecting(v[k], triangles, welded)) for v in (result, reference))
         assert ours <= theirs + SAME_CROSSINGS, (frame, ours, theirs)
 
 

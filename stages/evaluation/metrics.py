@@ -167,10 +167,19 @@ def neighbour_mean_operator(triangles: np.ndarray, n_vertices: int):
     return sp.diags(1.0 / np.where(degree > 0, degree, 1.0)) @ adjacency
 
 
-def self_intersecting(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Indices of triangles that intersect another triangle of the mesh (pymeshlab)."""
+def self_intersecting(
+    vertices: np.ndarray, triangles: np.ndarray, welded: np.ndarray | None = None
+) -> np.ndarray:
+    """Indices of triangles that intersect another triangle of the mesh (pymeshlab); two that share a
+    corner do not count. ``welded``: per vertex, the vertex it coincides with in the neutral
+    (core.parts.weld_map), taken as the same corner: parts that touch by design (lashes, lacrimal fluid and
+    eye meshes on the lids: some 780 vertex pairs on ICT's heads) and a UV seam's two copies. Without that
+    the count measured exact coincidence: the neutral of bench_whole_head's head_c crossed itself on 6,596
+    triangles, and on 6,456 with noise of 1e-9 cm added; welded, on 5,942 and 5,941."""
     import pymeshlab
 
+    if welded is not None:
+        triangles = welded[triangles]
     meshset = pymeshlab.MeshSet()
     meshset.add_mesh(pymeshlab.Mesh(vertices, triangles.astype(np.int32)))
     meshset.compute_selection_by_self_intersections_per_face()
@@ -206,7 +215,10 @@ class SurfaceCheck:
         self.valid = self.area > 1e-12 * size**2
         self.neighbour_mean = neighbour_mean_operator(self.triangles, neutral.n_vertices)
         self.size = size
-        self.intersecting = set(self_intersecting(self.neutral, self.triangles).tolist())
+        from stages.core.parts import weld_map
+
+        self.welded = weld_map(neutral)
+        self.intersecting = set(self_intersecting(self.neutral, self.triangles, self.welded).tolist())
 
     def __call__(self, vertices: np.ndarray) -> dict[str, float]:
         area, normal = triangle_geometry(vertices, self.triangles)
@@ -215,7 +227,7 @@ class SurfaceCheck:
         collapsed = area[valid] < COLLAPSED_AREA * self.area[valid]
         motion = vertices - self.neutral
         departure = np.linalg.norm(motion - self.neighbour_mean @ motion, axis=1)
-        new = set(self_intersecting(vertices, self.triangles).tolist()) - self.intersecting
+        new = set(self_intersecting(vertices, self.triangles, self.welded).tolist()) - self.intersecting
         return {
             "flipped_faces": int(flipped.sum()),
             "collapsed_faces": int(collapsed.sum()),
