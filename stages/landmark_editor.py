@@ -475,10 +475,11 @@ def main(argv: list[str] | None = None) -> int:
     server = serve(editor, args.port)
     reader = None
     try:  # from here on, so that a Ctrl-C at once (even while the URL prints) stops cleanly too
-        reader = editor.preload()
         host, port = server.server_address[:2]
         url = f"http://{host}:{port}/{editor.token}/"
+        # the URL first: what the readers may print (a library's warning) comes after it
         print(f"landmark editor for {editor.workspace.root}: {url}", flush=True)
+        reader = editor.preload()
         server.serve_forever()
     except KeyboardInterrupt:
         print("stopped", flush=True)

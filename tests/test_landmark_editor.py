@@ -175,10 +175,11 @@ def test_ctrl_c_stops_it_cleanly(workspace):
     finally:
         signal.signal(signal.SIGINT, previous)
     line = process.stdout.readline()
-    assert "landmark editor for" in line and "http://127.0.0.1:" in line
+    assert "landmark editor for" in line and "http://127.0.0.1:" in line, line
     process.send_signal(signal.SIGINT)
-    assert process.wait(timeout=10) == 0
-    assert "stopped" in process.stdout.read()
+    code = process.wait(timeout=30)  # it finishes the file its reader is in (a whole head, on a busy machine)
+    said = process.stdout.read()
+    assert code == 0 and "stopped" in said, (code, said)
 
 
 # -- in a real browser --------------------------------------------------------------------------------

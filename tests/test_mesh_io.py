@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -140,3 +142,15 @@ def test_a_quad_remesh_reads_back_with_every_polygon(tmp_path, suffix):
     assert again.same_topology(read_mesh(tmp_path / f"quads{suffix}"))
     write_mesh(again, tmp_path / f"twice{suffix}")
     assert read_mesh(tmp_path / f"twice{suffix}").same_topology(again)
+
+
+def test_a_mesh_that_cannot_be_read_leaves_the_working_directory_where_it_was(tmp_path, monkeypatch):
+    """pymeshlab moves the process into the file's folder to load it and left it there on a failure: a
+    stage would then write its relative outputs into the user's input folder."""
+    inputs = tmp_path / "captures" / "actor" / "frames"
+    inputs.mkdir(parents=True)
+    (inputs / "f0002.obj").write_bytes(b"\x00\xffnot a mesh" * 100)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(MeshError, match="cannot be read as a mesh"):
+        read_mesh(inputs / "f0002.obj")
+    assert Path.cwd() == tmp_path

@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 import re
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -126,7 +127,8 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         obj_polygons = _obj_polygons(path, data, vertex_lines)
     meshset = pymeshlab.MeshSet()
     try:
-        meshset.load_new_mesh(str(path))
+        with working_directory_kept():
+            meshset.load_new_mesh(str(path))
     except pymeshlab.PyMeshLabException as error:
         detail = " ".join(str(error).split())
         raise MeshError(f"{path}: cannot be read as a mesh ({detail})") from None
@@ -569,12 +571,26 @@ def _ply_static(mesh: Mesh):
     return ("\n".join(header) + "\n").encode("ascii"), fields, vertex_uvs, face_bytes.tobytes()
 
 
+@contextmanager
+def working_directory_kept():
+    """The process's working directory as it was, whatever pymeshlab does: its loaders move it to the
+    file's folder (to find an OBJ's materials) and leave it there when a load fails, so a stage, or the
+    editor's server, would then write its relative paths into the input folder (a test's process was left
+    in a capture's frames/ by one unreadable frame)."""
+    before = os.getcwd()
+    try:
+        yield
+    finally:
+        os.chdir(before)
+
+
 def _write_with_pymeshlab(mesh: Mesh, path: Path) -> None:
     import pymeshlab
 
     meshset = pymeshlab.MeshSet()
     meshset.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.triangles().astype(np.int32)))
     try:
-        meshset.save_current_mesh(str(path))
+        with working_directory_kept():
+            meshset.save_current_mesh(str(path))
     except pymeshlab.PyMeshLabException as error:
         raise MeshError(f"{path}: cannot be written ({' '.join(str(error).split())})") from None
