@@ -325,9 +325,11 @@ def population(kit, figures: Figures, scratch: Path) -> None:
             scaled_error = np.linalg.norm(result - scaled, axis=2)
             motion = np.linalg.norm(result - neutral.vertices, axis=2)
             still = np.linalg.norm(reference - neutral.vertices, axis=2) < STILL_MOTION
-            triangles, welded = neutral.triangles(), weld_map(neutral)
             for k, frame in enumerate(FRAMES):
-                crossing = [len(self_intersecting(v[k], triangles, welded)) for v in (result, reference)]
+                # welded as the workflow's metrics weld it (SurfaceCheck)
+                crossing = [
+                    len(self_intersecting(v[k], check.triangles, check.welded)) for v in (result, reference)
+                ]
                 for role in sorted({p.role for p in parts}):
                     chosen = np.concatenate([p.vertices for p in parts if p.role == role])
                     kept = chosen[still[k][chosen]]

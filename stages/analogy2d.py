@@ -201,7 +201,7 @@ def frame_geometry(
     ht, wt = target.shape[:2]
     # S' into S's frame (by the points expressions leave in place), then S warped onto that shape:
     # both now share S''s geometry
-    e_to_s = still_alignment(e[:N_IBUG], s[:N_IBUG])
+    e_to_s = still_alignment(e, s)
     expressive_aligned = cv2.warpAffine(expressive, e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
     e_in_s = apply_transform(e_to_s, e)

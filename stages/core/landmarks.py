@@ -75,12 +75,12 @@ STILL_KEPT = 5
 
 
 def still_alignment(moving: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-    """The similarity taking one photo's 68 points (``moving``) onto another's of the same face (``fixed``)
-    over the points expressions leave in place, fitted again without those that moved anyway.
+    """The similarity taking one photo's points (``moving``, iBUG 68 first) onto another's of the same face
+    (``fixed``) over the points expressions leave in place, fitted again without those that moved anyway.
 
     ICT's jaw open, rendered, moves the jaw line's ends (0 and 16) by 2.5 pixels of 384 with the jaw: fitted
-    over all nine, the eyes, which did not move, moved 0.8 pixels, and the warp that followed lost 12 dB
-    in the eyes against the answer."""
+    over all nine, the eyes, which did not move, moved 0.8 pixels, and the warp that followed lost 13 dB
+    in the eyes against the answer (bench_2d, 8 pairs: 28.9 dB there, 42.1 refitted)."""
     from stages.core.similarity import apply_transform, similarity_transform
 
     kept = np.array(STILL_IN_EXPRESSIONS)

@@ -348,11 +348,11 @@ def photo_scores(result: np.ndarray, reference: np.ndarray, reference_landmarks,
     """
     import cv2
 
-    from stages.core.landmarks import N_IBUG, still_alignment
+    from stages.core.landmarks import still_alignment
     from stages.core.photo_landmarks import face_mask
     from stages.core.similarity import apply_transform
 
-    matrix = still_alignment(reference_landmarks[:N_IBUG], target_landmarks[:N_IBUG])
+    matrix = still_alignment(reference_landmarks, target_landmarks)
     height, width = result.shape[:2]
     aligned = cv2.warpAffine(reference, matrix[:2], (width, height), flags=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
