@@ -8,14 +8,16 @@ video's k-th frame, written as a lossless PNG ``f0000.png``, ... into
 - ``<frame>.landmarks.json``: FaceMesh's points found on each frame
   (core/facemesh.py) and **tracked over time**: smoothed, so that a still
   face does not jitter and a blink is kept, by a one-euro filter (Casiez et
-  al., CHI 2012) whose cutoff rises with the points' speed, run forwards and
-  backwards and averaged, so that it does not lag; a frame where no face is
-  found takes its neighbours' points, linearly in time (listed in
-  ``video.json``). A video without any face is an error. On still faces (five
-  London Set people, 60 frames of 720p video each, with noise) the 68 points
-  jitter 0.21-0.43 px RMS as found and 0.13-0.35 px smoothed: what is left is
-  the detector's own slow wander on the video's frames, which a filter that
-  keeps a blink cannot take out. Cropping each frame where the last one's
+  al., CHI 2012) whose cutoff rises with the points' speed above the speed
+  the detector's own wander makes, run forwards and backwards and averaged,
+  so that it does not lag; a frame where no face is found takes its
+  neighbours' points, linearly in time (listed in ``video.json``). A video
+  without any face is an error. On still faces (five London Set people, 60
+  frames of 720p video each, with noise) the 68 points jitter 0.22-0.43 px
+  RMS as found and 0.07-0.25 px smoothed (docs/benchmarks.md): what is left
+  is the detector's slow wander (its track's autocorrelation is 0.78 one
+  frame apart, 0.12 eight frames apart), which a filter that keeps a blink
+  cannot take out. Cropping each frame where the last one's
   points lie (MediaPipe's tracking) jittered more (0.37 px against 0.21 on a
   small photo), since the crop follows the points' own noise, and a crop from
   the detection boxes smoothed over time changed nothing measurable.
@@ -42,18 +44,23 @@ from stages.core.landmarks import LandmarkError, write_landmarks
 from stages.core.video import VideoError, frame_names, read_frames, video_info
 
 # One-euro filter: the cutoff (Hz) of a still face, how fast it rises with the points' speed (eye distances
-# per second), and the cutoff of that speed. On still 720p faces (bench_video) and a blink-like pulse of
-# 8 px over 8 frames: (1, 10, 1) left 0.135-0.346 px of jitter and kept 82 % of the pulse, these the same
-# jitter and 93 % of the pulse.
-MIN_CUTOFF = 0.3
-SPEED_CUTOFF = 20.0
+# per second) above what the detector's own wander makes (SPEED_FLOOR), and the cutoff of that speed. On
+# still 720p faces (bench_video's five, their FaceMesh tracks kept), a blink-like pulse of 8 px over 8
+# frames and a 0.5 Hz nod of 5 px: without the floor, (0.3, 20, 3) left 0.127-0.346 px of jitter, kept
+# 93 % of the pulse and followed the nod within 0.20 px; the wander's own speed (a median 0.02-0.04 eye
+# distances a second) raised a still face's cutoff to 0.7-1.0 Hz. With it, these leave 0.071-0.253 px,
+# keep 94 % and follow the nod within 0.41 px (a floor of 0.15, from 0.1 Hz and 20 Hz more: 0.18 px,
+# 91 %, 0.67 px).
+MIN_CUTOFF = 0.2
+SPEED_CUTOFF = 30.0
+SPEED_FLOOR = 0.1
 DERIVATIVE_CUTOFF = 3.0
 
 
 def one_euro(points: np.ndarray, fps: float, scale: float) -> np.ndarray:
     """(N, P, 2) points over N frames, filtered in time (one direction): each step moves a point part of
-    the way to its new position, a part that grows with its smoothed speed (``scale``: what one unit of
-    speed is, the eye distance in pixels)."""
+    the way to its new position, a part that grows with its smoothed speed above SPEED_FLOOR (``scale``:
+    what one unit of speed is, the eye distance in pixels)."""
 
     def share(cutoff):
         return 1.0 / (1.0 + fps / (2 * np.pi * cutoff))
@@ -64,7 +71,7 @@ def one_euro(points: np.ndarray, fps: float, scale: float) -> np.ndarray:
     for k in range(1, len(points)):
         step = np.linalg.norm(points[k] - out[k - 1], axis=1) * fps / scale
         speed += share(DERIVATIVE_CUTOFF) * (step - speed)
-        part = share(MIN_CUTOFF + SPEED_CUTOFF * speed)[:, None]
+        part = share(MIN_CUTOFF + SPEED_CUTOFF * np.maximum(speed - SPEED_FLOOR, 0.0))[:, None]
         out[k] = out[k - 1] + part * (points[k] - out[k - 1])
     return out
 

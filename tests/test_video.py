@@ -63,8 +63,9 @@ def test_a_video_unpacks_into_photos_with_landmarks_smoothed_over_time(tmp_path)
 
 
 def test_a_smoothed_track_keeps_a_fast_motion_and_fills_a_frame_without_a_face():
-    """The one-euro filter, run both ways, calms a still point yet follows a jump within a few frames and
-    keeps nine tenths of a blink's lids, and a frame without a face takes its neighbours' points."""
+    """The one-euro filter, run both ways, calms a still point yet follows a jump within a few frames,
+    keeps nine tenths of a blink's lids and follows a slow nod within half a pixel, and a frame without a
+    face takes its neighbours' points."""
     from stages.video_capture import filled, smoothed
 
     rng = np.random.default_rng(1)
@@ -79,6 +80,10 @@ def test_a_smoothed_track_keeps_a_fast_motion_and_fills_a_frame_without_a_face()
     blink[:, 263, 0] = 130.0  # a lid point goes 8 px down and back up within 8 frames, a third of a second
     blink[16:24, 0, 1] = [0, 3, 6, 8, 8, 6, 3, 0]
     assert smoothed(blink, FPS)[:, 0, 1].max() >= 0.9 * 8
+    nod = np.zeros((100, 468, 2))
+    nod[:, 263, 0] = 130.0  # a slow nod, 5 px at 0.5 Hz: slower than a blink, faster than the wander
+    nod[:, 0, 1] = 5.0 * np.sin(np.pi * np.arange(100) / FPS)
+    assert np.abs(smoothed(nod, FPS)[5:-5, 0, 1] - nod[5:-5, 0, 1]).max() < 0.5
     frames = [noisy[k] if k != 5 else None for k in range(10)]
     points, missing = filled(frames, Path("v.mp4"))
     assert missing == [5]
