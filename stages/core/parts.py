@@ -269,8 +269,14 @@ class FaceAxes:
 
 UPPER_LIP = (50, 51, 52, 61, 62, 63)  # iBUG 68: the upper lip's outer and inner middle points
 LOWER_LIP = (56, 57, 58, 65, 66, 67)  # the lower lip's
-LIP_REACH = 0.15  # eye distances: the lips' sides are told apart this far along the surface from them
-LIP_MARGIN = 0.02  # eye distances: closer than this to both (the mouth's corners), no side
+# eye distances: the lips' sides are told apart this far along the surface from their middles, which
+# takes in the mouth's corners (0.35 from the middles). With 0.15 and a margin of 0.02 the corners had
+# no side, and on head_g the upper lip's vertices at each corner bound to the lower lip and followed the
+# jaw, 1.25 cm off on a jaw open against the perfect correspondence's 0.69 (six heads, both sources:
+# worst 1.247 cm, 0.938 with these; spikes over the reference's 40 -> 31); with no margin at all a
+# skin-only source's mix erred 1.20 cm outside the face.
+LIP_REACH = 0.3
+LIP_MARGIN = 0.01  # eye distances: closer than this to both, no side
 
 
 def lip_sides(mesh: Mesh, landmarks: Landmarks) -> np.ndarray:
