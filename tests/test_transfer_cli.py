@@ -172,6 +172,59 @@ def test_obj_frames_that_repeat_the_first_frames_faces_read_fast_and_the_same(tm
         transfer_stage.read_frames(source, paths)
 
 
+def binary_ply(vertices, faces, order="<", kind="double", extra=True) -> bytes:
+    """A PLY as other tools write it: ``kind`` coordinates, ``order`` bytes, normals and a colour."""
+    names = ["x", "y", "z"] + ("nx ny nz red".split() if extra else [])
+    kinds = [kind] * 3 + (["float"] * 3 + ["uchar"] if extra else [])
+    numpy_kinds = {"double": "f8", "float": "f4", "uchar": "u1"}
+    record = np.dtype([(n, order + numpy_kinds[k]) for n, k in zip(names, kinds, strict=True)])
+    rows = np.zeros(len(vertices), record)
+    for axis, column in zip("xyz", vertices.T, strict=True):
+        rows[axis] = column
+    header = ["ply", f"format {'binary_little_endian' if order == '<' else 'binary_big_endian'} 1.0"]
+    header += [f"element vertex {len(vertices)}"] + [
+        f"property {k} {n}" for k, n in zip(kinds, names, strict=True)
+    ]
+    header += [f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header"]
+    face_bytes = b"".join(
+        np.array([len(f)], "u1").tobytes() + np.array(f, order + "i4").tobytes() for f in faces
+    )  # fmt: skip
+    return ("\n".join(header) + "\n").encode() + rows.tobytes() + face_bytes
+
+
+@pytest.mark.parametrize(("order", "kind"), [("<", "double"), (">", "float")])
+def test_ply_frames_that_repeat_the_first_frames_header_and_faces_read_fast_and_the_same(
+    tmp_path, monkeypatch, order, kind
+):
+    """read_frames reads only the vertex records of binary PLY frames whose header and faces repeat a
+    checked frame's; what it returns, and what it refuses, is what reading each frame in full gives."""
+    import stages.core.frames as frames_module
+
+    read_in_full = []
+    monkeypatch.setattr(frames_module, "read_mesh", lambda path: read_in_full.append(path) or read_mesh(path))
+    source = quad_grid()
+    faces = np.split(source.face_vertex_indices, np.cumsum(source.face_vertex_counts)[:-1])
+    paths = []
+    for i, strength in enumerate([0.2, 0.5, 1.0]):
+        paths.append(tmp_path / f"f{i}.ply")
+        paths[-1].write_bytes(binary_ply(expression(source, strength), faces, order, kind))
+    frames = transfer_stage.read_frames(source, paths)
+    for frame, path in zip(frames, paths, strict=True):
+        np.testing.assert_array_equal(frame, read_mesh(path).vertices)
+        assert frame.dtype == np.float64
+    assert read_in_full == paths[:1]
+    # same header and faces, but a NaN coordinate: named, as in full reading
+    moved = expression(source, 1.0)
+    moved[3, 1] = np.nan
+    paths[2].write_bytes(binary_ply(moved, faces, order, kind))
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        transfer_stage.read_frames(source, paths)
+    # same header, other faces: read in full, and the topology error
+    paths[2].write_bytes(binary_ply(expression(source, 1.0), [f[::-1] for f in faces], order, kind))
+    with pytest.raises(ValueError, match="topology"):
+        transfer_stage.read_frames(source, paths)
+
+
 def test_a_pairs_frames_are_gathered_as_links_made_anew_each_time(tmp_path):
     """stages.collect_frames: every job's files in one folder, hard links where the file system allows;
     made anew, so that a frame taken out of a job leaves the folder; a name two jobs made is refused."""

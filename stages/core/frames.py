@@ -11,7 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.mesh_io import Mesh, MeshError, obj_face_lines, obj_vertices, read_mesh
+from stages.core.mesh_io import (
+    Mesh,
+    MeshError,
+    obj_face_lines,
+    obj_vertices,
+    ply_header,
+    ply_vertices,
+    read_mesh,
+)
 from stages.core.vtc import check_finite
 
 
@@ -42,26 +50,42 @@ def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
     byte share its topology, so only their vertex lines are parsed: 28-34 ms
     instead of 83-86 ms a frame on ICT's 9.4k-vertex face region (the same
     numbers: the parse is checked against pymeshlab on the frame read in full).
+    Binary PLY frames likewise, whose header and faces repeat that frame's:
+    their vertex records are read as they lie.
     """
     frames = []
-    checked_faces = None  # the face lines of an OBJ frame read in full and checked
+    checked_obj = None  # the face lines of an OBJ frame read in full and checked
+    checked_ply = None  # (header, faces) of a binary PLY frame read in full and checked
     for path in paths:
         vertices = None
-        if checked_faces is not None and path.suffix.lower() == ".obj":
+        suffix = path.suffix.lower()
+        if checked_obj is not None and suffix == ".obj":
             data = path.read_bytes()
-            if obj_face_lines(data) == checked_faces:
+            if obj_face_lines(data) == checked_obj:
                 vertices = obj_vertices(data)
-            if vertices is not None and len(vertices) != source_neutral.n_vertices:
-                vertices = None
+        elif checked_ply is not None and suffix == ".ply":
+            data = path.read_bytes()
+            quick = ply_vertices(data)
+            header, faces = checked_ply
+            if quick is not None and data[: len(header)] == header and data[quick[1] :] == faces:
+                vertices = quick[0]
+        if vertices is not None and len(vertices) != source_neutral.n_vertices:
+            vertices = None
         if vertices is None:
             frame = read_mesh(path)
             check_frame_topology(source_neutral, frame, path)
             vertices = frame.vertices
-            if path.suffix.lower() == ".obj":
+            if suffix == ".obj":
                 data = path.read_bytes()
                 quick = obj_vertices(data)
                 same = quick is not None and np.array_equal(quick, vertices)
-                checked_faces = obj_face_lines(data) if same else None
+                checked_obj = obj_face_lines(data) if same else None
+            elif suffix == ".ply":
+                data = path.read_bytes()
+                quick = ply_vertices(data)
+                same = quick is not None and np.array_equal(quick[0], vertices)
+                header = ply_header(data)
+                checked_ply = (data[: header[2]], data[quick[1] :]) if same else None
         check_finite(vertices, str(path))
         frames.append(vertices)
     return frames

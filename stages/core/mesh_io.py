@@ -287,6 +287,31 @@ def ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]]
     return fmt, elements, data.index(b"\n", end) + 1
 
 
+def ply_vertices(data: bytes) -> tuple[np.ndarray, int] | None:
+    """A binary PLY's vertex positions (N, 3) read straight from its vertex records, and the offset where
+    the records end; None for anything but fixed-size vertex properties with x, y, z, first in the
+    file (a reader then reads the file in full)."""
+    header = ply_header(data)
+    if header is None:
+        return None
+    fmt, elements, body = header
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    if order is None or not elements or elements[0][0] != "vertex":
+        return None
+    _, n_vertices, properties = elements[0]
+    if any(len(words) != 2 or words[0] not in PLY_TYPES for words in properties):
+        return None
+    names = [words[1] for words in properties]
+    if not {"x", "y", "z"} <= set(names) or len(set(names)) != len(names):
+        return None
+    record = np.dtype([(name, order + PLY_TYPES[kind]) for kind, name in properties])
+    end = body + n_vertices * record.itemsize
+    if end > len(data):
+        return None
+    records = np.frombuffer(data, record, n_vertices, body)
+    return np.column_stack([records[axis].astype(np.float64) for axis in "xyz"]), end
+
+
 def off_words(data: bytes) -> list[bytes]:
     """An OFF file's words, comments removed: keyword, counts, then the numbers."""
     return re.sub(rb"#[^\n]*", b"", data).split()

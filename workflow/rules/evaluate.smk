@@ -63,6 +63,9 @@ rule pictures:
     params:
         frames=lambda w: picture_frames(w.capture),
         cache=OUTPUT_CACHE,
+    # the longest job a transfer leaves (it starts a renderer): started first, it ends beside the short
+    # ones instead of after them
+    priority: 1
     resources:
         mem_mb=2000,
         runtime=20,
