@@ -18,8 +18,10 @@ neutral photo T:
    pixel (Eq. 2); each face pixel of the warped target takes the transform of
    its corresponding source pixel (through the landmark triangulation), and
    the VTC system of the warped target is solved for luminance only, with the
-   pixels outside the face held at the warped target's values (no seam); the
-   warped target's chroma completes the colour. The face solved for is the
+   pixels outside the face held at the warped target's values brightened as
+   the source's face brightens around it (low-passed, faded out: no seam;
+   ``exterior_luminance``, beyond the paper); the warped target's chroma
+   completes the colour. The face solved for is the
    landmarks' hull grown by a margin; in that margin, which lies on hair, ears
    and background, the transforms are the identity, since the source changes
    there (hair moving, light on the background) are neither expression nor
@@ -180,6 +182,7 @@ class FrameGeometry:
     # where the source shows what the target's photo cannot (its mouth opens, its eye closes): region
     # name -> (target pixels that take the source's, ring width in pixels); see fill_openings
     openings: dict[str, tuple[np.ndarray, int]]
+    eye_distances: tuple[float, float]  # the source's and the target's, outer eye corners (pixels)
 
 
 def frame_geometry(
@@ -226,8 +229,9 @@ def frame_geometry(
     face = face_mask(t_moved_pulled, (ht, wt))
     features = face_mask(t_moved_pulled, (ht, wt), margin=0)
     openings = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], t[:N_IBUG], t_moved[:N_IBUG], (ht, wt))
+    eye_distances = tuple(float(np.linalg.norm(p[45] - p[36])) for p in (s, t))
     return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features,
-                         openings)  # fmt: skip
+                         openings, eye_distances)  # fmt: skip
 
 
 # -- what the source shows and the target's photo cannot (beyond the paper) ------------------------
@@ -321,15 +325,55 @@ def crop_box(mask: np.ndarray, pad: int) -> tuple[slice, slice]:
     return slice(top, bottom), slice(left, right)
 
 
+# The face's surroundings take the source's brightening, low-passed: its ratio S' / S_warped blurred by
+# this share of the source's eye distance, fading out over this share of the target's beyond the margin.
+EXTERIOR_BLUR = 0.18
+EXTERIOR_FADE = 0.25
+
+
+def exterior_luminance(geometry: FrameGeometry, source_y: np.ndarray, expressive_y: np.ndarray) -> np.ndarray:
+    """The warped target's luminance around the face (H_t, W_t), brightened as the source brightens there.
+
+    VTC carries the source's transforms inside the face and holds its surroundings; held at the target's
+    neutral values, they pin the face's low frequencies there, though the source's expression (or its
+    photo's exposure) brightens or darkens its whole face: on the London Set's self-maps VTC then
+    stayed 0.9 dB below ERI, whose ratios carry it (29.5 dB against 36.1 on one person), and on the
+    rendered heads' jaw open 2.8 dB below. So the surroundings take the source's ratio S' / S_warped
+    (where its pixel lies), blurred by EXTERIOR_BLUR eye distances so that neither the landmark warp's
+    misregistration nor a strand of hair is carried, in full up to FACE_MARGIN pixels from the face
+    and fading to none over EXTERIOR_FADE of the target's eye distance beyond (no seam). The blur is
+    taken on the source scaled down to some 4 pixels per sigma: the same low-pass at a 20th of the cost
+    on a 720p frame."""
+    import cv2
+
+    sigma = EXTERIOR_BLUR * geometry.eye_distances[0]
+    shrink = max(1.0, sigma / 4.0)
+    hs, ws = source_y.shape
+    small = (max(1, round(ws / shrink)), max(1, round(hs / shrink)))
+
+    def low_pass(y):
+        return cv2.GaussianBlur(cv2.resize(y.astype(np.float32), small, interpolation=cv2.INTER_AREA),
+                                (0, 0), sigma / shrink)  # fmt: skip
+
+    ratio = (low_pass(expressive_y) + 1e-3) / (low_pass(source_y) + 1e-3)
+    # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
+    at = (geometry.target_to_source + 0.5) * [small[0] / ws, small[1] / hs] - 0.5
+    change = remap(ratio, at.astype(np.float32)) - 1.0
+    away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)
+    fade = np.clip(1.0 - (away - FACE_MARGIN) / (EXTERIOR_FADE * geometry.eye_distances[1]), 0.0, 1.0)
+    return rgb_to_yuv(geometry.target_warped)[..., 0] * (1.0 + change * fade)
+
+
 def vtc_appearance(
     geometry: FrameGeometry, exterior: np.ndarray | None = None, source_margin: bool = False
 ) -> np.ndarray:
     """Step 5: the warped target's luminance solved with the source's per-pixel VTC transforms.
 
-    The pixels outside the face keep the luminance of ``exterior`` (default:
-    the warped target, so there is no seam), and the margin between the
-    landmarks' hull and that boundary takes the identity transform unless
-    ``source_margin`` (then every pixel takes the source's). Both options
+    The pixels outside the face take the luminance of ``exterior`` (default:
+    the warped target brightened as the source brightens around its face,
+    :func:`exterior_luminance`), and the margin between the landmarks' hull
+    and that boundary takes the identity transform unless ``source_margin``
+    (then every pixel takes the source's). Both options
     exist to take the robustness check apart (``benchmarks/bench_2d.py``):
     with the source's transforms everywhere and the expressive photo's own
     exterior, a self-map reproduces that photo.
@@ -360,13 +404,16 @@ def vtc_appearance(
     sampled[~transformed[t_rows, t_cols].ravel()] = np.eye(3)
     target_grid = grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
-    boundary = heights
-    if exterior is not None:
-        boundary = height_field(target_grid, rgb_to_yuv(exterior)[t_rows, t_cols, 0])
+    if exterior is None:
+        outside = exterior_luminance(geometry, source_y, expressive_y)
+    else:
+        outside = rgb_to_yuv(exterior)[..., 0]
+    boundary = height_field(target_grid, outside[t_rows, t_cols])
     # each frame warps the target anew: its system is factored for this one solve, of the height alone
     solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel(), solves=1)
     solved = solver.solve(sampled, fixed_positions=boundary[~face.ravel()], coordinates=(2,))
     out = target_yuv.copy()
+    out[..., 0] = np.where(geometry.face, out[..., 0], outside)
     out[t_rows, t_cols, 0] = solved[:, 0].reshape(face.shape) / HEIGHT_SCALE
     return yuv_to_rgb(out)
 
