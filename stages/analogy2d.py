@@ -327,7 +327,10 @@ def crop_box(mask: np.ndarray, pad: int) -> tuple[slice, slice]:
 
 # The face's surroundings take the source's brightening, low-passed: its ratio S' / S_warped blurred by
 # this share of the source's eye distance, fading out over this share of the target's beyond the margin.
-EXTERIOR_BLUR = 0.18
+# Blurs of 0.12, 0.18 and 16 pixels (bench_2d: London self-maps at 311 x 419 and 1350 x 1350, rendered
+# heads across people): 38.0 / 36.1 / 37.36 dB (the last: the jaw open's face), 37.8 / 35.6 / 36.88 and
+# 37.8 / 36.8 / 37.37; before, 36.0 / 34.1 / 36.63. A blur in pixels would change with the photo's size.
+EXTERIOR_BLUR = 0.12
 EXTERIOR_FADE = 0.25
 
 
@@ -337,13 +340,13 @@ def exterior_luminance(geometry: FrameGeometry, source_y: np.ndarray, expressive
     VTC carries the source's transforms inside the face and holds its surroundings; held at the target's
     neutral values, they pin the face's low frequencies there, though the source's expression (or its
     photo's exposure) brightens or darkens its whole face: on the London Set's self-maps VTC then
-    stayed 0.9 dB below ERI, whose ratios carry it (29.5 dB against 36.1 on one person), and on the
-    rendered heads' jaw open 2.8 dB below. So the surroundings take the source's ratio S' / S_warped
-    (where its pixel lies), blurred by EXTERIOR_BLUR eye distances so that neither the landmark warp's
-    misregistration nor a strand of hair is carried, in full up to FACE_MARGIN pixels from the face
-    and fading to none over EXTERIOR_FADE of the target's eye distance beyond (no seam). The blur is
-    taken on the source scaled down to some 4 pixels per sigma: the same low-pass at a 20th of the cost
-    on a 720p frame."""
+    stayed 0.8 dB below ERI, whose ratios carry it (29.5 dB against 36.1 on one person, an error that
+    a blur of 8 pixels keeps nearly whole), and 38.0 against 36.8 with this. So the surroundings take the
+    source's ratio S' / S_warped (where its pixel lies), blurred by EXTERIOR_BLUR eye distances so that
+    neither the landmark warp's misregistration nor a strand of hair is carried, in full up to
+    FACE_MARGIN pixels from the face and fading to none over EXTERIOR_FADE of the target's eye distance
+    beyond (no seam). The blur is taken on the source scaled down to some 4 pixels per sigma: the same
+    low-pass at a fraction of the cost on a 720p frame."""
     import cv2
 
     sigma = EXTERIOR_BLUR * geometry.eye_distances[0]

@@ -86,6 +86,28 @@ def test_no_expression_returns_the_target_unchanged(photo):
     np.testing.assert_allclose(vtc_appearance(geometry), rgb, atol=2e-4)
 
 
+def test_a_source_that_brightens_brightens_the_targets_face_without_a_seam(photo):
+    """A source photo 8 % brighter in its expression (its exposure, or light on a smile's cheeks) makes
+    the target's face 8 % brighter: held at the target's neutral values, the face's surroundings pinned
+    its low frequencies and VTC kept the neutral's level (analogy2d.exterior_luminance). The change
+    fades out beyond the face, with no step anywhere."""
+    rgb, landmarks = photo
+    geometry = frame_geometry(rgb, landmarks, np.clip(rgb * 1.08, 0, 1), landmarks, rgb, landmarks)
+    target_y = rgb_to_yuv(rgb)[..., 0]
+    result_y = rgb_to_yuv(vtc_appearance(geometry))[..., 0]
+    lit = geometry.features & (target_y > 0.05) & (target_y < 0.85)  # neither black nor clipped
+    assert abs(np.median(result_y[lit] / target_y[lit]) - 1.08) < 0.01
+    far = analogy2d.face_mask(landmarks.points[:68], rgb.shape[:2], 80)
+    np.testing.assert_allclose(result_y[~far], target_y[~far], atol=1e-6)  # the rest of the photo
+    # its gain goes smoothly from 1.08 to 1 (at most 0.006 between two pixels, measured): a seam (the
+    # surroundings held, or lifted within the solve's crop alone) would step by the whole 0.08
+    seen = target_y > 0.05
+    gain = result_y / np.maximum(target_y, 0.05)
+    down = np.abs(gain[1:] - gain[:-1])[seen[1:] & seen[:-1]]
+    across = np.abs(gain[:, 1:] - gain[:, :-1])[seen[:, 1:] & seen[:, :-1]]
+    assert max(down.max(), across.max()) < 0.02, (down.max(), across.max())
+
+
 def test_the_stage_writes_the_targets_size_and_bit_depth(photo, tmp_path):
     rgb, landmarks = photo
     expressive, expressive_landmarks = expressive_version(rgb, landmarks)
