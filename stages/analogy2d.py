@@ -334,8 +334,11 @@ EXTERIOR_BLUR = 0.12
 EXTERIOR_FADE = 0.25
 
 
-def exterior_luminance(geometry: FrameGeometry, source_y: np.ndarray, expressive_y: np.ndarray) -> np.ndarray:
-    """The warped target's luminance around the face (H_t, W_t), brightened as the source brightens there.
+def exterior_luminance(
+    geometry: FrameGeometry, target_y: np.ndarray, source_y: np.ndarray, expressive_y: np.ndarray
+) -> np.ndarray:
+    """The warped target's luminance ``target_y`` around the face (H_t, W_t), brightened as the source
+    brightens there.
 
     VTC carries the source's transforms inside the face and holds its surroundings; held at the target's
     neutral values, they pin the face's low frequencies there, though the source's expression (or its
@@ -364,7 +367,7 @@ def exterior_luminance(geometry: FrameGeometry, source_y: np.ndarray, expressive
     change = remap(ratio, at.astype(np.float32)) - 1.0
     away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)
     fade = np.clip(1.0 - (away - FACE_MARGIN) / (EXTERIOR_FADE * geometry.eye_distances[1]), 0.0, 1.0)
-    return rgb_to_yuv(geometry.target_warped)[..., 0] * (1.0 + change * fade)
+    return target_y * (1.0 + change * fade)
 
 
 def vtc_appearance(
@@ -408,7 +411,7 @@ def vtc_appearance(
     target_grid = grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
     if exterior is None:
-        outside = exterior_luminance(geometry, source_y, expressive_y)
+        outside = exterior_luminance(geometry, target_yuv[..., 0], source_y, expressive_y)
     else:
         outside = rgb_to_yuv(exterior)[..., 0]
     boundary = height_field(target_grid, outside[t_rows, t_cols])

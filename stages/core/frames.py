@@ -16,7 +16,6 @@ from stages.core.mesh_io import (
     MeshError,
     obj_face_lines,
     obj_vertices,
-    ply_header,
     ply_vertices,
     read_mesh,
 )
@@ -67,7 +66,7 @@ def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
             data = path.read_bytes()
             quick = ply_vertices(data)
             header, faces = checked_ply
-            if quick is not None and data[: len(header)] == header and data[quick[1] :] == faces:
+            if quick is not None and data[: quick[1]] == header and data[quick[2] :] == faces:
                 vertices = quick[0]
         if vertices is not None and len(vertices) != source_neutral.n_vertices:
             vertices = None
@@ -84,8 +83,7 @@ def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
                 data = path.read_bytes()
                 quick = ply_vertices(data)
                 same = quick is not None and np.array_equal(quick[0], vertices)
-                header = ply_header(data)
-                checked_ply = (data[: header[2]], data[quick[1] :]) if same else None
+                checked_ply = (data[: quick[1]], data[quick[2] :]) if same else None
         check_finite(vertices, str(path))
         frames.append(vertices)
     return frames

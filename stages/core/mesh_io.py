@@ -287,10 +287,10 @@ def ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]]
     return fmt, elements, data.index(b"\n", end) + 1
 
 
-def ply_vertices(data: bytes) -> tuple[np.ndarray, int] | None:
-    """A binary PLY's vertex positions (N, 3) read straight from its vertex records, and the offset where
-    the records end; None for anything but fixed-size vertex properties with x, y, z, first in the
-    file (a reader then reads the file in full)."""
+def ply_vertices(data: bytes) -> tuple[np.ndarray, int, int] | None:
+    """A binary PLY's vertex positions (N, 3) read straight from its vertex records, and the offsets where
+    the records start (the header's end) and end; None for anything but fixed-size vertex properties
+    with x, y, z, first in the file (a reader then reads the file in full)."""
     header = ply_header(data)
     if header is None:
         return None
@@ -309,7 +309,7 @@ def ply_vertices(data: bytes) -> tuple[np.ndarray, int] | None:
     if end > len(data):
         return None
     records = np.frombuffer(data, record, n_vertices, body)
-    return np.column_stack([records[axis].astype(np.float64) for axis in "xyz"]), end
+    return np.column_stack([records[axis].astype(np.float64) for axis in "xyz"]), body, end
 
 
 def off_words(data: bytes) -> list[bytes]:
