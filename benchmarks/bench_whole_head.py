@@ -495,6 +495,7 @@ def main() -> None:
             group_of[vertices] = name
         of_triangle, group_names = group_of[triangles[:, 0]], sorted(groups)
         in_neutral = crossings_between(target.vertices, triangles, of_triangle, group_names, welded)
+        crossed = []  # per frame: (the whole head's, the skin's) crossing triangles, reference and result
         for k, frame in enumerate(EXPRESSIONS):
             compared = (reference[k], without_contacts[k], result[k])
             counts = [len(self_intersecting(v, triangles, welded)) for v in compared]
@@ -502,6 +503,8 @@ def main() -> None:
             entering.append([label, frame] + [entering_rigid_parts(target, head.parts, v) for v in compared])
             in_reference, in_result = (crossings_between(v, triangles, of_triangle, group_names, welded)
                                        for v in (reference[k], result[k]))  # fmt: skip
+            skin_crossed = (in_reference["skin", "skin"], in_result["skin", "skin"])
+            crossed.append(((counts[0], counts[2]), skin_crossed))
             for pair, count in in_result.items():
                 if count - in_reference[pair] > EXCESS:
                     pair_counts = [in_neutral[pair], in_reference[pair], count]
@@ -524,11 +527,11 @@ def main() -> None:
         face_vertices = SKIN_PIECES["face region"]
         skin_triangles = triangles[of_triangle == "skin"]
         for k, frame in enumerate(EXPRESSIONS):
-            compared = (reference[k], result[k], paired[k])
             errors = [float(np.linalg.norm(v[face_vertices] - reference[k][face_vertices], axis=1).mean())
-                      for v in compared[1:]]  # fmt: skip
-            everything = [len(self_intersecting(v, triangles, welded)) for v in compared]
-            skin_only = [len(self_intersecting(v, skin_triangles, welded)) for v in compared]
+                      for v in (result[k], paired[k])]  # fmt: skip
+            everything, skin_only = crossed[k]  # the reference's and the result's, counted above
+            everything += (len(self_intersecting(paired[k], triangles, welded)),)
+            skin_only += (len(self_intersecting(paired[k], skin_triangles, welded)),)
             perfect.append([label, frame, *(round(e, 4) for e in errors), *everything, *skin_only])
         gap = float(np.linalg.norm(result[:, touching[:, 0]] - result[:, touching[:, 1]], axis=2).max())
         gaps.append([label, len(touching), f"{gap:.1e}"])
