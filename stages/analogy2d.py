@@ -296,23 +296,31 @@ def opening_regions(s, e, t, t_moved, shape) -> dict[str, tuple[np.ndarray, int]
 def fill_openings(image: np.ndarray, geometry: FrameGeometry) -> np.ndarray:
     """The source's own pixels where its mouth opened or its eye closed (``FrameGeometry.openings``):
     read through the landmark correspondence (so warped by the inner lips' and lids' points), matched to
-    the target's brightness by the ratio of the ring around the region (per channel, in the result and
-    in the source), and blended over a pixel at the region's contour. Neither VTC nor ERI can show
-    teeth the target's photo lacks or lid skin over an eye it shows open: each carries changes of the
-    target's own appearance."""
+    the target's brightness by the ratio of the ring around the region in the result and in the source,
+    and blended over a pixel at the region's contour. Neither VTC nor ERI can show teeth the target's
+    photo lacks or lid skin over an eye it shows open: each carries changes of the target's own
+    appearance.
+
+    A closed lid is skin between skin, and takes the ring's ratio per channel: the target's skin tone.
+    The mouth's inside takes one ratio, of the ring's luminance: that ring is the lips, and their
+    colours' ratio, carried onto teeth, tinted them (London Set pairs of ``bench_2d``'s sheets: the teeth
+    4.7-10.6 apart from the source's in Lab chroma, green and cyan)."""
     import cv2
 
     if not geometry.openings:
         return image
     source = remap(geometry.source_expressive.astype(np.float32), geometry.target_to_source)
     out = image.copy()
-    for where, ring in geometry.openings.values():
+    for name, (where, ring) in geometry.openings.items():
         grown = cv2.dilate(where.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         reach = np.ones((2 * ring + 1,) * 2, np.uint8)
         around = cv2.dilate(where.astype(np.uint8), reach).astype(bool) & ~grown
         if not around.any():
             continue
-        gain = np.clip(image[around].mean(0) / np.maximum(source[around].mean(0), 1e-3), 0.5, 2.0)
+        ring_image, ring_source = image[around].mean(0), source[around].mean(0)
+        if name == "mouth":
+            ring_image, ring_source = (rgb_to_yuv(x[None, None])[0, 0, 0] for x in (ring_image, ring_source))
+        gain = np.clip(ring_image / np.maximum(ring_source, 1e-3), 0.5, 2.0)
         alpha = np.clip(cv2.GaussianBlur(grown.astype(np.float32), (0, 0), 1.0) * grown, 0, 1)[..., None]
         out = alpha * np.clip(source * gain, 0, 1) + (1 - alpha) * out
     return out.astype(image.dtype)

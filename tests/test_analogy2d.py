@@ -264,6 +264,34 @@ def test_an_opening_mouth_shows_the_sources_teeth_and_a_blink_closes_the_targets
     assert blinked["vtc"]["mouth"][0] == blinked["vtc without openings"]["mouth"][0]  # a blink opens no mouth
 
 
+def test_teeth_from_the_source_take_the_targets_brightness_and_not_its_lips_colour(photo):
+    """The source's open mouth (white teeth in pink lips) onto a target whose lips are brown and darker:
+    the teeth come out as bright as the target's lips ask (their luminance ratio), and as white as the
+    source's; the ratio per channel made them green (London Set sheets: 4.7-10.6 Lab chroma off)."""
+    from dataclasses import replace
+
+    import cv2
+
+    rgb, landmarks = photo
+    shape = rgb.shape[:2]
+    geometry = frame_geometry(rgb, landmarks, rgb, landmarks, rgb, landmarks)
+    mouth = analogy2d.polygon_mask(landmarks.points[analogy2d.INNER_LIPS], shape)
+    mouth[160:175, 130:190] = True  # an opening, whatever the synthetic face's lips do
+    ring = 6
+    lips = cv2.dilate(mouth.astype(np.uint8), np.ones((2 * ring + 1,) * 2, np.uint8)).astype(bool) & ~mouth
+    source = np.full((*shape, 3), 0.5, np.float32)
+    source[lips], source[mouth] = (0.85, 0.45, 0.5), (0.9, 0.9, 0.88)  # pink lips, white teeth
+    target = np.full((*shape, 3), 0.4, np.float32)
+    target[lips] = (0.45, 0.3, 0.2)  # brown lips, darker
+    geometry = replace(geometry, source_expressive=source, openings={"mouth": (mouth, ring)})
+    filled = analogy2d.fill_openings(target, geometry)
+    inner = cv2.erode(mouth.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)  # past the blend
+    teeth = filled[inner].mean(0)
+    luminance = rgb_to_yuv(np.stack([target[lips].mean(0), source[lips].mean(0)])[None])[0, :, 0]
+    np.testing.assert_allclose(teeth, np.array([0.9, 0.9, 0.88]) * luminance[0] / luminance[1], atol=0.01)
+    assert abs(teeth[0] - teeth[1]) < 0.01  # as white as the source's: no green, no red
+
+
 def test_the_irises_are_found_and_the_warp_moves_the_targets_iris_by_the_sources_gaze(rendered_pair):
     from stages.core.photo_landmarks import detect_landmarks_2d
 
