@@ -10,7 +10,9 @@ neutral photo T:
 3. geometric warp: T's landmarks plus points on the image border, moved by the
    source's feature motion, warp T piecewise-affinely (Delaunay triangles,
    OpenCV remap); the jaw-line points are pulled slightly inwards first, as the
-   paper does, so the face contour is not dragged;
+   paper does, so the face contour is not dragged. Beyond the paper, the warp
+   then follows the motion between the points that they do not give, found on
+   the source as optical flow (``residual_motion``);
 4. image grids: each picture's luminance Y (of YUV) as a height field on the
    pixel grid, a quad mesh whose rings are the four pixel neighbours
    (``stages.vtc`` encodes it like any mesh);
@@ -213,25 +215,88 @@ def frame_geometry(
         if iris in names and eye_opening(e_in_s, eye) < EYE_CLOSED * eye_opening(s, eye):
             e_in_s[N_IBUG + names.index(iris)] = s[N_IBUG + names.index(iris)]
     s_pulled, e_pulled = pull_contour_inwards(s), pull_contour_inwards(e_in_s)
-    source_warped = warp(source, s_pulled, e_pulled)
+    s_border, t_border = border_points(ws, hs), border_points(wt, ht)
+    source_map = backward_map(
+        np.concatenate([e_pulled, s_border]), np.concatenate([s_pulled, s_border]), ws, hs
+    )
     # the feature motion, carried into T's face frame by the S -> T similarity's linear part
     s_to_t = similarity_transform(s, t)
     t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
     t_pulled, t_moved_pulled = pull_contour_inwards(t), pull_contour_inwards(t_moved)
-    target_warped = warp(target, t_pulled, t_moved_pulled)
+    moved = np.concatenate([t_moved_pulled, t_border])
+    target_map = backward_map(moved, np.concatenate([t_pulled, t_border]), wt, ht)
     # each warped-target pixel reads the source pixel with the same barycentrics among the moved features
     correspondence = backward_map(
-        np.concatenate([t_moved_pulled, border_points(wt, ht)]),
-        np.concatenate([e_pulled, apply_transform(similarity_transform(t, s), border_points(wt, ht))]),
-        wt,
-        ht,
+        moved, np.concatenate([e_pulled, apply_transform(similarity_transform(t, s), t_border)]), wt, ht
     )
+    # the motion between the points that they do not give, the same way
+    eye_distances = tuple(float(np.linalg.norm(p[45] - p[36])) for p in (s, t))
+    # (none in an eye the source closes, whose lids now cover what S showed; an opening mouth keeps it,
+    # since its lips move with it: the rendered open smile's face 35.0 dB without it there, 35.6 with)
+    closing = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], s[:N_IBUG], e_in_s[:N_IBUG], (hs, ws))
+    unmatched = np.zeros((hs, ws), bool)
+    for eye in EYES:
+        if eye in closing:
+            unmatched |= closing[eye][0]
+    warped = remap(source, source_map)
+    flow = residual_motion(expressive_aligned, warped, e_pulled, eye_distances[0], unmatched)
+    source_map = follow(source_map, flow)
+    target_map = follow(target_map, remap(flow, correspondence) @ s_to_t[:2, :2].T.astype(np.float32))
+    source_warped, target_warped = remap(source, source_map), remap(target, target_map)
     face = face_mask(t_moved_pulled, (ht, wt))
     features = face_mask(t_moved_pulled, (ht, wt), margin=0)
     openings = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], t[:N_IBUG], t_moved[:N_IBUG], (ht, wt))
-    eye_distances = tuple(float(np.linalg.norm(p[45] - p[36])) for p in (s, t))
     return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features,
                          openings, eye_distances)  # fmt: skip
+
+
+# The landmark warp moves the skin between the points piecewise affinely, which the skin does not: a
+# smile's cheeks bulge, a turning eyeball slides the iris under the lids. What the points leave is
+# found on the source, as the optical flow from S' to S warped to its shape (DIS, Kroeger et al. 2016,
+# OpenCV's medium preset: the fast one found less of it), and the target follows it too, through the
+# correspondence and the S -> T similarity. Clipped to FLOW_LIMIT eye distances (the flow's own errors
+# where the source shows what it did not, teeth parting lips); faded in from the landmarks' hull over
+# FLOW_FADE of them (outside, hair and background are not the face's motion). bench_2d, VTC's face on
+# the rendered known answer 37.36 -> 37.86 dB (jaw open), 37.33 -> 38.37 (smile), 36.91 -> 39.94 (look
+# to the side), 36.37 -> 35.88 (blink); the London self-maps 38.0 -> 39.2 (docs/method.md).
+FLOW_LIMIT = 0.05
+FLOW_FADE = 0.05
+FLOW_CONTEXT = 0.5
+
+
+def residual_motion(
+    expressive: np.ndarray, warped: np.ndarray, points: np.ndarray, eye_distance: float, unmatched: np.ndarray
+) -> np.ndarray:
+    """Per pixel of ``expressive``, the offset (H, W, 2) at which ``warped`` shows what it shows, inside
+    the hull of ``points`` and away from the ``unmatched`` pixels (zero there)."""
+    import cv2
+
+    inside = face_mask(points, warped.shape[:2], margin=0)
+    # the flow of the face's box and some context (a fraction of a 720p frame's cost): with 8 pixels of
+    # context it found less (bench_2d's rendered look to the side, VTC's face 39.9 -> 39.5 dB)
+    rows, cols = crop_box(inside, round(FLOW_CONTEXT * eye_distance))
+
+    def gray(image):
+        return np.ascontiguousarray(
+            np.clip(rgb_to_yuv(image[rows, cols])[..., 0] * 255 + 0.5, 0, 255), np.uint8
+        )
+
+    flow = np.zeros((*warped.shape[:2], 2), np.float32)
+    found = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(
+        gray(expressive), gray(warped), None
+    )
+    length = np.linalg.norm(found, axis=-1, keepdims=True)
+    flow[rows, cols] = found * np.minimum(1.0, FLOW_LIMIT * eye_distance / np.maximum(length, 1e-12))
+    kept = inside & ~unmatched
+    weight = cv2.GaussianBlur(kept.astype(np.float32), (0, 0), FLOW_FADE * eye_distance) * kept
+    return flow * weight[..., None]
+
+
+def follow(where: np.ndarray, flow: np.ndarray) -> np.ndarray:
+    """A backward map (H, W, 2) that reads, at each pixel, where ``where`` reads at that pixel + ``flow``."""
+    h, w = where.shape[:2]
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    return remap(where, (np.stack([xs, ys], -1) + flow).astype(np.float32))
 
 
 # -- what the source shows and the target's photo cannot (beyond the paper) ------------------------

@@ -80,6 +80,35 @@ def test_with_the_sources_transforms_everywhere_and_its_own_exterior_a_self_map_
     assert np.abs(plain - truth_y)[geometry.face].max() > 1e-3
 
 
+def test_the_warp_follows_motion_between_the_points_that_they_do_not_give(photo, monkeypatch):
+    """Cheeks that bulge 2.5 pixels up between the points (no landmark moves with them): the optical
+    flow from S' to the landmark-warped S finds it, and the warped target follows (a self-map, so the
+    warped target should be S' itself)."""
+    from stages.analogy2d import remap
+
+    rgb, landmarks = photo
+    _, expressive_landmarks = expressive_version(rgb, landmarks)  # its points, without its furrows
+    p, moved = landmarks.points, expressive_landmarks.points
+    expressive = warp(rgb, analogy2d.pull_contour_inwards(p), analogy2d.pull_contour_inwards(moved))
+    rows, cols = np.mgrid[0 : rgb.shape[0], 0 : rgb.shape[1]].astype(np.float32)
+    bulge = np.zeros((*rgb.shape[:2], 2), np.float32)
+    for centre in ((p[31] + p[3]) / 2, (p[35] + p[13]) / 2):  # between the nose and the jaw line
+        radius = 0.12 * np.linalg.norm(p[45] - p[36])
+        bulge[..., 1] += 2.5 * np.exp(-((cols - centre[0]) ** 2 + (rows - centre[1]) ** 2) / (2 * radius**2))
+    expressive = remap(expressive, np.stack([cols, rows], -1) + bulge)
+
+    def warped_psnr():
+        geometry = frame_geometry(rgb, landmarks, expressive, expressive_landmarks, rgb, landmarks)
+        warped, truth = (rgb_to_yuv(x)[..., 0] for x in (geometry.target_warped, geometry.source_expressive))
+        return psnr(warped, truth, geometry.features)
+
+    followed = warped_psnr()
+    monkeypatch.setattr(analogy2d, "residual_motion", lambda e, warped, *_: np.zeros((*warped.shape[:2], 2)))
+    by_the_points = warped_psnr()
+    print(f"warped target against S': {by_the_points:.1f} dB by the points alone, {followed:.1f} followed")
+    assert followed > by_the_points + 4.0  # measured: 50.4 -> 56.1 dB
+
+
 def test_no_expression_returns_the_target_unchanged(photo):
     rgb, landmarks = photo
     geometry = frame_geometry(rgb, landmarks, rgb, landmarks, rgb, landmarks)
