@@ -255,11 +255,14 @@ def frame_geometry(
 # found on the source, as the optical flow from S' to S warped to its shape (DIS, Kroeger et al. 2016,
 # OpenCV's medium preset: the fast one found less of it), and the target follows it too, through the
 # correspondence and the S -> T similarity. Clipped to FLOW_LIMIT eye distances (the flow's own errors
-# where the source shows what it did not, teeth parting lips); faded in from the landmarks' hull over
-# FLOW_FADE of them (outside, hair and background are not the face's motion). bench_2d, VTC's face on
-# the rendered known answer 37.36 -> 37.86 dB (jaw open), 37.33 -> 38.37 (smile), 36.91 -> 39.94 (look
-# to the side), 36.37 -> 35.88 (blink); the London self-maps 38.0 -> 39.2 (docs/method.md).
+# where the source shows what it did not, teeth parting lips); reaching FLOW_REACH of them past the
+# landmarks' hull, since the face's contour moves with the face (an open jaw's chin), and faded in from
+# there over FLOW_FADE (farther out, hair and background are not the face's motion). bench_2d, VTC's
+# face on the rendered known answer 37.36 -> 39.41 dB (jaw open), 37.33 -> 38.51 (smile), 36.91 ->
+# 40.38 (look to the side), 36.37 -> 35.85 (blink); the London self-maps 38.0 -> 40.5 (docs/method.md).
+# Stopped at the hull, the contour stayed behind: the jaw open's face 37.86, the self-maps 39.2.
 FLOW_LIMIT = 0.05
+FLOW_REACH = 0.05
 FLOW_FADE = 0.05
 FLOW_CONTEXT = 0.5
 
@@ -267,8 +270,9 @@ FLOW_CONTEXT = 0.5
 def residual_motion(
     expressive: np.ndarray, warped: np.ndarray, points: np.ndarray, eye_distance: float, unmatched: np.ndarray
 ) -> np.ndarray:
-    """Per pixel of ``expressive``, the offset (H, W, 2) at which ``warped`` shows what it shows, inside
-    the hull of ``points`` and away from the ``unmatched`` pixels (zero there)."""
+    """Per pixel of ``expressive``, the offset (H, W, 2) at which ``warped`` shows what it shows: within
+    FLOW_REACH eye distances of the hull of ``points`` and away from the ``unmatched`` pixels (zero
+    elsewhere)."""
     import cv2
 
     inside = face_mask(points, warped.shape[:2], margin=0)
@@ -276,18 +280,23 @@ def residual_motion(
     # context it found less (bench_2d's rendered look to the side, VTC's face 39.9 -> 39.5 dB)
     rows, cols = crop_box(inside, round(FLOW_CONTEXT * eye_distance))
 
-    def gray(image):
-        return np.ascontiguousarray(
-            np.clip(rgb_to_yuv(image[rows, cols])[..., 0] * 255 + 0.5, 0, 255), np.uint8
-        )
+    def gray(luminance):
+        return np.ascontiguousarray(np.clip(luminance * 255 + 0.5, 0, 255), np.uint8)
 
-    flow = np.zeros((*warped.shape[:2], 2), np.float32)
-    found = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(
-        gray(expressive), gray(warped), None
+    # the flow compares shapes, not light: S' is first brought to S's low-passed brightness (a source
+    # 8 % brighter in its expression otherwise moved the face's contour, tests/test_analogy2d.py)
+    moved, still = (
+        rgb_to_yuv(image[rows, cols])[..., 0].astype(np.float32) for image in (expressive, warped)
     )
+    sigma = EXTERIOR_BLUR * eye_distance  # the low-pass of the face's surroundings (exterior_luminance)
+    moved *= (cv2.GaussianBlur(still, (0, 0), sigma) + 1e-3) / (cv2.GaussianBlur(moved, (0, 0), sigma) + 1e-3)
+    flow = np.zeros((*warped.shape[:2], 2), np.float32)
+    found = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(gray(moved), gray(still), None)
     length = np.linalg.norm(found, axis=-1, keepdims=True)
     flow[rows, cols] = found * np.minimum(1.0, FLOW_LIMIT * eye_distance / np.maximum(length, 1e-12))
-    kept = inside & ~unmatched
+    # the face's contour moves with the face: the flow reaches past the hull, and fades in from there
+    reach = face_mask(points, warped.shape[:2], margin=round(FLOW_REACH * eye_distance))
+    kept = reach & ~unmatched
     weight = cv2.GaussianBlur(kept.astype(np.float32), (0, 0), FLOW_FADE * eye_distance) * kept
     return flow * weight[..., None]
 
