@@ -229,9 +229,9 @@ def frame_geometry(
     correspondence = backward_map(
         moved, np.concatenate([e_pulled, apply_transform(similarity_transform(t, s), t_border)]), wt, ht
     )
-    # the motion between the points that they do not give, the same way
     eye_distances = tuple(float(np.linalg.norm(p[45] - p[36])) for p in (s, t))
-    # (none in an eye the source closes, whose lids now cover what S showed; an opening mouth keeps it,
+    # the motion between the points that they do not give (residual_motion), followed by S and T alike;
+    # none in an eye the source closes, whose lids now cover what S showed (an opening mouth keeps it,
     # since its lips move with it: the rendered open smile's face 35.0 dB without it there, 35.6 with)
     closing = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], s[:N_IBUG], e_in_s[:N_IBUG], (hs, ws))
     unmatched = np.zeros((hs, ws), bool)
