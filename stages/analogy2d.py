@@ -140,13 +140,19 @@ def remap(image: np.ndarray, where: np.ndarray) -> np.ndarray:
     return cv2.remap(image, where[..., 0], where[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
+def warp_map(from_points: np.ndarray, to_points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The backward map (H, W, 2) of the warp that moves ``from_points`` onto ``to_points`` (the image's
+    borders stay)."""
+    border = border_points(width, height)
+    return backward_map(
+        np.concatenate([to_points, border]), np.concatenate([from_points, border]), width, height
+    )
+
+
 def warp(image: np.ndarray, from_points: np.ndarray, to_points: np.ndarray) -> np.ndarray:
     """The image warped so that ``from_points`` land on ``to_points`` (image borders stay)."""
     h, w = image.shape[:2]
-    border = border_points(w, h)
-    return remap(
-        image, backward_map(np.concatenate([to_points, border]), np.concatenate([from_points, border]), w, h)
-    )
+    return remap(image, warp_map(from_points, to_points, w, h))
 
 
 # -- image grids (paper Sect. VI-A) --------------------------------------------------------------
@@ -215,19 +221,19 @@ def frame_geometry(
         if iris in names and eye_opening(e_in_s, eye) < EYE_CLOSED * eye_opening(s, eye):
             e_in_s[N_IBUG + names.index(iris)] = s[N_IBUG + names.index(iris)]
     s_pulled, e_pulled = pull_contour_inwards(s), pull_contour_inwards(e_in_s)
-    s_border, t_border = border_points(ws, hs), border_points(wt, ht)
-    source_map = backward_map(
-        np.concatenate([e_pulled, s_border]), np.concatenate([s_pulled, s_border]), ws, hs
-    )
+    source_map = warp_map(s_pulled, e_pulled, ws, hs)
     # the feature motion, carried into T's face frame by the S -> T similarity's linear part
     s_to_t = similarity_transform(s, t)
     t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
     t_pulled, t_moved_pulled = pull_contour_inwards(t), pull_contour_inwards(t_moved)
-    moved = np.concatenate([t_moved_pulled, t_border])
-    target_map = backward_map(moved, np.concatenate([t_pulled, t_border]), wt, ht)
+    target_map = warp_map(t_pulled, t_moved_pulled, wt, ht)
     # each warped-target pixel reads the source pixel with the same barycentrics among the moved features
+    t_border = border_points(wt, ht)
     correspondence = backward_map(
-        moved, np.concatenate([e_pulled, apply_transform(similarity_transform(t, s), t_border)]), wt, ht
+        np.concatenate([t_moved_pulled, t_border]),
+        np.concatenate([e_pulled, apply_transform(similarity_transform(t, s), t_border)]),
+        wt,
+        ht,
     )
     eye_distances = tuple(float(np.linalg.norm(p[45] - p[36])) for p in (s, t))
     # the motion between the points that they do not give (residual_motion), followed by S and T alike;
