@@ -43,11 +43,13 @@ from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read
 from stages.core.mesh_io import Mesh, MeshError, MeshWriter, frame_suffix, read_mesh
 from stages.core.part_motion import PartMotion, SurfacePoints, role_vertices
 from stages.core.parts import (
+    INNER_LIP_REACH,
     FaceAxes,
     Part,
     PartsError,
     bite_of,
     lip_sides,
+    on_other_lip,
     read_named_mesh,
     read_parts,
     sub_mesh,
@@ -110,24 +112,6 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
         snapped[rows] = surface.vertices[chosen[has]]
         turned[rows] = True
     return corners, weights, points - snapped, turned
-
-
-def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
-    """Rebind, in place, the points of a lip whose closest surface point lies on a face touching the other
-    lip: to their closest point on the faces that do not. Lips that touch in the neutral lie together in
-    space, so a closest point may take the other lip (bench_whole_head: on one target 101 upper-lip
-    vertices bound to the lower lip and went down with the jaw, 3.1 cm off on a jaw open; 0.79 after)."""
-    own, surface_sides = sides
-    triangles = surface.triangles()
-    for side in (1, -1):
-        wrong = np.flatnonzero((own == side) & (surface_sides[corners] == -side).any(1))
-        if len(wrong) == 0:
-            continue
-        allowed = np.unique(triangles[~(surface_sides[triangles] == -side).any(1)])
-        if len(allowed) == 0:
-            continue
-        found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
-        snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
 
 
 @dataclass
@@ -392,7 +376,7 @@ def character_motion(
     axes = FaceAxes.of(target_landmarks)
     bite = bite_of(target, parts, axes, target_landmarks)
     source_parts = source_parts if len(source_parts) > 1 else []
-    elsewhere = binding = None
+    elsewhere = binding = inner_lips = None
     if frame is not None and correspondence is not None:
         skin = role_vertices(parts, "skin")
         source_skin = role_vertices(source_parts, "skin") if source_parts else None
@@ -401,8 +385,10 @@ def character_motion(
         binding = SkinBinding.of(skin_mesh, aligned[skin], correspondence, skin_names, lips)
         reach = UNREACHED * FaceAxes.of(source_landmarks).eye_distance
         elsewhere = unpartnered(binding, correspondence[1], source_skin, reach)
+        if sides is not None:  # what the hidden skin's guide keeps apart (core.part_motion.HiddenSkin)
+            inner_lips = lip_sides(target, target_landmarks, INNER_LIP_REACH), sides[1]
     return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
-                      elsewhere, target_landmarks, binding)  # fmt: skip
+                      elsewhere, target_landmarks, binding, inner_lips)  # fmt: skip
 
 
 def lips_of(target: Mesh, target_landmarks: Landmarks, source: Mesh, source_landmarks: Landmarks):

@@ -256,6 +256,23 @@ def test_each_lip_follows_its_own_lip_on_a_jaw_open(whole_head):
     assert np.linalg.norm(result[k][face] - reference[k][face], axis=1).max() <= 1.0
 
 
+def test_the_inner_lips_follow_their_own_lip_on_a_jaw_open(whole_head):
+    """The inner lips touch in the neutral, and the cylinder cannot see them: they follow the source's
+    own inner lips (HiddenSkin), whose closest point to the lower lip's inner side lay on the upper lip.
+    That side stayed up while the lip went down with the jaw, in a comb of folds over the lower teeth,
+    0.70 cm off with either source. Each follows its own lip (core.parts.on_other_lip), measured: 0.50
+    cm from a skin-only source, 0.42 from a source with parts (its inner lips 0.26)."""
+    from stages.core.parts import lip_sides
+    from stages.datasets.ict_facekit import ICTFaceKit
+
+    _, target, _, result, reference = whole_head
+    marks = ICTFaceKit(ICT).info["idx_to_landmark_verts"]
+    lips = np.flatnonzero(lip_sides(target, Landmarks(target.vertices[marks])) != 0)
+    k = list(EXPRESSIONS).index("jaw_open")
+    assert len(lips) > 2000
+    assert np.linalg.norm(result[k][lips] - reference[k][lips], axis=1).max() <= 0.55
+
+
 def test_lashes_sweep_with_the_sources_lashes_on_a_blink(whole_head):
     source, target, parts, result, reference = whole_head
     lashes = np.concatenate([p.vertices for p in parts if p.name.startswith("M_EyeLashes")])

@@ -20,9 +20,9 @@
 - Skin that the cylinder cannot see (the mouth bag, the inner lips, the eye
   sockets) has no partner in the paper's correspondence, so VTC can only guess
   it from the visible skin around it. It follows the source's own hidden skin
-  where that is near, as a followed part does, else the skull or the jaw by its
-  side of the bite, as gums do; the guide fades in from the visible skin, so
-  the lips' outer surface stays VTC's.
+  where that is near (an inner lip, its own lip's), as a followed part does,
+  else the skull or the jaw by its side of the bite, as gums do; the guide
+  fades in from the visible skin, so the lips' outer surface stays VTC's.
 - Attached parts without a partner follow the skin like a wrap deformer: each
   vertex is bound in the neutral where its part's nearest root (a vertex
   touching the skin) meets the skin, its offset turned as the skin around
@@ -42,7 +42,7 @@ from stages.core.contacts import RigidObstacle, apart_groups, is_closed
 from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
-from stages.core.parts import FaceAxes, Part, sheets, sub_mesh, weld_map
+from stages.core.parts import FaceAxes, Part, on_other_lip, sheets, sub_mesh, weld_map
 from stages.core.similarity import rigid_motions, similarity_transform
 from stages.core.vtc import Tents, factorize_spd
 
@@ -842,7 +842,9 @@ class HiddenSkin:
     ``bones``: the target's parts that move rigidly with the skull or the jaw (teeth, eyeballs, gums and
     tongue), whose motion guides only the hidden skin within BONE_REACH of them; ``edges``: the target
     mesh's edges (core.vtc.Tents ``tail``, ``head``); ``throat``: per hidden vertex, how far it lies
-    behind the throat depth (:func:`throat_shares`; None: no teeth).
+    behind the throat depth (:func:`throat_shares`; None: no teeth); ``sides``: per target and per source
+    vertex, the lip it lies on (core.parts.lip_sides; None: no lips told apart), so that an inner lip
+    follows its own lip's hidden skin (core.parts.on_other_lip): they touch in the neutral.
 
     The hidden skin's displacement is the smoothest one (uniform graph Laplacian) that starts from the
     visible skin's around it and keeps to its guide as firmly as the guide is trusted: one sparse system,
@@ -864,7 +866,7 @@ class HiddenSkin:
     def __init__(
         self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
         eye_distance: float, modelled: np.ndarray | None = None, yielding: np.ndarray | None = None,
-        throat: np.ndarray | None = None,
+        throat: np.ndarray | None = None, sides: tuple[np.ndarray, np.ndarray] | None = None,
     ):  # fmt: skip
         import scipy.sparse as sp
         from scipy.spatial import cKDTree
@@ -886,6 +888,9 @@ class HiddenSkin:
         surface = sub_mesh(source, source_hidden)[0]
         if surface.n_faces:
             snapped, corners, weights = closest_points(surface, self.rest)
+            if sides is not None:  # the inner lips touch in the neutral: each follows its own lip
+                on_other_lip(self.rest, surface, (sides[0][hidden], sides[1][source_hidden]), snapped,
+                             corners, weights)  # fmt: skip
             self.partner = SurfacePoints(source_hidden[corners], weights)
             self.offset = self.rest - snapped
             reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
@@ -1089,6 +1094,7 @@ class PartMotion:
         elsewhere: np.ndarray | None = None,
         target_landmarks: Landmarks | None = None,
         skin_binding=None,
+        sides: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
@@ -1098,7 +1104,9 @@ class PartMotion:
         cylinder sees it (stages.retarget.unpartnered): moved as the hidden skin is; ``target_landmarks``: the
         target's, in its own frame, which place the region models (:class:`SkinModel`; None: none);
         ``skin_binding``: the skin's binding to the resampled target where stages.retarget made one, kept for
-        the skin's Retargeter so that the skin is bound once for both."""
+        the skin's Retargeter so that the skin is bound once for both; ``sides``: the target's inner lips
+        (core.parts.lip_sides within INNER_LIP_REACH) and the source's lips, which the hidden skin's guide
+        keeps apart as the binding keeps the lips."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
@@ -1201,7 +1209,7 @@ class PartMotion:
             self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
                                           skull_weight(hidden), bones, edges,
                                           source_axes.eye_distance, self.modelled, yielding,
-                                          throat_weight(hidden))  # fmt: skip
+                                          throat_weight(hidden), sides)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]

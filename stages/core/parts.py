@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.core.files import write_json_atomically
-from stages.core.landmarks import Landmarks
+from stages.core.landmarks import Landmarks, closest_points
 from stages.core.mesh_io import Mesh
 
 ROLES = ("skin", "eyeball", "upper_teeth", "lower_teeth", "gums", "tongue", "attached")
@@ -276,16 +276,22 @@ LOWER_LIP = (56, 57, 58, 65, 66, 67)  # the lower lip's
 # worst 1.247 cm, 0.938 with these; spikes over the reference's 40 -> 31); with no margin at all a
 # skin-only source's mix erred 1.20 cm outside the face.
 LIP_REACH = 0.3
+# The lips' hidden skin, inside them, takes its guide by its lip within this reach (HiddenSkin): past it lie
+# the mouth's corners and socket, whose motion is neither lip's. With LIP_REACH, on a quad-remeshed head
+# (bench_whole_head's head_i_remeshed) 25 hidden vertices at the inner corners, 0.2-0.3 eye distances in,
+# took the upper lip's motion where the reference moves them half the jaw's: 0.66 cm off on a jaw open
+# (0.10 before the rule); on the model's mesh 2-24 hidden vertices lie there, their guide unchanged.
+INNER_LIP_REACH = 0.2
 LIP_MARGIN = 0.01  # eye distances: closer than this to both, no side
 
 
-def lip_sides(mesh: Mesh, landmarks: Landmarks) -> np.ndarray:
+def lip_sides(mesh: Mesh, landmarks: Landmarks, reach: float = LIP_REACH) -> np.ndarray:
     """Per vertex: 1 on the upper lip, -1 on the lower lip, 0 elsewhere.
 
     A lip is the skin nearer, along the surface, to that lip's middle points than to the other's: lips
     that touch in the neutral lie together in space but apart along the skin, which goes round the
     mouth's corners or through the mouth. Geodesics over the mesh's edges (Dijkstra), coincident
-    vertices welded so that a UV seam does not cut them; within LIP_REACH of the lips only."""
+    vertices welded so that a UV seam does not cut them; within ``reach`` of the lips only (eye distances)."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
     from scipy.spatial import cKDTree
@@ -309,8 +315,26 @@ def lip_sides(mesh: Mesh, landmarks: Landmarks) -> np.ndarray:
     sides = np.where(along[0] < along[1], 1, -1)
     with np.errstate(invalid="ignore"):  # inf - inf off the skin: no side there either
         undecided = np.abs(along[0] - along[1]) < LIP_MARGIN * eye_distance
-    sides[(np.minimum(*along) > LIP_REACH * eye_distance) | undecided] = 0
+    sides[(np.minimum(*along) > reach * eye_distance) | undecided] = 0
     return sides[unweld]
+
+
+def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
+    """Rebind, in place, the points of a lip whose closest surface point lies on a face touching the other
+    lip: to their closest point on the faces that do not. Lips that touch in the neutral lie together in
+    space, so a closest point may take the other lip (bench_whole_head: on one target 101 upper-lip
+    vertices bound to the lower lip and went down with the jaw, 3.1 cm off on a jaw open; 0.79 after)."""
+    own, surface_sides = sides
+    triangles = surface.triangles()
+    for side in (1, -1):
+        wrong = np.flatnonzero((own == side) & (surface_sides[corners] == -side).any(1))
+        if len(wrong) == 0:
+            continue
+        allowed = np.unique(triangles[~(surface_sides[triangles] == -side).any(1)])
+        if len(allowed) == 0:
+            continue
+        found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
+        snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
 
 
 def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float, float]:
