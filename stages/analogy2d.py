@@ -458,6 +458,40 @@ def exterior_luminance(
     return target_y * (1.0 + change * fade)
 
 
+# What the source keeps still, the target keeps still (as 3D's stages.retarget.hold_still): where the
+# source's luminance changes by less than STILL_CHANGE within HOLD_REACH eye distances of a pixel, the
+# target takes its own warped luminance plus that change, fading to VTC's by STILL_FADE_CHANGE (0-1).
+# bench_2d's rendered heads across people (384 px, a reach of 2 pixels), VTC's face PSNR (dB) against
+# none, holding up to 1/255 fading by 4/255: jaw open 39.41 -> 39.67, smile 38.51 -> 38.83, smile open
+# 35.67 -> 35.95; 2 and 8: 39.88, 39.22, 36.25; 4 and 16: 40.21, 39.69, 36.56 (the blink 35.85 -> 35.72,
+# the rest 0.05-0.3 up).
+STILL_CHANGE = 4 / 255
+STILL_FADE_CHANGE = 16 / 255
+HOLD_REACH = 0.012
+
+
+def hold_still(solved_y: np.ndarray, geometry: FrameGeometry, target_y: np.ndarray, source_y: np.ndarray,
+               expressive_y: np.ndarray) -> np.ndarray:  # fmt: skip
+    """VTC's luminance ``solved_y`` (H_t, W_t) with the face's pixels whose source pixel keeps still held
+    at the warped target's ``target_y`` plus the source's change (S' - S_warped) there.
+
+    Why: VTC fits every pixel's transform in the least-squares sense, so the residual of what changes
+    spreads into what does not: on a jaw open, the eyes of the rendered heads came out at 40.97 dB where
+    the warp alone gives 42.21. Where the source changes nothing, the answer is the target's own
+    appearance, as ERI's ratio of 1 gives it; and a self-map stays exact (the target's pixel plus the
+    source's change is the source's expressive pixel)."""
+    import cv2
+
+    change = (expressive_y - source_y).astype(np.float32)
+    reach = 2 * max(1, round(HOLD_REACH * geometry.eye_distances[0])) + 1
+    near = cv2.dilate(np.abs(change), np.ones((reach, reach), np.uint8))  # the largest change around
+    hold = np.clip((STILL_FADE_CHANGE - near) / (STILL_FADE_CHANGE - STILL_CHANGE), 0.0, 1.0)
+    where = geometry.target_to_source.astype(np.float32)
+    hold, change = remap(hold, where), remap(change, where)
+    held = solved_y + hold * (target_y + change - solved_y)
+    return np.where(geometry.face, held, solved_y)
+
+
 def vtc_appearance(
     geometry: FrameGeometry, exterior: np.ndarray | None = None, source_margin: bool = False
 ) -> np.ndarray:
@@ -509,6 +543,7 @@ def vtc_appearance(
     out = target_yuv.copy()
     out[..., 0] = np.where(geometry.face, out[..., 0], outside)
     out[t_rows, t_cols, 0] = solved[:, 0].reshape(face.shape) / HEIGHT_SCALE
+    out[..., 0] = hold_still(out[..., 0], geometry, target_yuv[..., 0], source_y, expressive_y)
     return yuv_to_rgb(out)
 
 

@@ -261,6 +261,15 @@ def test_an_expression_onto_another_person_comes_closer_to_their_own(rendered_pa
     assert out["vtc"]["eyes"][0] > 34.0, out
 
 
+def test_what_the_source_keeps_still_keeps_the_targets_own_look(rendered_pair):
+    """A jaw open leaves the eyes as they are, but VTC's least squares spread the mouth's change into
+    them: 40.76 dB there against the warp alone's 42.47 (identity001 onto identity003, 256 px). Held
+    where the source keeps still (analogy2d.hold_still), measured: 42.06, and the face 38.73 -> 39.70."""
+    out = scored(rendered_pair, "jaw_open")
+    assert out["vtc"]["eyes"][0] >= out["warp"]["eyes"][0] - 0.6, out
+    assert out["vtc"]["face"][0] >= 39.4, out
+
+
 def test_points_that_moved_with_the_expression_are_left_out_of_the_photos_alignment():
     """S' onto S: a head turned and scaled between the shots, and an open jaw that moves the jaw line's
     ends (iBUG 0 and 16) too, as on ICT's rendered jaw open. The fit over the nine still points moves the
