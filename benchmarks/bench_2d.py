@@ -6,8 +6,8 @@
 
 First, ICT FaceKit heads rendered as photos (benchmarks/rendered_heads.py): A's
 expression onto B, scored against B's own render in the face, the eyes and the
-mouth, with a sheet of each expression's worst pair in
-docs/images/rendered_2d_worst.png. Then, for each London Set person, A's
+mouth, with a sheet of each expression's worst pair (its eyes and mouth
+enlarged) in docs/images/rendered_2d_worst.png. Then, for each London Set person, A's
 neutral -> smile is mapped onto A's own neutral photo (paper Fig. 15): the
 result should reproduce A's smiling photo (aligned into the neutral's frame).
 Prints PSNR and SSIM of the luminance inside the face (the landmarks' hull) for

@@ -75,7 +75,8 @@ COLUMNS = ["expression", "method"] + [f"{region} {figure}" for region in REGIONS
 
 def known_answer_experiment(kit: ICTFaceKit, picture=None, pairs=PAIRS, expressions=tuple(EXPRESSIONS)):
     """Every pair at every expression: rows of COLUMNS (the worst over the pairs beside the mean), and
-    with ``picture`` (a path) a sheet of each expression's worst pair for VTC in the face."""
+    with ``picture`` (a path) a sheet of each expression's worst pair for VTC in the face, its eyes and
+    mouth enlarged."""
     heads = RenderedHeads(kit)
     people = sorted({p for pair in pairs for p in pair})
     photos = {(p, e): heads.photo(p, e) for p in people for e in ("neutral", *expressions)}
@@ -107,22 +108,47 @@ def known_answer_experiment(kit: ICTFaceKit, picture=None, pairs=PAIRS, expressi
         print(f"{expression}: {faces}; VTC's worst pair {a} -> {b}")
         sheet.append(((a, b, expression), [photos[a, "neutral"].image, photos[a, expression].image,
                       photos[b, "neutral"].image, images["warp"], images["eri"], images["vtc"],
-                      photos[b, expression].image]))  # fmt: skip
+                      photos[b, expression].image], photos[b, expression].landmarks))  # fmt: skip
     if picture is not None:
         write_sheet(sheet, picture)
     return rows
 
 
+ENLARGED = {"eyes": np.arange(36, 48), "mouth": np.arange(48, 68)}  # the points each enlargement shows
+
+
+def enlarged(image: np.ndarray, points: np.ndarray, pad: float = 0.2) -> np.ndarray:
+    """The part of ``image`` around ``points`` (pixels), grown on every side by ``pad`` of their larger
+    extent (the eyes' box, much wider than tall, then shows the lids and the brows' lower edge)."""
+    low, high = points.min(0), points.max(0)
+    grow = pad * (high - low).max()
+    (left, top), (right, bottom) = np.floor(low - grow).astype(int), np.ceil(high + grow).astype(int)
+    height, width = image.shape[:2]
+    return image[max(top, 0) : min(bottom, height), max(left, 0) : min(right, width)]
+
+
 def write_sheet(sheet, path) -> None:
+    """Per expression: its worst pair's photos and results, then the results' and the answer's eyes and
+    mouth enlarged (where the answer's points put them)."""
     from pathlib import Path
 
     from stages.evaluation.pictures import side_by_side, to_uint8, write_png
 
     labels = ["A neutral", "A {e}", "B neutral", "warp", "ERI", "VTC", "B {e} (answer)"]
     rows = []
-    for (a, b, expression), images in sheet:
+    for (a, b, expression), images, answer_landmarks in sheet:
         names = [label.format(e=expression) for label in labels]
         names[0], names[2] = f"A = {a}", f"B = {b}"
-        rows.append(side_by_side([to_uint8(np.clip(i, 0, 1)) for i in images], names, 200))
+        pictures = [to_uint8(np.clip(i, 0, 1)) for i in images]
+        rows.append(side_by_side(pictures, names, 200))
+        for region in ("eyes", "mouth"):
+            crops = [enlarged(picture, answer_landmarks.points[ENLARGED[region]]) for picture in pictures[3:]]
+            # as tall as the sheet's width allows, and no taller than its photos
+            width = rows[0].shape[1]
+            height = min(200, int(width / sum(crop.shape[1] / crop.shape[0] for crop in crops)))
+            crop_names = [f"{name}: {region}" for name in ("warp", "ERI", "VTC", "answer")]
+            row = side_by_side(crops, crop_names, height)
+            padding = np.zeros((row.shape[0], width - row.shape[1], 3), dtype=row.dtype)
+            rows.append(np.concatenate([row, padding], axis=1))
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_png(Path(path), np.concatenate(rows, axis=0))
