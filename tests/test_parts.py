@@ -90,12 +90,14 @@ def test_a_parts_file_round_trips_and_a_bad_one_names_the_problem(tmp_path):
 # -- ICT FaceKit's whole head ----------------------------------------------------------------------
 
 EXPRESSIONS = {
+    "rest": {},  # the source's neutral itself
     "jaw_open": {"jawOpen": 1.0},
     "blink": {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0},
     "smile_brows": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0, "browInnerUp_L": 1.0, "browInnerUp_R": 1.0},
 }
 NECK_AND_FACE = np.arange(11248)  # ICT's face region, head and neck: what a skin-only capture holds
 STILL = {  # parts the reference keeps still in a frame
+    "rest": ("upper_teeth", "lower_teeth", "eyeball"),
     "jaw_open": ("upper_teeth", "eyeball"),
     "blink": ("upper_teeth", "lower_teeth", "eyeball"),
     "smile_brows": ("upper_teeth", "lower_teeth", "eyeball"),
@@ -160,6 +162,22 @@ def test_skin_the_source_keeps_still_stays_still_on_a_jaw_open(whole_head):
     share = (moved > 0.05).mean()
     assert len(still) > 4000 and share <= (0.002 if source == "whole-head source" else 0.01), share
     assert moved.max() <= 0.07, moved.max()
+
+
+def test_the_sources_neutral_gives_the_targets_neutral_every_part_exactly(whole_head):
+    """Lashes and eye meshes touch the lids, so that a move far below any error figure still makes
+    triangles cross: joined onto their leaders' point (Coincident), 115 of head_g's lash and eye-mesh
+    vertices left the rest frame by up to 2.6e-5 cm and 99 more triangles crossed than in the
+    neutral (bench_whole_head's heads: 41-106)."""
+    from stages.core.parts import weld_map
+    from stages.evaluation.metrics import self_intersecting
+
+    _, target, _, result, _ = whole_head
+    rest = result[list(EXPRESSIONS).index("rest")]
+    assert np.abs(rest - target.vertices).max() <= 1e-9
+    triangles, welded = target.triangles(), weld_map(target)
+    crossing = [len(self_intersecting(v, triangles, welded)) for v in (rest, target.vertices)]
+    assert abs(crossing[0] - crossing[1]) <= 2, crossing  # 1e-15 cm of round-off may flip a touching one
 
 
 def test_the_whole_heads_parts_get_their_roles(whole_head):
@@ -339,7 +357,8 @@ SAME_CROSSINGS = 10  # triangles of some 7,700: as many as the reference's (the 
 def test_the_whole_head_crosses_itself_no_more_than_the_reference_on_a_blink_and_a_smile(whole_head):
     """Self-intersecting triangles of the whole head (pymeshlab; vertices that coincide in the neutral
     taken as one corner, metrics.self_intersecting), against the reference's 7522 and 7156, give or take
-    SAME_CROSSINGS: a skin-only source 7391 and 7155, a source with parts 7469 and 6975.
+    SAME_CROSSINGS: a skin-only source 7337 and 7108, a source with parts 7431 and 6913 (7391, 7155, 7469
+    and 6975 while coincident vertices left the neutral's touching places, Coincident).
 
     Counted without that weld, so that touching parts crossed where their vertices coincide exactly (the
     reference's 7786 and 7696): a skin-only source 7702 and 7596, its lashes wrapped to the
@@ -368,7 +387,8 @@ def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
 
     _, target, parts, result, reference = whole_head
     for k, frame in enumerate(EXPRESSIONS):
-        assert entering_rigid_parts(target, parts, reference[k]) >= 30, frame  # lips pressed onto teeth
+        if frame != "rest":
+            assert entering_rigid_parts(target, parts, reference[k]) >= 30, frame  # lips pressed onto teeth
         assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-4 per frame
 
 

@@ -1036,7 +1036,10 @@ class Coincident:
     lash root lies on a skin vertex, the roots are not corrected, and coincident pairs opened 0.067 cm
     on a blink (bench_whole_head, population). Each group of coincident vertices takes the position of
     its leaders: a rigid part's vertices where it has them (they must stay rigid), else the skin's (what
-    is seen), else the mean of all.
+    is seen), else the mean of all. Each member keeps its neutral offset from its leaders (below
+    TOUCHING of the head's size), so that the neutral maps onto itself exactly: joined onto their
+    leaders' point, 115 lash and eye-mesh vertices of bench_whole_head's head_g left the rest frame by
+    up to 2.6e-5 cm, and that alone turned 99 more triangles into crossing ones (touching parts).
     """
 
     LEAD = {"eyeball": 0, "upper_teeth": 0, "lower_teeth": 0, "skin": 1}  # lower leads; the rest: 2
@@ -1067,6 +1070,7 @@ class Coincident:
         leading = sp.diags(leads.astype(float)) @ in_group
         joining = (in_group @ leading.T).tocsr()  # each member's row: its group's leaders
         self.joining = sp.diags(1.0 / np.asarray(joining.sum(1)).ravel()) @ joining
+        self.offsets = aligned[self.members] - self.joining @ aligned[self.members]  # (members, 3)
 
     def join(self, out: np.ndarray) -> None:
         """Put each group of ``out`` (N, V, 3) where its leaders are, in place."""
@@ -1074,7 +1078,7 @@ class Coincident:
             return
         n = len(out)
         flat = np.take(out, self.members, axis=1).transpose(1, 0, 2).reshape(len(self.members), 3 * n)
-        out[:, self.members] = (self.joining @ flat).reshape(-1, n, 3).transpose(1, 0, 2)
+        out[:, self.members] = (self.joining @ flat).reshape(-1, n, 3).transpose(1, 0, 2) + self.offsets
 
 
 class PartMotion:
