@@ -154,3 +154,36 @@ def test_a_mesh_that_cannot_be_read_leaves_the_working_directory_where_it_was(tm
     with pytest.raises(MeshError, match="cannot be read as a mesh"):
         read_mesh(inputs / "f0002.obj")
     assert Path.cwd() == tmp_path
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+def test_plain_files_are_read_without_pymeshlab_to_its_very_numbers(tmp_path, suffix):
+    """OBJ and binary PLY files of positions and polygons, what the stages write, are parsed by
+    mesh_io alone: pymeshlab's import and plugins cost every job 0.3 s (issue #31). Files with more
+    (vertex colours here) still go through pymeshlab."""
+    import subprocess
+    import sys
+
+    from stages.core.mesh_io import _read_with_pymeshlab
+
+    sphere = uv_sphere()
+    noisy = sphere.vertices + np.random.default_rng(2).normal(size=sphere.vertices.shape) * 1e-3
+    mesh = Mesh(noisy, sphere.face_vertex_counts, sphere.face_vertex_indices)
+    path = tmp_path / f"plain{suffix}"
+    write_mesh(mesh, path)
+    ours, theirs = read_mesh(path), _read_with_pymeshlab(path)
+    for got, want in ((ours, theirs), (ours, mesh)):
+        np.testing.assert_array_equal(got.vertices, want.vertices)
+        np.testing.assert_array_equal(got.face_vertex_counts, want.face_vertex_counts)
+        assert canonical(got)[0] == canonical(want)[0]
+    code = "import sys; import stages.core.mesh_io as m; m.read_mesh(sys.argv[1]); print(list(sys.modules))"
+    run = [sys.executable, "-c", code, str(path)]
+    loaded = subprocess.run(run, capture_output=True, text=True, check=True).stdout
+    assert "'pymeshlab'" not in loaded
+    if suffix == ".obj":  # with vertex colours: pymeshlab's reading, the same positions
+        coloured = tmp_path / "coloured.obj"
+        lines = path.read_text().splitlines()
+        coloured.write_text(
+            "\n".join(f"{line} 0.5 0.5 0.5" if line.startswith("v ") else line for line in lines)
+        )
+        np.testing.assert_array_equal(read_mesh(coloured).vertices, ours.vertices)

@@ -107,9 +107,13 @@ class Mesh:
 
 
 def read_mesh(path: str | os.PathLike) -> Mesh:
-    """Read any mesh format pymeshlab reads; raise MeshError naming the file on failure."""
-    import pymeshlab
+    """Read any mesh format pymeshlab reads; raise MeshError naming the file on failure.
 
+    OBJ and binary PLY files of plain positions and polygons (what every stage writes, and most
+    exporters) are parsed here alone, as they are for the polygons anyway: the same numbers as
+    pymeshlab's (tests/test_mesh_io.py), without its 0.3 s of import and plugins and its second parse
+    (0.12 -> 0.06 s on ICT's 9.4k-vertex face), which every job paid for each mesh it read (issue #31).
+    Anything else goes through pymeshlab, which reads and checks it."""
     path = Path(path)
     if not path.is_file():
         raise MeshError(f"{path}: no such mesh file")
@@ -119,12 +123,25 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         from stages.core.usd_io import read_usd
 
         return read_usd(path)[0]
+    plain = None
+    if path.suffix.lower() == ".obj":
+        plain = _plain_obj(path, path.read_bytes())
+    elif path.suffix.lower() == ".ply":
+        plain = _plain_ply(path.read_bytes())
+    return plain if plain is not None else _read_with_pymeshlab(path)
+
+
+def _read_with_pymeshlab(path: Path) -> Mesh:
+    """Any format pymeshlab reads, its polygons as the file has them where we can read them."""
+    import pymeshlab
+
     obj_polygons = None
     if path.suffix.lower() == ".obj":
         # before pymeshlab, which aborts the whole process on a face that refers to a missing vertex
         data = path.read_bytes()
         vertex_lines = len(OBJ_VERTEX_LINES.findall(data))
         obj_polygons = _obj_polygons(path, data, vertex_lines)
+
     meshset = pymeshlab.MeshSet()
     try:
         with working_directory_kept():
@@ -165,6 +182,50 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         corner_uvs = np.asarray(mesh.vertex_tex_coord_matrix(), dtype=np.float64)[indices]
     order = _canonical_corner_order(counts, indices)
     return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
+
+
+def _plain_positions(table: np.ndarray | None) -> np.ndarray | None:
+    """Vertex rows of exactly x, y, z, all finite; None for anything else (colours, weights, a NaN),
+    which pymeshlab reads and judges."""
+    if table is None or table.shape[1] != 3 or not len(table) or not np.isfinite(table).all():
+        return None
+    return table
+
+
+def _plain_obj(path: Path, data: bytes) -> Mesh | None:
+    """An OBJ of x, y, z vertex lines and faces, read here; None for anything else. A face that refers
+    to a missing vertex raises MeshError (pymeshlab would abort the whole process on it)."""
+    vertex_rows = OBJ_VERTEX_LINES.findall(data)
+    counts, indices, corner_uvs = _obj_polygons(path, data, len(vertex_rows))
+    vertices = _plain_positions(_uniform_rows(vertex_rows))
+    if vertices is None or not len(counts):
+        return None
+    order = _canonical_corner_order(counts, indices)
+    return Mesh(vertices, counts, indices[order], None if corner_uvs is None else corner_uvs[order])
+
+
+def _plain_ply(data: bytes) -> Mesh | None:
+    """A binary PLY of only x, y, z per vertex and one list of corners per face, read here; None for
+    anything else (UVs, normals, colours, other elements, ASCII)."""
+    quick = ply_vertices(data)
+    header = ply_header(data)
+    if quick is None or header is None:
+        return None
+    _, elements, _ = header
+    if [e[0] for e in elements] != ["vertex", "face"] or [w[1] for w in elements[0][2]] != ["x", "y", "z"]:
+        return None
+    vertices = _plain_positions(quick[0])
+    try:
+        polygons = _ply_polygons(data, len(quick[0]))
+    except (ValueError, IndexError):  # cut off: pymeshlab says so
+        return None
+    if vertices is None or polygons is None or not len(polygons[0]):
+        return None
+    counts, indices = polygons
+    if (counts < 3).any() or indices.min() < 0 or indices.max() >= len(vertices):
+        return None
+    order = _canonical_corner_order(counts, indices)
+    return Mesh(vertices, counts, indices[order])
 
 
 def obj_face_lines(data: bytes) -> bytes:
