@@ -470,6 +470,21 @@ STILL_FADE_CHANGE = 16 / 255
 HOLD_REACH = 0.012
 
 
+# The source pair's luminance is low-passed (a Gaussian of TRANSFORM_BLUR pixels) before its per-pixel
+# transforms are taken. A transform is made of the tent's edge vectors, differences of neighbouring
+# pixels, so a thin line that moves by a pixel (a lower lid on a jaw open) gives large ones, and where
+# the target's warp puts that line a pixel off, VTC drew it beside the target's own: on bench_2d's
+# rendered heads the eyes came out below the warp alone's on the jaw open (42.11 against 42.21 dB) and
+# the brows (27.99 against 28.12), as ERI, which blurs its ratio by a pixel, did not. The price is the
+# self-map's detail, which no other person's face has. Measured (bench_2d, sigma 0 / 0.45 / 0.5 / 0.6 /
+# 1.0 px): eyes on the jaw open 42.11 / 42.34 / 42.39 / 42.42 / 42.41, on the brows 27.99 / 28.14 /
+# 28.18 / 28.24 / 28.36; the face on the look 40.67 / 41.31 / 41.36 / 41.44 / 40.91, on the smile with
+# the mouth open 36.56 / 36.52 / 36.49 / 36.44 / 36.06; London self-maps at 1350 px 41.2 / 40.6 / 40.1
+# / 39.4 / - (ERI 40.0), at 311 px 44.8 / 43.3 / 42.3 / 40.9 / - (ERI 39.1). The hold (below) and the
+# check that takes the solve apart (vtc_appearance's source_margin) read the sharp luminance.
+TRANSFORM_BLUR = 0.5
+
+
 def hold_still(solved_y: np.ndarray, geometry: FrameGeometry, target_y: np.ndarray, source_y: np.ndarray,
                expressive_y: np.ndarray) -> np.ndarray:  # fmt: skip
     """VTC's luminance ``solved_y`` (H_t, W_t) with the face's pixels whose source pixel keeps still held
@@ -501,13 +516,20 @@ def vtc_appearance(
     the warped target brightened as the source brightens around its face,
     :func:`exterior_luminance`), and the margin between the landmarks' hull
     and that boundary takes the identity transform unless ``source_margin``
-    (then every pixel takes the source's). Both options
-    exist to take the robustness check apart (``benchmarks/bench_2d.py``):
-    with the source's transforms everywhere and the expressive photo's own
-    exterior, a self-map reproduces that photo.
+    (then every pixel takes the source's, and they are taken from the sharp
+    luminance, without TRANSFORM_BLUR). Both options exist to take the
+    robustness check apart (``benchmarks/bench_2d.py``): with the source's
+    paper transforms everywhere and the expressive photo's own exterior, a
+    self-map reproduces that photo.
     """
+    import cv2
+
     source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
     expressive_y = rgb_to_yuv(geometry.source_expressive)[..., 0]
+    blur = 0.0 if source_margin else TRANSFORM_BLUR
+    smooth_source_y, smooth_expressive_y = (
+        cv2.GaussianBlur(y, (0, 0), blur) if blur else y for y in (source_y, expressive_y)
+    )
     t_rows, t_cols = crop_box(geometry.face, FACE_MARGIN)  # the target pixels the solve covers
     # (every tent touching a solved pixel counts, so "everywhere" is that whole crop)
     transformed = geometry.features
@@ -521,8 +543,8 @@ def vtc_appearance(
     read[np.clip(where[:, 1].astype(int), 0, hs - 1), np.clip(where[:, 0].astype(int), 0, ws - 1)] = True
     rows, cols = crop_box(read, 3)
     grid = grid_mesh(rows.stop - rows.start, cols.stop - cols.start)
-    source = SourceNeutral(Tents.of(grid), height_field(grid, source_y[rows, cols]))
-    transforms = source.transforms(height_field(grid, expressive_y[rows, cols]))
+    source = SourceNeutral(Tents.of(grid), height_field(grid, smooth_source_y[rows, cols]))
+    transforms = source.transforms(height_field(grid, smooth_expressive_y[rows, cols]))
     transforms = transforms.reshape(rows.stop - rows.start, cols.stop - cols.start, 9).astype(np.float32)
     # the target: its face pixels (on a crop) take the transform of their source pixel
     target_yuv = rgb_to_yuv(geometry.target_warped)

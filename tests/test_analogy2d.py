@@ -264,9 +264,11 @@ def test_an_expression_onto_another_person_comes_closer_to_their_own(rendered_pa
 def test_what_the_source_keeps_still_keeps_the_targets_own_look(rendered_pair):
     """A jaw open leaves the eyes as they are, but VTC's least squares spread the mouth's change into
     them: 40.76 dB there against the warp alone's 42.47 (identity001 onto identity003, 256 px). Held
-    where the source keeps still (analogy2d.hold_still), measured: 42.06, and the face 38.73 -> 39.70."""
+    where the source keeps still (analogy2d.hold_still), measured: 42.06, and the face 38.73 -> 39.70.
+    What was left is the lower lids' thin line moving by a pixel, drawn a pixel off: with the source's
+    transforms taken from its luminance low-passed by half a pixel (TRANSFORM_BLUR), 42.75 and 39.78."""
     out = scored(rendered_pair, "jaw_open")
-    assert out["vtc"]["eyes"][0] >= out["warp"]["eyes"][0] - 0.6, out
+    assert out["vtc"]["eyes"][0] >= out["warp"]["eyes"][0], out
     assert out["vtc"]["face"][0] >= 39.4, out
 
 
