@@ -1,8 +1,10 @@
 """Polygon meshes in and out of files, kept as they are.
 
 Reading goes through pymeshlab, so every format it reads works (OBJ, PLY, OFF,
-STL, ...). MeshLab stores triangles only and marks the interior edges of each
-polygon "faux"; :meth:`pymeshlab.Mesh.polygonal_face_list` gives the polygons
+STL, ...), except OBJ and binary PLY files of plain positions and polygons,
+which are parsed here alone (:func:`read_mesh`). MeshLab stores triangles
+only and marks the interior edges of each polygon "faux";
+:meth:`pymeshlab.Mesh.polygonal_face_list` gives the polygons
 back, so a quad mesh stays a quad mesh. The vertex order of the file is kept.
 
 Writing OBJ, PLY and OFF is done here rather than through pymeshlab because its
