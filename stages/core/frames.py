@@ -44,11 +44,12 @@ def check_frame_topology(source_neutral: Mesh, frame: Mesh, path: Path) -> None:
 def read_frames(source_neutral: Mesh, paths: list[Path]) -> list[np.ndarray]:
     """Read every frame and check it has the neutral's topology, before any heavy work.
 
-    A frame is read in full (pymeshlab, and its polygons) and checked against
-    the neutral. OBJ frames whose face lines then repeat that frame's byte for
-    byte share its topology, so only their vertex lines are parsed: 28-34 ms
-    instead of 83-86 ms a frame on ICT's 9.4k-vertex face region (the same
-    numbers: the parse is checked against pymeshlab on the frame read in full).
+    A frame is read in full (read_mesh: its vertices and polygons) and checked
+    against the neutral. OBJ frames whose face lines then repeat that frame's
+    byte for byte share its topology, so only their vertex lines are parsed
+    (about 30 ms a frame on ICT's 9.4k-vertex face region, where a full read
+    takes about 60; the same numbers: the parse is checked against the frame
+    read in full).
     Binary PLY frames likewise, whose header and faces repeat that frame's:
     their vertex records are read as they lie.
     """
