@@ -69,7 +69,7 @@ from stages.core.landmarks import (
 from stages.core.mesh_io import Mesh
 from stages.core.photo_landmarks import FACE_MARGIN, face_mask, landmarks_2d
 from stages.core.similarity import apply_transform, similarity_transform
-from stages.core.vtc import SourceNeutral, Tents, VTCSolver
+from stages.core.vtc import RepeatedFactor, SourceNeutral, Tents, VTCSolver
 
 HEIGHT_SCALE = 255.0  # luminance units per pixel spacing: Y in 8-bit steps
 CONTOUR_PULL = 0.04  # jaw-line points move this fraction towards the face centre
@@ -193,6 +193,44 @@ class FrameGeometry:
     eye_distances: tuple[float, float]  # the source's and the target's, outer eye corners (pixels)
 
 
+@dataclass
+class FeatureMotion:
+    """One frame's feature points (the 68 and the extras the three photos share), in pixels."""
+
+    s: np.ndarray  # the source neutral's
+    e: np.ndarray  # the expressive photo's, as found
+    e_to_s: np.ndarray  # the similarity (3, 3) that takes S' into S's frame
+    e_in_s: np.ndarray  # S''s points in S's frame (a closed eye's iris at its neutral place)
+    t: np.ndarray  # the target neutral's
+    s_to_t: np.ndarray  # the similarity (3, 3) from S's face frame to T's
+    t_moved: np.ndarray  # T's points moved by the source's motion
+
+
+def feature_motion(source_landmarks: Landmarks, expressive_landmarks: Landmarks,
+                   target_landmarks: Landmarks) -> FeatureMotion:  # fmt: skip
+    """Step 2 on the points alone: S' aligned onto S, and its motion carried onto T."""
+    names = sorted(set(shared_extras(source_landmarks, target_landmarks)) & set(expressive_landmarks.extra))
+    s = source_landmarks.feature_points(names)
+    e = expressive_landmarks.feature_points(names)
+    t = target_landmarks.feature_points(names)
+    # S' into S's frame, by the points expressions leave in place
+    e_to_s = still_alignment(e, s)
+    e_in_s = apply_transform(e_to_s, e)
+    for iris, eye in zip(("iris_right", "iris_left"), EYES.values(), strict=True):
+        # a closed eye shows no iris: what was found there is noise, so it keeps its neutral place
+        if iris in names and eye_opening(e_in_s, eye) < EYE_CLOSED * eye_opening(s, eye):
+            e_in_s[N_IBUG + names.index(iris)] = s[N_IBUG + names.index(iris)]
+    # the feature motion, carried into T's face frame by the S -> T similarity's linear part
+    s_to_t = similarity_transform(s, t)
+    t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
+    return FeatureMotion(s, e, e_to_s, e_in_s, t, s_to_t, t_moved)
+
+
+def solved_region(motion: FeatureMotion, shape: tuple[int, int]) -> np.ndarray:
+    """The target pixels (H_t, W_t) whose luminance the appearance step solves for (FrameGeometry.face)."""
+    return face_mask(pull_contour_inwards(motion.t_moved), shape)
+
+
 def frame_geometry(
     source: np.ndarray,
     source_landmarks: Landmarks,
@@ -204,27 +242,15 @@ def frame_geometry(
     """Steps 2-4: alignment, the warps, and the target-to-source pixel correspondence."""
     import cv2
 
-    names = sorted(set(shared_extras(source_landmarks, target_landmarks)) & set(expressive_landmarks.extra))
-    s = source_landmarks.feature_points(names)
-    e = expressive_landmarks.feature_points(names)
-    t = target_landmarks.feature_points(names)
+    motion = feature_motion(source_landmarks, expressive_landmarks, target_landmarks)
+    s, e_in_s, t, s_to_t, t_moved = motion.s, motion.e_in_s, motion.t, motion.s_to_t, motion.t_moved
     hs, ws = source.shape[:2]
     ht, wt = target.shape[:2]
-    # S' into S's frame (by the points expressions leave in place), then S warped onto that shape:
-    # both now share S''s geometry
-    e_to_s = still_alignment(e, s)
-    expressive_aligned = cv2.warpAffine(expressive, e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
+    # S' into S's frame, then S warped onto that shape: both now share S''s geometry
+    expressive_aligned = cv2.warpAffine(expressive, motion.e_to_s[:2], (ws, hs), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
-    e_in_s = apply_transform(e_to_s, e)
-    for iris, eye in zip(("iris_right", "iris_left"), EYES.values(), strict=True):
-        # a closed eye shows no iris: what was found there is noise, so it keeps its neutral place
-        if iris in names and eye_opening(e_in_s, eye) < EYE_CLOSED * eye_opening(s, eye):
-            e_in_s[N_IBUG + names.index(iris)] = s[N_IBUG + names.index(iris)]
     s_pulled, e_pulled = pull_contour_inwards(s), pull_contour_inwards(e_in_s)
     source_map = warp_map(s_pulled, e_pulled, ws, hs)
-    # the feature motion, carried into T's face frame by the S -> T similarity's linear part
-    s_to_t = similarity_transform(s, t)
-    t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
     t_pulled, t_moved_pulled = pull_contour_inwards(t), pull_contour_inwards(t_moved)
     target_map = warp_map(t_pulled, t_moved_pulled, wt, ht)
     # each warped-target pixel reads the source pixel with the same barycentrics among the moved features
@@ -249,7 +275,7 @@ def frame_geometry(
     source_map = follow(source_map, flow)
     target_map = follow(target_map, remap(flow, correspondence) @ s_to_t[:2, :2].T.astype(np.float32))
     source_warped, target_warped = remap(source, source_map), remap(target, target_map)
-    face = face_mask(t_moved_pulled, (ht, wt))
+    face = solved_region(motion, (ht, wt))
     features = face_mask(t_moved_pulled, (ht, wt), margin=0)
     openings = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], t[:N_IBUG], t_moved[:N_IBUG], (ht, wt))
     return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features,
@@ -507,8 +533,61 @@ def hold_still(solved_y: np.ndarray, geometry: FrameGeometry, target_y: np.ndarr
     return np.where(geometry.face, held, solved_y)
 
 
+# Frames of one capture are solved on one system's pattern while the union of their solved regions
+# stays within SHARED_GROWTH of the smallest (shared_systems): the factorization's analysis of the
+# pattern is then made once, but every pixel of the union is an unknown of each frame's system.
+# Measured on a 720p video (benchmarks/bench_video.py's, 300 frames): FIXME
+SHARED_GROWTH = 0.1
+
+
+@dataclass
+class SharedSystem:
+    """The pattern of the appearance systems of consecutive frames: the target pixels their solves
+    cover, the unknowns (the union of the frames' solved regions), and the factorization that keeps
+    its analysis of that pattern."""
+
+    rows: slice
+    cols: slice
+    unknowns: np.ndarray  # (rows, cols) bool
+    factor: RepeatedFactor
+    grid: Mesh  # the pixel grid of (rows, cols), and its tents
+    tents: Tents
+
+
+def shared_systems(regions: list[np.ndarray]) -> list[SharedSystem | None]:
+    """Per frame, given each frame's solved region (H_t, W_t), the SharedSystem it solves on: consecutive
+    frames share one while the union of their regions has at most SHARED_GROWTH more pixels than the
+    smallest of them. A frame alone shares none (None)."""
+    groups: list[tuple[list[int], np.ndarray]] = []
+    smallest = 0
+    for k, region in enumerate(regions):
+        size = int(region.sum())
+        if groups:
+            grown = groups[-1][1] | region
+            if grown.sum() <= (1 + SHARED_GROWTH) * min(smallest, size):
+                groups[-1][0].append(k)
+                groups[-1] = (groups[-1][0], grown)
+                smallest = min(smallest, size)
+                continue
+        groups.append(([k], region))
+        smallest = size
+    shared: list[SharedSystem | None] = []
+    for members, union in groups:
+        if len(members) == 1:
+            shared.append(None)
+            continue
+        rows, cols = crop_box(union, FACE_MARGIN)
+        grid = grid_mesh(rows.stop - rows.start, cols.stop - cols.start)
+        system = SharedSystem(rows, cols, union[rows, cols], RepeatedFactor(), grid, Tents.of(grid))
+        shared += [system] * len(members)
+    return shared
+
+
 def vtc_appearance(
-    geometry: FrameGeometry, exterior: np.ndarray | None = None, source_margin: bool = False
+    geometry: FrameGeometry,
+    exterior: np.ndarray | None = None,
+    source_margin: bool = False,
+    shared: SharedSystem | None = None,
 ) -> np.ndarray:
     """Step 5: the warped target's luminance solved with the source's per-pixel VTC transforms.
 
@@ -520,7 +599,8 @@ def vtc_appearance(
     luminance, without TRANSFORM_BLUR). Both options exist to take the
     robustness check apart (``benchmarks/bench_2d.py``): with the source's
     paper transforms everywhere and the expressive photo's own exterior, a
-    self-map reproduces that photo.
+    self-map reproduces that photo. ``shared``: the system pattern this frame
+    shares with others (:func:`shared_systems`); the same result.
     """
     import cv2
 
@@ -530,8 +610,9 @@ def vtc_appearance(
     smooth_source_y, smooth_expressive_y = (
         cv2.GaussianBlur(y, (0, 0), blur) if blur else y for y in (source_y, expressive_y)
     )
-    t_rows, t_cols = crop_box(geometry.face, FACE_MARGIN)  # the target pixels the solve covers
-    # (every tent touching a solved pixel counts, so "everywhere" is that whole crop)
+    t_rows, t_cols = (shared.rows, shared.cols) if shared else crop_box(geometry.face, FACE_MARGIN)
+    # (the target pixels the solve covers:
+    # every tent touching a solved pixel counts, so "everywhere" is that whole crop)
     transformed = geometry.features
     if source_margin:
         transformed = np.zeros_like(geometry.face)
@@ -552,7 +633,7 @@ def vtc_appearance(
     lookup = geometry.target_to_source[t_rows, t_cols] - [cols.start, rows.start]
     sampled = remap(transforms, lookup.astype(np.float32)).reshape(-1, 3, 3).astype(np.float64)
     sampled[~transformed[t_rows, t_cols].ravel()] = np.eye(3)
-    target_grid = grid_mesh(*face.shape)
+    target_grid = shared.grid if shared else grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
     if exterior is None:
         outside = exterior_luminance(geometry, target_yuv[..., 0], source_y, expressive_y)
@@ -560,7 +641,10 @@ def vtc_appearance(
         outside = rgb_to_yuv(exterior)[..., 0]
     boundary = height_field(target_grid, outside[t_rows, t_cols])
     # each frame warps the target anew: its system is factored for this one solve, of the height alone
-    solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel(), solves=1)
+    sharing = {}
+    if shared:
+        sharing = {"tents": shared.tents, "unknowns": shared.unknowns.ravel(), "repeated": shared.factor}
+    solver = VTCSolver(target_grid.with_vertices(heights), fixed=~face.ravel(), solves=1, **sharing)
     solved = solver.solve(sampled, fixed_positions=boundary[~face.ravel()], coordinates=(2,))
     out = target_yuv.copy()
     out[..., 0] = np.where(geometry.face, out[..., 0], outside)
@@ -582,13 +666,19 @@ def eri_appearance(geometry: FrameGeometry, blur: float = 1.0) -> np.ndarray:
     return out
 
 
-def analogy(geometry: FrameGeometry, method: str) -> np.ndarray:
+def analogy(geometry: FrameGeometry, method: str, shared: SharedSystem | None = None) -> np.ndarray:
     """One frame's result: the appearance step of ``method`` (``vtc`` or ``eri``), then the openings."""
-    appearance = vtc_appearance(geometry) if method == "vtc" else eri_appearance(geometry)
+    appearance = vtc_appearance(geometry, shared=shared) if method == "vtc" else eri_appearance(geometry)
     return fill_openings(appearance, geometry)
 
 
 # -- command line ----------------------------------------------------------------------------------
+
+
+# The warped pictures of --intermediates are PNGs of zlib's fastest level: on a 720p frame 0.068 s each
+# and 412 KB, against 0.128 s and 343 KB at the default level (6), and two of them a frame cost a video
+# more than its factorizations did.
+INTERMEDIATE_PNG_COMPRESSION = 1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -623,14 +713,19 @@ def main(argv: list[str] | None = None) -> int:
         if keep:
             write_landmarks(source_landmarks, keep / "landmarks" / "source.json")
             write_landmarks(target_landmarks, keep / "landmarks" / "target.json")
-        for path, image, landmarks in frames:
+        regions = [
+            solved_region(feature_motion(source_landmarks, landmarks, target_landmarks), target.shape[:2])
+            for _, _, landmarks in frames
+        ]
+        for (path, image, landmarks), shared in zip(frames, shared_systems(regions), strict=True):
             geometry = frame_geometry(source, source_landmarks, image, landmarks, target, target_landmarks)
-            result = analogy(geometry, args.method)
+            result = analogy(geometry, args.method, shared)
             write_image(args.out_dir / f"{path.stem}{args.suffix}", result, info)
             if keep:
                 write_landmarks(landmarks, keep / "landmarks" / f"{path.stem}.json")
-                write_image(keep / f"{path.stem}_target_warped.png", geometry.target_warped)
-                write_image(keep / f"{path.stem}_source_warped.png", geometry.source_warped)
+                for name, image in (("target", geometry.target_warped), ("source", geometry.source_warped)):
+                    write_image(keep / f"{path.stem}_{name}_warped.png", image,
+                                png_compression=INTERMEDIATE_PNG_COMPRESSION)  # fmt: skip
         print(f"{args.method}: {len(frames)} frames to {args.out_dir}", file=sys.stderr)
 
     return run_stage(parser, argv, work, errors=(ImageError, LandmarkError, ValueError))

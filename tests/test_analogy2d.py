@@ -31,11 +31,11 @@ def photo():
     return rgb, landmarks.mapped(to_pixels)
 
 
-def expressive_version(rgb, landmarks):
+def expressive_version(rgb, landmarks, amount=1.0):
     """The photo smiling and frowning: landmarks moved smoothly, plus forehead-like furrows in the face."""
     moved = landmarks.points.copy()
-    moved[[48, 54]] += [[-3.0, -4.0], [3.0, -4.0]]  # mouth corners up and out
-    moved[17:27, 1] -= 3.0  # brows up
+    moved[[48, 54]] += amount * np.array([[-3.0, -4.0], [3.0, -4.0]])  # mouth corners up and out
+    moved[17:27, 1] -= amount * 3.0  # brows up
     expressive_landmarks = Landmarks(moved, dict(landmarks.extra))
     warped = warp(
         rgb, analogy2d.pull_contour_inwards(landmarks.points), analogy2d.pull_contour_inwards(moved)
@@ -43,7 +43,7 @@ def expressive_version(rgb, landmarks):
     face = analogy2d.face_mask(moved, rgb.shape[:2], 0)
     ys, xs = np.mgrid[0 : rgb.shape[0], 0 : rgb.shape[1]]
     between = (ys > moved[30, 1]) & (ys < moved[57, 1])  # nose to lower lip: smile folds
-    furrows = 0.06 * np.sin(xs / 2.5) * np.exp(-(((xs - 160) / 40.0) ** 2)) * between
+    furrows = amount * 0.06 * np.sin(xs / 2.5) * np.exp(-(((xs - 160) / 40.0) ** 2)) * between
     return np.clip(warped + (furrows * face)[..., None], 0, 1), expressive_landmarks
 
 
@@ -107,6 +107,28 @@ def test_the_warp_follows_motion_between_the_points_that_they_do_not_give(photo,
     by_the_points = warped_psnr()
     print(f"warped target against S': {by_the_points:.1f} dB by the points alone, {followed:.1f} followed")
     assert followed > by_the_points + 4.0  # measured: 50.4 -> 56.1 dB
+
+
+def test_the_frames_of_a_capture_share_one_systems_pattern_and_each_gives_its_own_result(photo):
+    """A video's frames are solved on one pattern (the union of their solved regions) while it grows
+    little, each factorization reusing its analysis: the pictures are each frame's own. A frame whose
+    face moves far starts a pattern of its own; a frame alone has none."""
+    rgb, landmarks = photo
+    frames = [expressive_version(rgb, landmarks, amount) for amount in (0.4, 0.7, 1.0)]
+    geometries = [frame_geometry(rgb, landmarks, image, marks, rgb, landmarks) for image, marks in frames]
+    motions = [analogy2d.feature_motion(landmarks, marks, landmarks) for _, marks in frames]
+    regions = [analogy2d.solved_region(motion, rgb.shape[:2]) for motion in motions]
+    assert all((region == g.face).all() for region, g in zip(regions, geometries, strict=True))
+    assert not all((region == regions[0]).all() for region in regions)  # each frame solves its own pixels
+    shared = analogy2d.shared_systems(regions)
+    assert shared[0] is shared[1] is shared[2] is not None
+    for geometry, system in zip(geometries, shared, strict=True):
+        assert np.abs(vtc_appearance(geometry, shared=system) - vtc_appearance(geometry)).max() <= 1e-6
+    assert system.factor.solver.symbolic_call_count == 1
+    far = np.roll(regions[0], 40, axis=1)
+    apart = analogy2d.shared_systems([regions[0], regions[1], far])
+    assert apart[0] is apart[1] and apart[2] is None
+    assert analogy2d.shared_systems(regions[:1]) == [None]
 
 
 def test_no_expression_returns_the_target_unchanged(photo):

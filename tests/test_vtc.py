@@ -7,7 +7,7 @@ import pytest
 
 from stages.core.mesh_io import Mesh
 from stages.core.similarity import apply_transform
-from stages.core.vtc import DegenerateMeshError, SourceNeutral, Tents, VTCSolver, vtc_transfer
+from stages.core.vtc import DegenerateMeshError, RepeatedFactor, SourceNeutral, Tents, VTCSolver, vtc_transfer
 from stages.transfer import transfer
 from tests.meshes import expression, quad_grid, random_rigid, triangulated, uv_sphere
 
@@ -247,6 +247,30 @@ def test_solving_one_coordinate_gives_that_column_of_the_full_solve():
     heights = solver.solve(transforms, shift, coordinates=(2,))
     assert heights.shape == (neutral.n_vertices, 1)
     assert np.abs(heights - full[:, 2:]).max() <= 1e-12 * face_size(neutral)
+
+
+def test_frames_of_one_pattern_are_analysed_once_and_each_solves_as_alone():
+    """The 2D frames of a video: each warps the target anew and holds a boundary of its own. Kept on
+    one pattern (the union of their free vertices as unknowns, the others fixed), their factorizations
+    share one analysis, and each frame's solution is its own solve's."""
+    grid = quad_grid(16, 14)
+    ij = np.stack(np.meshgrid(np.arange(16), np.arange(14), indexing="ij"), -1).reshape(-1, 2)
+    rng = np.random.default_rng(3)
+    repeated = RepeatedFactor()
+    frees = [(ij.min(1) >= 2) & (ij.max(1) <= 12), (ij.min(1) >= 3) & (ij[:, 0] <= 13) & (ij[:, 1] <= 11)]
+    union = np.logical_or.reduce(frees)
+    for free in frees:
+        neutral = grid.with_vertices(grid.vertices + [0.0, 0.0, 0.3] * rng.normal(size=grid.vertices.shape))
+        source = SourceNeutral(Tents.of(neutral), neutral.vertices)
+        transforms = source.transforms(expression(neutral))
+        boundary = expression(neutral)[~free]
+        alone = VTCSolver(neutral, fixed=~free, solves=1).solve(transforms, fixed_positions=boundary)
+        shared = VTCSolver(neutral, fixed=~free, solves=1, unknowns=union, repeated=repeated)
+        solved = shared.solve(transforms, fixed_positions=boundary)
+        assert np.abs(solved - alone).max() <= 1e-10 * face_size(grid)
+    assert repeated.solver.symbolic_call_count == 1
+    with pytest.raises(ValueError, match="every vertex that is not fixed"):
+        VTCSolver(grid, fixed=~frees[0], unknowns=frees[1])
 
 
 @pytest.mark.parametrize("region", ["face", "head"])

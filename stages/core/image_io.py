@@ -66,8 +66,15 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
     return np.clip(pixels, 0.0, None), info
 
 
-def write_image(path: str | os.PathLike, rgb: np.ndarray, info: ImageInfo | None = None) -> None:
-    """Write float RGB in [0, 1] with the bit depth (and alpha, grayscale) of ``info``; atomically."""
+def write_image(
+    path: str | os.PathLike,
+    rgb: np.ndarray,
+    info: ImageInfo | None = None,
+    png_compression: int | None = None,
+) -> None:
+    """Write float RGB in [0, 1] with the bit depth (and alpha, grayscale) of ``info``; atomically.
+
+    ``png_compression``: zlib's level (0-9) for a PNG, where not OpenImageIO's default (6)."""
     import OpenImageIO as oiio
 
     path = Path(path)
@@ -82,6 +89,8 @@ def write_image(path: str | os.PathLike, rgb: np.ndarray, info: ImageInfo | None
         fmt = "half"
     spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], fmt)
     spec.attribute("DateTime", "")  # else OpenImageIO stamps the write time: two runs would differ
+    if png_compression is not None:
+        spec.attribute("png:compressionLevel", png_compression)
     buffer = oiio.ImageBuf(spec)
     buffer.set_pixels(oiio.ROI(), np.ascontiguousarray(pixels, dtype=np.float32))
     with atomic_path(path) as tmp:

@@ -415,6 +415,8 @@ class VTCSolver:
         tents: Tents | None = None,
         fixed: np.ndarray | None = None,
         solves: int | None = None,
+        unknowns: np.ndarray | None = None,
+        repeated: RepeatedFactor | None = None,
     ):
         """Assemble and factor; ``fixed`` (V,) marks vertices whose positions solve() is given.
 
@@ -422,6 +424,14 @@ class VTCSolver:
         (the picture outside the face stays as it is); a part that holds one
         has no free translation. ``solves``: how many frames the factor will
         serve, where known (it picks the sparse solver, see :func:`factorize_spd`).
+
+        ``unknowns`` (V,) bool, a superset of the free vertices, and
+        ``repeated``: solvers of several systems (the frames of a 2D video,
+        each warping the target anew) that share one sparsity pattern and one
+        :class:`RepeatedFactor`, which then analyses that pattern once. The
+        factored system keeps every one of ``unknowns``; those that are fixed
+        become rows of their own (an explicit zero wherever they coupled), so
+        the free vertices' solution is the same as without them.
         """
         import scipy.sparse as sp
 
@@ -441,12 +451,18 @@ class VTCSolver:
             free_columns = by_column
             self._fixed_columns = None
         self._free_columns_t = free_columns.T
-        normal = self._free_columns_t @ free_columns.tocsr()
+        # the system's unknowns: the free vertices, or ``unknowns`` (free ones first in no particular
+        # order: by vertex), of which the fixed ones only keep the pattern
+        kept = self._free if unknowns is None else np.flatnonzero(unknowns)
+        if unknowns is not None and not np.asarray(unknowns, dtype=bool)[self._free].all():
+            raise ValueError("unknowns must include every vertex that is not fixed")
+        kept_columns = free_columns if unknowns is None else by_column[:, kept]
+        normal = kept_columns.T @ kept_columns.tocsr()
         self._neutral_part_means = self.tents.part_means(self.neutral)
         # Pin one vertex per part that nothing else holds in place, and give
         # the unused rows of isolated vertices a unit diagonal: the system is
         # then definite.
-        n = len(self._free)
+        n = len(kept)
         part = self.tents.part
         active = self.tents.active
         held = np.zeros(self.tents.n_parts, dtype=bool)
@@ -455,13 +471,23 @@ class VTCSolver:
         self._loose = np.flatnonzero(~active & ~self.fixed)  # isolated vertices: no tent
         anchors = np.flatnonzero(self._floating)[np.unique(part[self._floating], return_index=True)[1]]
         position = np.full(n_v, -1)
-        position[self._free] = np.arange(n)
+        position[kept] = np.arange(n)
+        self._free_position = None if unknowns is None else position[self._free]
+        self._n_unknowns = n
         scale = normal.diagonal().mean() if n else 1.0
         diagonal = np.zeros(n)
         diagonal[position[anchors]] = scale
         diagonal[position[self._loose]] = scale
+        system = normal + sp.diags(diagonal)
+        if unknowns is not None:
+            # (an entry of R^T R that cancels to zero is dropped by scipy, and that system's pattern
+            # is then analysed anew: never on the 25 frames of a 720p video checked)
+            rows = np.repeat(np.arange(n), np.diff(system.indptr))
+            stays = self.fixed[kept]
+            system.data[stays[rows] | stays[system.indices]] = 0.0
+            system.data[stays[rows] & (rows == system.indices)] = scale
         try:
-            self._factor = factorize_spd(normal + sp.diags(diagonal), solves)
+            self._factor = factorize_spd(system, solves, repeated)
         except (ValueError, RuntimeError) as error:
             raise DegenerateMeshError(
                 "target neutral: the VTC system is singular beyond translation "
@@ -489,6 +515,14 @@ class VTCSolver:
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(3 * self.n_vertices, self.n_vertices),
         )
+
+    def _solve_free(self, rhs: np.ndarray) -> np.ndarray:
+        """The free vertices' solution for their right-hand sides (free, columns)."""
+        if self._free_position is None:
+            return self._factor(rhs)
+        kept = np.zeros((self._n_unknowns, rhs.shape[1]))
+        kept[self._free_position] = rhs
+        return self._factor(kept)[self._free_position]
 
     def solve(
         self,
@@ -533,7 +567,7 @@ class VTCSolver:
             transforms = transforms[:, :, axes, :]
         targets = transforms.transpose(1, 3, 0, 2).reshape(3 * self.n_vertices, n_frames * k)
         if self._fixed_columns is None:
-            solution = self._factor(self._free_columns_t @ targets)
+            solution = self._solve_free(self._free_columns_t @ targets)
         else:
             if fixed_positions is None:
                 raise ValueError("this solver has fixed vertices: pass their fixed_positions")
@@ -541,7 +575,7 @@ class VTCSolver:
             targets = targets - self._fixed_columns @ fixed_positions
             solution = np.empty((self.n_vertices, n_frames * k))
             solution[self.fixed] = fixed_positions
-            solution[self._free] = self._factor(self._free_columns_t @ targets)
+            solution[self._free] = self._solve_free(self._free_columns_t @ targets)
         floating = self._floating
         if floating.any():
             goal = np.tile(self._neutral_part_means[:, axes], (1, n_frames)) + by_vertex(part_displacement)
@@ -583,7 +617,20 @@ def frames_per_solve(n_vertices: int) -> int:
 FEW_SOLVES = 25
 
 
-def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
+class RepeatedFactor:
+    """Factors a sequence of sparse symmetric positive definite matrices, analysing each new sparsity
+    pattern once (feral's multifrontal LDL^T keeps its symbolic analysis while the pattern stays).
+
+    On the 62.5k unknowns of a 720p face, the analysis (the fill-reducing ordering, the elimination
+    tree) is 0.13-0.25 s of a 0.39-0.51 s factorization; with it kept, a factor took 0.24-0.30 s."""
+
+    def __init__(self):
+        import feral
+
+        self.solver = feral.Solver()
+
+
+def factorize_spd(matrix: sp.spmatrix, solves: int | None = None, repeated: RepeatedFactor | None = None):
     """A solve function for a sparse symmetric positive definite matrix.
 
     ``solves`` is how many times the factor will be solved with, where known
@@ -599,13 +646,17 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None):
       multifrontal LDL^T, which factors the same systems 1.3-4.3x faster
       (0.24-0.25 s on the head) but solves 1.0-1.8x slower in batches.
 
+    ``repeated``: factor with its solver (feral's), which reuses its analysis
+    of the last matrix's sparsity pattern where this one has the same; the
+    returned solve then holds until the next factorization with it.
+
     A matrix that is not positive definite raises ValueError.
     """
     n = matrix.shape[0]
-    if solves is not None and solves <= FEW_SOLVES:
+    if repeated is not None or (solves is not None and solves <= FEW_SOLVES):
         import feral
 
-        solver = feral.Solver()
+        solver = repeated.solver if repeated is not None else feral.Solver()
         status, inertia = solver.factor(feral.from_scipy(matrix, symmetric="full"))
         if status != feral.FactorStatus.SUCCESS or inertia.n_pos != n:
             raise ValueError(f"the matrix is not positive definite ({inertia})")
