@@ -535,8 +535,11 @@ def hold_still(solved_y: np.ndarray, geometry: FrameGeometry, target_y: np.ndarr
 
 # Frames of one capture are solved on one system's pattern while the union of their solved regions
 # stays within SHARED_GROWTH of the smallest (shared_systems): the factorization's analysis of the
-# pattern is then made once, but every pixel of the union is an unknown of each frame's system.
-# Measured on a 720p video (benchmarks/bench_video.py's, 300 frames): FIXME
+# pattern (0.13-0.25 s of a fresh 0.39-0.51 s factorization of a 720p face's 62.5k unknowns) is then
+# made once, but every pixel of the union is an unknown of each frame's system, so a union much larger
+# than a frame's region would cost its numeric factorization more than the analysis saves. On
+# bench_video's 720p video each 25-frame job made one or two groups, their unions 3-5 % larger than
+# their frames' regions; 300 frames through the workflow took 308.3 -> 258.4 s cold (docs/method.md).
 SHARED_GROWTH = 0.1
 
 
