@@ -217,7 +217,7 @@ def test_a_dragged_point_slides_on_the_surface_is_saved_drawn_where_saved_and_re
         listed = "[...document.querySelectorAll('#dry-run li')].map(li => li.dataset.rule)"
         rules = wait_for(driver, f"const r = {listed};"
                                  " return r.includes('target_landmarks') ? r : null")  # fmt: skip
-        assert {"target_landmarks", "align", "transfer"} <= set(rules)
+        assert {"target_landmarks", "correspondence", "transfer"} <= set(rules)
         assert not {"check_frames", "source_landmarks"} & set(rules)  # the capture's own
         # the moved point is drawn where it was saved: its colour (nose: yellow) at its place on screen
         x, y = driver.execute_script("return window.editor.screenOf(30)")

@@ -285,9 +285,9 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
     chunks = N_FRAMES // FRAMES_PER_JOB
     try:
         landmarks.write_text(original.replace("[", "[ ", 1) + "\n")  # same points, new content
-        expected = {"target_landmarks": 1, "target_landmark_picture": 1, "target_parts": 1, "align": 1,
-                    "cylindrical_target": 1, "mesh_image": 1, "resample": 1, "topology": 1, "usd_export": 1,
-                    "all": 1}  # fmt: skip
+        # the correspondence: one job, from the alignment to the topology correction
+        expected = {"target_landmarks": 1, "target_landmark_picture": 1, "target_parts": 1,
+                    "correspondence": 1, "usd_export": 1, "all": 1}  # fmt: skip
         expected |= {"transfer": chunks, "frames": 1, "metrics": 1}
         expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
         # the pair's shape set: transferred again (one more job), gathered, its rig and scores

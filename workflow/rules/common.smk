@@ -318,7 +318,7 @@ def usd_template(w):
     """The mesh the frames are on: the target's own, or the source reduced by topology correction."""
     if config["output_topology"] == "target":
         return TARGETS[w.target]
-    return at(rules.topology.output.source, capture=w.capture, target=w.target)
+    return at(rules.correspondence.output.reduced, capture=w.capture, target=w.target)
 
 
 def chunk_points(w):
@@ -555,10 +555,7 @@ localrules:
     all,
     build_inputs,
     check_target,
-    align,
     cylindrical_source,
-    cylindrical_target,
-    topology,
     frames,
     shapes,
 

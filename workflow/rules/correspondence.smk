@@ -127,25 +127,6 @@ use rule target_parts as source_parts with:
         given=lambda w: source_neutral(w).with_name("parts.json"),
 
 
-rule align:
-    input:
-        source_landmarks=rules.source_landmarks.output.landmarks,
-        target=target_neutral,
-        target_landmarks=rules.target_landmarks.output.landmarks,
-    output:
-        transform=pair_file("alignment.json"),
-        mesh=pair_file("target_aligned.obj"),
-        landmarks=pair_file("landmarks/target_aligned.json"),
-    conda:
-        CONDA_ENV
-    log:
-        pair_file("logs/align.log"),
-    shell:
-        "python -m stages.align --source-landmarks {input.source_landmarks:q} --target-mesh {input.target:q}"
-        " --target-landmarks {input.target_landmarks:q} --out-transform {output.transform:q}"
-        " --out-mesh {output.mesh:q} --out-landmarks {output.landmarks:q} 2> {log:q}"
-
-
 rule cylindrical_source:
     input:
         mesh=source_neutral,
@@ -162,110 +143,66 @@ rule cylindrical_source:
         " --out-mesh {output.mesh:q} --out-frame {output.frame:q} 2> {log:q}"
 
 
-rule cylindrical_target:
-    input:
-        mesh=rules.align.output.mesh,
-        landmarks=rules.source_landmarks.output.landmarks,
-    output:
-        pair_file("cylindrical/target.obj"),
-    conda:
-        CONDA_ENV
-    log:
-        pair_file("logs/cylindrical_target.log"),
-    shell:
-        "python -m stages.cylindrical --mesh {input.mesh:q} --frame-landmarks {input.landmarks:q}"
-        " --out-mesh {output:q} 2> {log:q}"
+# A pair's correspondence (paper Sect. V) is one chain of stages, each a script that reads and writes
+# files: the alignment, the target's cylindrical projection, its mesh image, the resampling (then, with
+# `correspondence: refined`, the refinement: every source vertex matched, no slide) and the topology
+# correction. Each needs the one before, so no rerun needs only part of the chain: they run as one job,
+# in one process (stages/one_process.py). As five jobs each imported its libraries again: ICT's whole
+# head 6.4-6.9 s against 4.0-4.2 s, the files byte-identical.
+REFINED = config["correspondence"] == "refined"
+CORRESPONDENCE_STAGES = [
+    "stages.align --source-landmarks {input.source_landmarks:q} --target-mesh {input.target:q}"
+    " --target-landmarks {input.target_landmarks:q} --out-transform {output.transform:q}"
+    " --out-mesh {output.aligned:q} --out-landmarks {output.aligned_landmarks:q}",
+    "stages.cylindrical --mesh {output.aligned:q} --frame-landmarks {input.source_landmarks:q}"
+    " --out-mesh {output.cylindrical:q}",
+    "stages.mesh_image --cylindrical-mesh {output.cylindrical:q} --frame {input.frame:q}"
+    " --width {params.width} --out {output.image:q} --coverage {output.coverage:q}",
+    "stages.resample --source-mesh {input.source:q} --source-landmarks {input.source_landmarks:q}"
+    " --target-mesh {output.aligned:q} --target-landmarks {output.aligned_landmarks:q} --frame {input.frame:q}"
+    " --mesh-image {output.image:q} --target-cylindrical {output.cylindrical:q} --sampler {params.sampler}"
+    " --out {output.correspondence:q}",
+    *(["stages.refine --source-mesh {input.source:q} --source-landmarks {input.source_landmarks:q}"
+       " --target-mesh {output.aligned:q} --target-landmarks {output.aligned_landmarks:q}"
+       " --paper-correspondence {output.correspondence:q} --out {output.refined:q}"
+       " --report {output.refinement:q} --picture {output.slide:q}"] if REFINED else []),
+    "stages.topology --source-mesh {input.source:q}"
+    f" --correspondence {{output.{'refined' if REFINED else 'correspondence'}:q}}"
+    " --out-source {output.reduced:q} --out-target {output.resampled:q} --out-index-map {output.kept:q}",
+]  # fmt: skip
 
 
-rule mesh_image:
+rule correspondence:
     input:
-        mesh=rules.cylindrical_target.output[0],
+        source=source_neutral,
+        source_landmarks=rules.source_landmarks.output.landmarks,
+        target=target_neutral,
+        target_landmarks=rules.target_landmarks.output.landmarks,
         frame=rules.cylindrical_source.output.frame,
     output:
+        transform=pair_file("alignment.json"),
+        aligned=pair_file("target_aligned.obj"),
+        aligned_landmarks=pair_file("landmarks/target_aligned.json"),
+        cylindrical=pair_file("cylindrical/target.obj"),
         image=pair_file("mesh_image.exr"),
         extent=pair_file("mesh_image.exr.json"),
         coverage=pair_file("mesh_image_coverage.png"),
-    conda:
-        CONDA_ENV
-    log:
-        pair_file("logs/mesh_image.log"),
-    params:
-        width=config["mesh_image_width"],
-    resources:
-        mem_mb=2000,
-        runtime=10,
-    shell:
-        "python -m stages.mesh_image --cylindrical-mesh {input.mesh:q} --frame {input.frame:q}"
-        " --width {params.width} --out {output.image:q} --coverage {output.coverage:q} > {log:q} 2>&1"
-
-
-rule resample:
-    input:
-        source=source_neutral,
-        source_landmarks=rules.source_landmarks.output.landmarks,
-        target=rules.align.output.mesh,
-        target_landmarks=rules.align.output.landmarks,
-        frame=rules.cylindrical_source.output.frame,
-        image=rules.mesh_image.output.image,
-        cylindrical=rules.cylindrical_target.output[0],
-    output:
         correspondence=pair_file("correspondence.npz"),
         report=pair_file("correspondence.json"),
+        reduced=pair_file("topology/source_reduced.obj"),
+        resampled=pair_file("topology/target_resampled.obj"),
+        kept=pair_file("topology/kept.npy"),
+        **({"refined": pair_file("correspondence_refined.npz"), "refinement": pair_file("refinement.json"),
+            "slide": pair_file("refinement_slide.png")} if REFINED else {}),
     conda:
         CONDA_ENV
     log:
-        pair_file("logs/resample.log"),
+        pair_file("logs/correspondence.log"),
     params:
+        width=config["mesh_image_width"],
         sampler=config["sampler"],
-    shell:
-        "python -m stages.resample --source-mesh {input.source:q} --source-landmarks {input.source_landmarks:q}"
-        " --target-mesh {input.target:q} --target-landmarks {input.target_landmarks:q} --frame {input.frame:q}"
-        " --mesh-image {input.image:q} --target-cylindrical {input.cylindrical:q} --sampler {params.sampler}"
-        " --out {output.correspondence:q} 2> {log:q}"
-
-
-rule refine:
-    """Every source vertex matched on the target, no slide (correspondence: refined; stages/refine.py)."""
-    input:
-        source=source_neutral,
-        source_landmarks=rules.source_landmarks.output.landmarks,
-        target=rules.align.output.mesh,
-        target_landmarks=rules.align.output.landmarks,
-        paper=rules.resample.output.correspondence,
-    output:
-        correspondence=pair_file("correspondence_refined.npz"),
-        report=pair_file("refinement.json"),
-        picture=pair_file("refinement_slide.png"),
-    conda:
-        CONDA_ENV
-    log:
-        pair_file("logs/refine.log"),
     resources:
         mem_mb=2000,
-        runtime=10,
+        runtime=20,
     shell:
-        "python -m stages.refine --source-mesh {input.source:q} --source-landmarks {input.source_landmarks:q}"
-        " --target-mesh {input.target:q} --target-landmarks {input.target_landmarks:q}"
-        " --paper-correspondence {input.paper:q} --out {output.correspondence:q} --report {output.report:q}"
-        " --picture {output.picture:q} 2> {log:q}"
-
-
-# The correspondence topology correction and the transfer use: the paper's, or the refined one.
-CORRESPONDENCE = {"paper": rules.resample.output.correspondence, "refined": rules.refine.output.correspondence}
-
-
-rule topology:
-    input:
-        source=source_neutral,
-        correspondence=CORRESPONDENCE[config["correspondence"]],
-    output:
-        source=pair_file("topology/source_reduced.obj"),
-        target=pair_file("topology/target_resampled.obj"),
-        kept=pair_file("topology/kept.npy"),
-    conda:
-        CONDA_ENV
-    log:
-        pair_file("logs/topology.log"),
-    shell:
-        "python -m stages.topology --source-mesh {input.source:q} --correspondence {input.correspondence:q}"
-        " --out-source {output.source:q} --out-target {output.target:q} --out-index-map {output.kept:q} 2> {log:q}"
+        "python -m stages.one_process " + " --then ".join(CORRESPONDENCE_STAGES) + " > {log:q} 2>&1"
