@@ -451,11 +451,11 @@ class VTCSolver:
             free_columns = by_column
             self._fixed_columns = None
         self._free_columns_t = free_columns.T
-        # the system's unknowns: the free vertices, or ``unknowns`` (free ones first in no particular
-        # order: by vertex), of which the fixed ones only keep the pattern
-        kept = self._free if unknowns is None else np.flatnonzero(unknowns)
+        # the system's unknowns, by vertex: the free vertices, or all of ``unknowns``, whose fixed ones
+        # are there only to keep the pattern
         if unknowns is not None and not np.asarray(unknowns, dtype=bool)[self._free].all():
             raise ValueError("unknowns must include every vertex that is not fixed")
+        kept = self._free if unknowns is None else np.flatnonzero(unknowns)
         kept_columns = free_columns if unknowns is None else by_column[:, kept]
         normal = kept_columns.T @ kept_columns.tocsr()
         self._neutral_part_means = self.tents.part_means(self.neutral)
@@ -478,14 +478,16 @@ class VTCSolver:
         diagonal = np.zeros(n)
         diagonal[position[anchors]] = scale
         diagonal[position[self._loose]] = scale
+        placeholders = self.fixed[kept]  # fixed vertices kept as unknowns: rows of their own
+        diagonal[placeholders] = scale  # (their diagonal entry, even where nothing else is)
         system = normal + sp.diags(diagonal)
-        if unknowns is not None:
-            # (an entry of R^T R that cancels to zero is dropped by scipy, and that system's pattern
-            # is then analysed anew: never on the 25 frames of a 720p video checked)
+        if placeholders.any():
+            # every entry that couples them becomes an explicit zero: the pattern stays. (An entry
+            # of R^T R that cancels to zero is dropped by scipy, and that system's pattern is then
+            # analysed anew: never on the 25 frames of a 720p video checked.)
             rows = np.repeat(np.arange(n), np.diff(system.indptr))
-            stays = self.fixed[kept]
-            system.data[stays[rows] | stays[system.indices]] = 0.0
-            system.data[stays[rows] & (rows == system.indices)] = scale
+            system.data[placeholders[rows] | placeholders[system.indices]] = 0.0
+            system.data[placeholders[rows] & (rows == system.indices)] = scale
         try:
             self._factor = factorize_spd(system, solves, repeated)
         except (ValueError, RuntimeError) as error:
