@@ -198,7 +198,6 @@ class FeatureMotion:
     """One frame's feature points (the 68 and the extras the three photos share), in pixels."""
 
     s: np.ndarray  # the source neutral's
-    e: np.ndarray  # the expressive photo's, as found
     e_to_s: np.ndarray  # the similarity (3, 3) that takes S' into S's frame
     e_in_s: np.ndarray  # S''s points in S's frame (a closed eye's iris at its neutral place)
     t: np.ndarray  # the target neutral's
@@ -223,7 +222,7 @@ def feature_motion(source_landmarks: Landmarks, expressive_landmarks: Landmarks,
     # the feature motion, carried into T's face frame by the S -> T similarity's linear part
     s_to_t = similarity_transform(s, t)
     t_moved = t + (e_in_s - s) @ s_to_t[:2, :2].T
-    return FeatureMotion(s, e, e_to_s, e_in_s, t, s_to_t, t_moved)
+    return FeatureMotion(s, e_to_s, e_in_s, t, s_to_t, t_moved)
 
 
 def solved_region(motion: FeatureMotion, shape: tuple[int, int]) -> np.ndarray:

@@ -125,25 +125,30 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
         from stages.core.usd_io import read_usd
 
         return read_usd(path)[0]
-    plain = None
     if path.suffix.lower() == ".obj":
-        plain = _plain_obj(path, path.read_bytes())
-    elif path.suffix.lower() == ".ply":
-        plain = _plain_ply(path.read_bytes())
+        obj = _obj_lines(path)
+        plain = _plain_obj(*obj)
+        return plain if plain is not None else _read_with_pymeshlab(path, obj)
+    plain = _plain_ply(path.read_bytes()) if path.suffix.lower() == ".ply" else None
     return plain if plain is not None else _read_with_pymeshlab(path)
 
 
-def _read_with_pymeshlab(path: Path) -> Mesh:
-    """Any format pymeshlab reads, its polygons as the file has them where we can read them."""
+def _obj_lines(path: Path) -> tuple[list[bytes], tuple]:
+    """An OBJ's vertex lines and its polygons as the file has them (_obj_polygons). Read before
+    pymeshlab, which aborts the whole process on a face that refers to a missing vertex."""
+    data = path.read_bytes()
+    vertex_rows = OBJ_VERTEX_LINES.findall(data)
+    return vertex_rows, _obj_polygons(path, data, len(vertex_rows))
+
+
+def _read_with_pymeshlab(path: Path, obj: tuple[list[bytes], tuple] | None = None) -> Mesh:
+    """Any format pymeshlab reads, its polygons as the file has them where we can read them; ``obj``:
+    an OBJ's lines (_obj_lines) where already read."""
     import pymeshlab
 
-    obj_polygons = None
-    if path.suffix.lower() == ".obj":
-        # before pymeshlab, which aborts the whole process on a face that refers to a missing vertex
-        data = path.read_bytes()
-        vertex_lines = len(OBJ_VERTEX_LINES.findall(data))
-        obj_polygons = _obj_polygons(path, data, vertex_lines)
-
+    if obj is None and path.suffix.lower() == ".obj":
+        obj = _obj_lines(path)
+    vertex_lines, obj_polygons = (len(obj[0]), obj[1]) if obj is not None else (0, None)
     meshset = pymeshlab.MeshSet()
     try:
         with working_directory_kept():
@@ -194,11 +199,10 @@ def _plain_positions(table: np.ndarray | None) -> np.ndarray | None:
     return table
 
 
-def _plain_obj(path: Path, data: bytes) -> Mesh | None:
-    """An OBJ of x, y, z vertex lines and faces, read here; None for anything else. A face that refers
-    to a missing vertex raises MeshError (pymeshlab would abort the whole process on it)."""
-    vertex_rows = OBJ_VERTEX_LINES.findall(data)
-    counts, indices, corner_uvs = _obj_polygons(path, data, len(vertex_rows))
+def _plain_obj(vertex_rows: list[bytes], polygons: tuple) -> Mesh | None:
+    """An OBJ of x, y, z vertex lines and faces (its vertex lines, and its polygons as _obj_polygons
+    reads them), read here; None for anything else."""
+    counts, indices, corner_uvs = polygons
     vertices = _plain_positions(_uniform_rows(vertex_rows))
     if vertices is None or not len(counts):
         return None
