@@ -677,9 +677,9 @@ def analogy(geometry: FrameGeometry, method: str, shared: SharedSystem | None = 
 # -- command line ----------------------------------------------------------------------------------
 
 
-# The warped pictures of --intermediates are PNGs of zlib's fastest level: on a 720p frame 0.068 s each
-# and 412 KB, against 0.128 s and 343 KB at the default level (6), and two of them a frame cost a video
-# more than its factorizations did.
+# The warped pictures of --intermediates are PNGs of zlib's fastest level: on a 720p frame 0.041 s each
+# and 505 KB, against 0.093 s and 442 KB at the default level (6; core.image_io's row filter either way);
+# two of them a frame had cost a video more than its factorizations did.
 INTERMEDIATE_PNG_COMPRESSION = 1
 
 

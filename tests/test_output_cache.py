@@ -97,3 +97,40 @@ def test_an_edited_frame_is_pictured_and_scored_again_and_no_other(finished_run,
     assert len(checked) == 5 + 4 + 2  # the uncached scoring's four, then the added target's two results
     alone = metrics.mesh_metrics(source, source_frames, source_marks, other, marked, theirs)
     assert json.dumps(added) == json.dumps(alone)
+
+
+def test_a_sheet_of_unchanged_meshes_is_taken_whole_and_one_of_an_edited_mesh_drawn_again(
+    finished_run, tmp_path, monkeypatch
+):
+    """A pictured frame's sheet reruns whenever its transfer job's folder changes. With the cache it is
+    not put together and encoded again where none of its meshes changed: the same bytes as drawing it."""
+    from stages.core.mesh_io import read_mesh, write_mesh
+    from stages.evaluation import pictures
+
+    source = finished_run / "in" / "captures" / "actor" / "neutral.obj"
+    target = finished_run / "in" / "targets" / "broad" / "neutral.obj"
+    marks = [finished_run / "results" / "actor" / "landmarks.json"] * 2
+    marks += [finished_run / "results" / "targets" / "broad" / "landmarks.json"] * 2
+    result = tmp_path / "result.obj"
+    mesh = read_mesh(target)
+    write_mesh(mesh, result)
+
+    def sheet(out, cache=True):
+        meshes = [str(path) for path in (source, source, target, result)]
+        argv = ["sheet", "--labels", "source neutral", "source", "target", "vtc", "--meshes", *meshes]
+        argv += ["--landmarks", *map(str, marks), "--out", str(out)]
+        assert pictures.main(argv + (["--cache-dir", str(tmp_path / "cache")] if cache else [])) == 0
+
+    put_together = []
+    side_by_side = pictures.side_by_side
+    monkeypatch.setattr(pictures, "side_by_side", lambda *a: put_together.append(1) or side_by_side(*a))
+    sheet(tmp_path / "first.png")
+    sheet(tmp_path / "again.png")
+    assert len(put_together) == 1
+    assert (tmp_path / "again.png").read_bytes() == (tmp_path / "first.png").read_bytes()
+    write_mesh(mesh.with_vertices(mesh.vertices + [0.0, 0.01, 0.0]), result)  # the result edited
+    sheet(tmp_path / "edited.png")
+    sheet(tmp_path / "uncached.png", cache=False)
+    assert len(put_together) == 3
+    assert (tmp_path / "edited.png").read_bytes() == (tmp_path / "uncached.png").read_bytes()
+    assert (tmp_path / "edited.png").read_bytes() != (tmp_path / "first.png").read_bytes()

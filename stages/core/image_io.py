@@ -66,6 +66,14 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
     return np.clip(pixels, 0.0, None), info
 
 
+# Every PNG row is filtered by its difference from the row above (libpng's PNG_FILTER_UP) rather than by
+# libpng's trial of all five filters on each row. Best of 5 writes at zlib's default level, before and
+# after: a 720p 2D result 0.116 -> 0.087 s, a warped 720p intermediate 0.123 -> 0.093 s, a 512 x 512
+# picture 0.089 -> 0.078 s, a 544 x 2048 sheet 0.220 -> 0.180 s; the files -0.3 %, -1.0 %, +1.7 % and
+# +1.3 %. At level 1 (the intermediates'): 0.067 -> 0.041 s for the warped 720p picture.
+PNG_FILTER_UP = 0x20
+
+
 def write_image(
     path: str | os.PathLike,
     rgb: np.ndarray,
@@ -91,6 +99,7 @@ def write_image(
     spec.attribute("DateTime", "")  # else OpenImageIO stamps the write time: two runs would differ
     if png_compression is not None:
         spec.attribute("png:compressionLevel", png_compression)
+    spec.attribute("png:filter", PNG_FILTER_UP)
     buffer = oiio.ImageBuf(spec)
     buffer.set_pixels(oiio.ROI(), np.ascontiguousarray(pixels, dtype=np.float32))
     with atomic_path(path) as tmp:

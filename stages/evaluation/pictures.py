@@ -101,10 +101,12 @@ def to_uint8(rgb: np.ndarray) -> np.ndarray:
 
 def picture_cache(folder: Path | None) -> OutputCache:
     """What keeps pictures of frames that did not change (core.output_cache): this module and the
-    renderer make them, Open3D draws them and OpenCV labels them."""
+    renderer make them, Open3D draws them, OpenCV labels them and core.image_io encodes them."""
+    from stages.core import image_io
     from stages.core import render as renderer
 
-    return OutputCache(folder, [__file__, renderer.__file__], ("open3d", "opencv-contrib-python-headless"))
+    return OutputCache(folder, [__file__, renderer.__file__, image_io.__file__],
+                       ("open3d", "opencv-contrib-python-headless"))  # fmt: skip
 
 
 def views(
@@ -243,7 +245,13 @@ def main(argv: list[str] | None = None) -> int:
         elif args.meshes:
             meshes = [read_mesh(p) for p in args.meshes]
             points = [read_landmarks(p).points for p in args.landmarks]
-            write_png(args.out, mesh_sheet(meshes, points, args.labels, picture_cache(args.cache_dir)))
+            cache = picture_cache(args.cache_dir)
+            # the whole sheet too: taken, it is not put together and encoded again (0.25 of the 0.8 s
+            # of a sheet whose views were all kept)
+            key = cache.key("sheet", args.labels, [mesh_parts(mesh) for mesh in meshes], points)
+            if not cache.take(key, args.out):
+                write_png(args.out, mesh_sheet(meshes, points, args.labels, cache))
+                cache.keep(key, args.out)
         else:  # nothing to draw: photos put side by side
             photos = [to_uint8(read_image(p)[0]) for p in args.photos]
             write_png(args.out, side_by_side(photos, args.labels))
