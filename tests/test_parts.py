@@ -765,6 +765,28 @@ def test_the_lips_are_told_apart_along_the_skin_where_they_touch():
     assert sides[marks[62]] == 1 and sides[marks[66]] == -1 and sides[marks[30]] == 0  # not the nose tip
 
 
+def test_the_lips_are_told_apart_where_their_inner_points_fall_on_one_vertex():
+    """A closed mouth's inner middle points (iBUG 62 and 66) lie together, between the lips, so both may
+    lie nearest to one vertex. That vertex seeds neither lip: from a seed of both, every vertex lies as
+    far from one lip as from the other, and is given neither (on bench_whole_head's quad-remeshed head a
+    lower-lip vertex near the corner then bound to the upper lip and stayed 1.88 cm above the reference
+    on a jaw open)."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.core.parts import lip_sides
+    from stages.datasets.ict_facekit import ICTFaceKit
+
+    kit = ICTFaceKit(ICT)
+    face = kit.face_region()
+    marks = kit.info["idx_to_landmark_verts"]
+    points = face.vertices[marks]
+    apart = lip_sides(face, Landmarks(points))
+    closed = points.copy()
+    closed[[62, 66]] = (points[62] + points[66]) / 2
+    sides = lip_sides(face, Landmarks(closed))
+    np.testing.assert_array_equal(sides, apart)  # 82 of the 1,631 vertices with a side lost it before
+
+
 def test_a_jaw_the_capture_gives_moves_the_lower_teeth_as_given():
     """A capture's jaw.json (stages/retarget.py read_jaw): the target's lower teeth take its motion as it
     is, where a skin-only source's would be read from its skin."""

@@ -306,11 +306,21 @@ def lip_sides(mesh: Mesh, landmarks: Landmarks, reach: float = LIP_REACH) -> np.
     graph = sp.csr_matrix((length, (tail, head)), shape=(n, n))
     used = np.unique(joined.face_vertex_indices)
     nearest = cKDTree(joined.vertices[used])
-    along = [
-        dijkstra(graph, directed=False, indices=used[nearest.query(landmarks.points[list(lip)])[1]],
-                 min_only=True)
-        for lip in (UPPER_LIP, LOWER_LIP)
-    ]  # fmt: skip
+    seeds = [used[nearest.query(landmarks.points[list(lip)])[1]] for lip in (UPPER_LIP, LOWER_LIP)]
+    # A vertex nearest to a point of each lip seeds neither. Where the inner lips touch on a coarse mesh
+    # their middle points may share vertices, and from a seed of both every vertex lies as far from one
+    # lip as from the other: on bench_whole_head's quad-remeshed head_i two vertices were nearest to an
+    # inner point of each, only 432 vertices had a side (539 now), and a lower-lip vertex near the corner
+    # bound to the upper lip: it stayed 1.88 cm above the reference on a jaw open, 1.6 cm off its
+    # neighbours' mean (0.11 cm off now). Given instead to the lip it lies nearer to from the other
+    # seeds, a shared seed did as well there, but where it lay on one lip the other's vertices around it
+    # took that lip (84 on ICT's face with the lower lip's inner points 66 and 67 moved onto the upper
+    # lip's).
+    shared = np.intersect1d(*seeds)
+    seeds = [np.setdiff1d(seed, shared) for seed in seeds]
+    if not all(len(seed) for seed in seeds):
+        return np.zeros(mesh.n_vertices, dtype=int)
+    along = [dijkstra(graph, directed=False, indices=seed, min_only=True) for seed in seeds]
     eye_distance = FaceAxes.of(landmarks).eye_distance
     sides = np.where(along[0] < along[1], 1, -1)
     with np.errstate(invalid="ignore"):  # inf - inf off the skin: no side there either
