@@ -24,7 +24,12 @@ set of offsets for every identity (a target's own frames are T + (S' - S) to
 head's jaw as far as the actor's, while the transfer turns it by the same
 angle, as VTC turns the skin around it: onto head_d, 1.12 times the actor's
 size, lower teeth and gums that move 4.1 cm move 4.6 cm and err by 0.47 and
-0.50 cm.
+0.50 cm. A remeshed head's reference is the model's motion where each of its
+vertices was made (its closest point on the model's skin), and at a mouth's
+corner that point may lie on the other lip: the face region's largest error
+of head_h_remeshed and head_i_remeshed on the jaw open (1.33 and 1.16 cm) is
+such a vertex, whose reference moves 2.07 and 2.01 cm down where its
+neighbours' move 0.68-1.33 and 0.75-1.24 cm and the result's 0.92 and 1.00.
 
 Then one identity in detail, in one process. The target is one identity's
 whole head on the model's own mesh: skin (face, head, mouth and eye sockets),
