@@ -14,8 +14,12 @@ still (below 0.01 cm); per frame: the largest error outside and inside the
 face region, inside it with a perfect correspondence, the largest gap of
 vertex pairs that coincide in the neutral, spikes and flipped faces (the
 workflow's metrics) beside the source frame's and the reference's, and the
-whole head's self-intersecting triangles beside the reference's; then each
-figure's median and worst target against issue #30's goals. Beside the largest
+whole head's self-intersecting triangles beside the reference's; and the
+interior and the lids' parts of issue #30: on the jaw open the lower teeth's
+mean error and the gums' and the mouth socket's mean error over their mean
+motion, on the blink the eye sockets' and the lashes', each against the
+reference and against the size-scaled reference (below); then each figure's
+median and worst target against issue #30's goals. Beside the largest
 error outside the face, the same against the reference scaled as an analogy
 scales: T + r (S' - S), r the target's size over the source's (the scale of
 the workflow's alignment of their landmarks). ICT's expression shapes are one
@@ -232,15 +236,64 @@ def run_workflow(captures: Path, targets: Path, results: Path, workdir: Path) ->
     return time.perf_counter() - start
 
 
+def on_model_skin(head: WholeHead, model_skin: np.ndarray) -> np.ndarray:
+    """(V,): the head's vertices on those vertices of the model's skin (a remeshed skin's: made on them
+    alone)."""
+    on = np.zeros(head.mesh.n_vertices, dtype=bool)
+    if head.follows is None:
+        on[model_skin] = True
+        return on
+    n_skin = head.follows.matrix.shape[0]
+    made_on = head.follows.used[head.follows.matrix.indices].reshape(n_skin, -1)
+    on[:n_skin] = np.isin(made_on, model_skin).all(1)
+    return on
+
+
 def face_region_of(head: WholeHead) -> np.ndarray:
-    """(V,): the head's vertices on the model's face region (a remeshed skin's: made on it)."""
-    inside = np.arange(head.mesh.n_vertices) < FACE_REGION_VERTICES
-    if head.follows is not None:
-        n_skin = head.follows.matrix.shape[0]
-        made_on = head.follows.used[head.follows.matrix.indices].reshape(n_skin, -1)
-        inside = np.concatenate([(made_on < FACE_REGION_VERTICES).all(1), np.zeros(head.mesh.n_vertices
-                                 - n_skin, dtype=bool)])  # fmt: skip
-    return inside
+    """(V,): the head's vertices on the model's face region."""
+    return on_model_skin(head, np.arange(FACE_REGION_VERTICES))
+
+
+# Issue #30's goals for the interior and the lids' parts (above all from a skin-only source, whose frames
+# have neither): per piece, on its frame, the mean error in cm or as a share of the mean motion there
+INTERIOR = {  # figure: (frame, piece, whether as a share of the motion)
+    "jaw open: lower teeth, mean error": ("f1_jaw_open", "lower teeth", False),
+    "jaw open: gums, error over motion": ("f1_jaw_open", "gums", True),
+    "jaw open: mouth socket, error over motion": ("f1_jaw_open", "mouth socket", True),
+    "blink: eye sockets, error over motion": ("f2_blink", "eye sockets", True),
+    "blink: lashes, error over motion": ("f2_blink", "lashes", True),
+}
+INTERIOR_GOALS = dict(zip(INTERIOR, (0.2, 0.15, 0.15, 0.3, 0.15), strict=True))
+SCALED = " (size-scaled reference)"  # the same figure against T + r (S' - S)
+GOALS |= INTERIOR_GOALS | {name + SCALED: goal for name, goal in INTERIOR_GOALS.items()}
+
+
+def interior_pieces(head: WholeHead, parts) -> dict[str, np.ndarray]:
+    """The head's vertices of each piece of INTERIOR."""
+
+    def of_parts(chosen):
+        return np.concatenate([p.vertices for p in parts if chosen(p)])
+
+    return {
+        "lower teeth": of_parts(lambda p: p.role == "lower_teeth"),
+        "gums": of_parts(lambda p: p.role == "gums"),
+        "mouth socket": np.flatnonzero(on_model_skin(head, MOUTH_SOCKET_VERTICES)),
+        "eye sockets": np.flatnonzero(on_model_skin(head, EYE_SOCKET_VERTICES)),
+        "lashes": of_parts(lambda p: p.name.startswith("M_EyeLashes")),
+    }
+
+
+def interior_figures(frame: str, pieces, result, reference, neutral) -> dict[str, float]:
+    """INTERIOR's figures of one frame (result, reference and neutral: (V, 3))."""
+    figures = {}
+    for name, (on_frame, piece, as_share) in INTERIOR.items():
+        if frame != on_frame:
+            continue
+        vertices = pieces[piece]
+        error = np.linalg.norm(result[vertices] - reference[vertices], axis=1).mean()
+        motion = np.linalg.norm(reference[vertices] - neutral[vertices], axis=1).mean()
+        figures[name] = float(error / motion if as_share else error)
+    return figures
 
 
 def perfect_worst(kit, names, capture: str, identity, frames: np.ndarray) -> np.ndarray:
@@ -318,6 +371,7 @@ def population(kit, figures: Figures, scratch: Path) -> None:
             size = np.linalg.norm(np.ptp(neutral.vertices, axis=0))
             touching = cKDTree(neutral.vertices).query_pairs(1e-7 * size, output_type="ndarray")
             inside = face_region_of(head)
+            pieces = interior_pieces(head, parts)
             perfect = [None] * len(FRAMES)
             if remeshing is None:
                 perfect = [
@@ -360,6 +414,9 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     "flipped faces over the reference's": row["flipped_faces"] - answer["flipped_faces"],
                     "self-intersecting triangles over the reference's": crossing[0] - crossing[1],
                 }
+                figures_of_frame |= interior_figures(frame, pieces, result[k], reference[k], neutral.vertices)
+                scaled_interior = interior_figures(frame, pieces, result[k], scaled[k], neutral.vertices)
+                figures_of_frame |= {name + SCALED: value for name, value in scaled_interior.items()}
                 if perfect[k] is not None:
                     over = figures_of_frame["inside the face: largest error"] - perfect[k]
                     figures_of_frame["inside the face: largest error over the perfect correspondence's"] = (
