@@ -208,6 +208,16 @@ def crossings_between(vertices: np.ndarray, triangles: np.ndarray, of_group: np.
 
 # --- whole heads of a population, through the workflow ----------------------------------------------
 
+# Issue #30's goals for the interior and the lids' parts (above all from a skin-only source, whose frames
+# have neither): per piece, on its frame, the mean error in cm or as a share of the mean motion there
+INTERIOR = {  # figure: (frame, piece, whether as a share of the motion, goal)
+    "jaw open: lower teeth, mean error": ("f1_jaw_open", "lower teeth", False, 0.2),
+    "jaw open: gums, error over motion": ("f1_jaw_open", "gums", True, 0.15),
+    "jaw open: mouth socket, error over motion": ("f1_jaw_open", "mouth socket", True, 0.15),
+    "blink: eye sockets, error over motion": ("f2_blink", "eye sockets", True, 0.3),
+    "blink: lashes, error over motion": ("f2_blink", "lashes", True, 0.15),
+}
+SCALED = " (size-scaled reference)"  # the same figure against T + r (S' - S)
 STILL_MOTION = 0.01  # cm: a vertex the reference moves less than this is kept still by the actor
 GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the source frame's, since a
     # skin-only source's frame has no gums or eye meshes, where the reference itself spikes and flips
@@ -221,7 +231,7 @@ GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the
     "spikes over the reference's": 10,
     "flipped faces over the reference's": 10,
     "self-intersecting triangles over the reference's": 0,
-}
+} | {name + scaled: goal for scaled in ("", SCALED) for name, (*_, goal) in INTERIOR.items()}
 
 
 def run_workflow(captures: Path, targets: Path, results: Path, workdir: Path) -> float:
@@ -254,20 +264,6 @@ def face_region_of(head: WholeHead) -> np.ndarray:
     return on_model_skin(head, np.arange(FACE_REGION_VERTICES))
 
 
-# Issue #30's goals for the interior and the lids' parts (above all from a skin-only source, whose frames
-# have neither): per piece, on its frame, the mean error in cm or as a share of the mean motion there
-INTERIOR = {  # figure: (frame, piece, whether as a share of the motion)
-    "jaw open: lower teeth, mean error": ("f1_jaw_open", "lower teeth", False),
-    "jaw open: gums, error over motion": ("f1_jaw_open", "gums", True),
-    "jaw open: mouth socket, error over motion": ("f1_jaw_open", "mouth socket", True),
-    "blink: eye sockets, error over motion": ("f2_blink", "eye sockets", True),
-    "blink: lashes, error over motion": ("f2_blink", "lashes", True),
-}
-INTERIOR_GOALS = dict(zip(INTERIOR, (0.2, 0.15, 0.15, 0.3, 0.15), strict=True))
-SCALED = " (size-scaled reference)"  # the same figure against T + r (S' - S)
-GOALS |= INTERIOR_GOALS | {name + SCALED: goal for name, goal in INTERIOR_GOALS.items()}
-
-
 def interior_pieces(head: WholeHead, parts) -> dict[str, np.ndarray]:
     """The head's vertices of each piece of INTERIOR."""
 
@@ -286,7 +282,7 @@ def interior_pieces(head: WholeHead, parts) -> dict[str, np.ndarray]:
 def interior_figures(frame: str, pieces, result, reference, neutral) -> dict[str, float]:
     """INTERIOR's figures of one frame (result, reference and neutral: (V, 3))."""
     figures = {}
-    for name, (on_frame, piece, as_share) in INTERIOR.items():
+    for name, (on_frame, piece, as_share, _) in INTERIOR.items():
         if frame != on_frame:
             continue
         vertices = pieces[piece]
