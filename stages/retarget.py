@@ -7,7 +7,8 @@ result is then carried onto the **target's own mesh** (its vertex order,
 faces and UVs): every target vertex is bound, in the neutral, to its closest
 point on the resampled target surface (triangle and barycentric weights, plus
 the small offset between the two; where the surface there faces another way,
-to the nearest vertex facing the same way), and follows that point. Target
+to the nearest vertex facing the same way; never on a curtain the cylinder
+hung between two surfaces, :func:`curtain_triangles`), and follows that point. Target
 vertices hidden from the cylinder (inside the lips) have no partner; they
 move by the harmonic extension of their visible neighbours' motion. The source
 (reduced) topology stays available as an option.
@@ -75,6 +76,35 @@ STILL_FADE = 4e-3
 # there (unpartnered); bound past a surface that faces another way, farther than TURNED_REACH times that
 UNREACHED = 0.1
 TURNED_REACH = 0.25
+# A triangle of the resampled target whose longest edge is more than CURTAIN_STRETCH times that of the
+# same triangle of the reduced source is a curtain (curtain_triangles): no target vertex binds to it
+CURTAIN_STRETCH = 5.0
+
+
+def curtain_triangles(reduced_source: Mesh, resampled_target: Mesh) -> np.ndarray:
+    """(T,) bool per triangle of the resampled target: stretched past CURTAIN_STRETCH times its source.
+
+    The mesh image holds the target's outermost surface only, so where a chin overhangs its neck the
+    source's neck points just below its chin sample the target's chin, while their neighbours sample the
+    neck behind it: the resampled surface hangs a curtain between chin and neck, triangles many times
+    their source's size. The target's jaw line bound to it and stayed with the neck on a jaw open while
+    the chin went down, a fold under the chin up to 0.94 cm off. A correspondence stretches no face of
+    a person that far (a head's size differs by some tenths): the triangles the fold was bound to on
+    bench_whole_head's head_e are 6.7-7.2 times their source's, half of all lie within 1.01. Bound past
+    them (the closest point on the other triangles), on the eight heads of bench_whole_head (the
+    workflow's arguments in-process, both sources), the worst skin vertex (the sockets' too) from the
+    mouth's corners to 6 cm below the chin on the jaw open went from 0.68 to 0.49-0.51 cm off at the
+    median head (the worst head 0.94 to 0.85), the largest difference of its displacement's Laplacian
+    from the reference's from 3.97 to 2.07. Swept: past 3 a lower-lip vertex of the quad-remeshed head
+    bound to the upper lip (2.4 cm off); past 8 nothing changed; 4 left more of the bend (3.18), 6 more
+    of the error (0.56-0.57)."""
+    triangles = resampled_target.triangles()
+
+    def longest_edge(vertices: np.ndarray) -> np.ndarray:
+        corners = vertices[triangles]
+        return np.linalg.norm(corners - corners[:, [1, 2, 0]], axis=2).max(axis=1)
+
+    return longest_edge(resampled_target.vertices) > CURTAIN_STRETCH * longest_edge(reduced_source.vertices)
 
 
 def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_tents: Tents, sides=None):
@@ -117,8 +147,9 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
 @dataclass
 class SkinBinding:
     """The target's mesh, its coincident vertices of one name welded (core.parts.welded), bound to the
-    resampled target (:func:`bind_to_surface`): what the Retargeter carries its frames back through and
-    what :func:`unpartnered` reads. Bound once for both (0.1 s of a whole head's transfer job)."""
+    resampled target but its curtains (:func:`bind_to_surface`, :func:`curtain_triangles`): what the
+    Retargeter carries its frames back through and what :func:`unpartnered` reads. Bound once for both
+    (0.1 s of a whole head's transfer job)."""
 
     tents: Tents  # of the welded mesh
     keep: np.ndarray  # the mesh's vertices that the welded one keeps
@@ -133,12 +164,17 @@ class SkinBinding:
     def of(cls, mesh: Mesh, points, correspondence, face_names=None, sides=None, resampled_tents=None):
         """``mesh``'s vertices at ``points`` (in the source's frame); ``correspondence``: (reduced source,
         kept, resampled target); ``sides``: the mesh's and the source's lips (core.parts.lip_sides)."""
-        _, kept, resampled = correspondence
+        reduced, kept, resampled = correspondence
         welded_mesh, keep, unweld = welded(mesh, face_names)
         tents = Tents.of(welded_mesh)
         lips = None if sides is None else (sides[0][keep], sides[1][kept])
         surface_tents = Tents.of(resampled) if resampled_tents is None else resampled_tents
-        bound = bind_to_surface(tents, points[keep], resampled, surface_tents, lips)
+        curtain = curtain_triangles(reduced, resampled)
+        surface = resampled
+        if curtain.any() and not curtain.all():
+            kept_triangles = resampled.triangles()[~curtain]
+            surface = Mesh(resampled.vertices, np.full(len(kept_triangles), 3), kept_triangles.ravel())
+        bound = bind_to_surface(tents, points[keep], surface, surface_tents, lips)
         return cls(tents, keep, unweld, *bound, face_names)
 
 

@@ -392,12 +392,11 @@ def test_the_skin_stays_out_of_the_eyeballs_and_teeth(whole_head):
         assert entering_rigid_parts(target, parts, result[k]) <= 10, frame  # measured: 0-4 per frame
 
 
-@pytest.mark.parametrize("whole_source", [False, True], ids=["skin-only source", "whole-head source"])
-def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(whole_source):
-    """Skin the cylinder cannot see at the base of the neck (behind the collar's curve) took the jaw's
-    rigid motion, 14 cm below its hinge: on this identity 5.0 cm (a skin-only source) and 7.6 cm (a
-    source with parts) on a jaw open, where the reference keeps it still. Bones now guide only the hidden
-    skin near them; measured after: 0.089 cm with either source."""
+@pytest.fixture(scope="module", params=[False, True], ids=["skin-only source", "whole-head source"])
+def jaw_open_held_out(request):
+    """A jaw open onto a whole head of an identity no bench or test targets, from a skin-only source (face,
+    head and neck, as a 4D capture gives) or one with every part: (target, its landmarks, result,
+    reference)."""
     if not ICT.is_dir():
         pytest.skip(f"ICT FaceKit data not found at {ICT}")
     from stages.chain import correspond
@@ -405,13 +404,14 @@ def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(whole_source):
     from stages.datasets.ict_capture import ACTOR
     from stages.datasets.ict_facekit import ICTFaceKit
 
+    whole_source = request.param
     kit = ICTFaceKit(ICT)
     names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
     marks = kit.info["idx_to_landmark_verts"]
-    identity = {"identity007": 1.2, "identity002": -1.1, "identity009": -0.6}  # no bench's or test's target
+    identity = {"identity007": 1.2, "identity002": -1.1, "identity009": -0.6}
     target = kit.neutral.with_vertices(kit.vertices(identity=identity))
     head = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
-    source = head if whole_source else sub_mesh(head, NECK_AND_FACE)[0]  # a 4D capture: face, head, neck
+    source = head if whole_source else sub_mesh(head, NECK_AND_FACE)[0]
     source_landmarks, target_landmarks = Landmarks(source.vertices[marks]), Landmarks(target.vertices[marks])
     chain = correspond(source, source_landmarks, target, target_landmarks)
     parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
@@ -421,10 +421,36 @@ def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(whole_source):
     skin = chain.retargeter(target, frames=1, face_names=names, motion=motion).frames([frame])
     result = chain.to_target_frame(motion.pose(np.asarray(skin), frame[None])[0])
     reference = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
+    return target, target_landmarks, result, reference
+
+
+def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(jaw_open_held_out):
+    """Skin the cylinder cannot see at the base of the neck (behind the collar's curve) took the jaw's
+    rigid motion, 14 cm below its hinge: on this identity 5.0 cm (a skin-only source) and 7.6 cm (a
+    source with parts) on a jaw open, where the reference keeps it still. Bones now guide only the hidden
+    skin near them; measured after: 0.089 cm with either source (0.016 since the jaw line binds past the
+    resampled target's curtains)."""
+    target, _, result, reference = jaw_open_held_out
     neck = np.arange(9409, NECK_AND_FACE[-1] + 1)  # ICT's head and neck, behind the face region
     still = neck[np.linalg.norm(reference[neck] - target.vertices[neck], axis=1) < 0.01]
     assert len(still) > 1000
     assert np.linalg.norm(result[still] - target.vertices[still], axis=1).max() <= 0.15
+
+
+def test_the_jaw_line_goes_down_with_the_chin_on_a_jaw_open(jaw_open_held_out):
+    """Where the chin overhangs the neck, the mesh image sees the chin and the resampled target hangs a
+    curtain from it to the neck (retarget.curtain_triangles); the jaw line bound to it stayed with the
+    neck as the chin went down, a fold under the chin. On this identity the skin below the mouth's
+    corners erred up to 0.69 cm on a jaw open with either source; bound past the curtain, 0.41."""
+    from stages.evaluation.pictures import camera_axes
+
+    target, landmarks, result, reference = jaw_open_held_out
+    points = landmarks.points
+    _, up = camera_axes(points)
+    corners = min(points[48] @ up, points[54] @ up)  # the mouth's corners' height
+    below_the_mouth = NECK_AND_FACE[target.vertices[NECK_AND_FACE] @ up < corners]
+    assert len(below_the_mouth) > 2000
+    assert np.linalg.norm(result[below_the_mouth] - reference[below_the_mouth], axis=1).max() <= 0.5
 
 
 def test_a_vertex_pushed_into_a_moving_rigid_part_goes_back_onto_its_surface():
@@ -946,3 +972,29 @@ def test_skin_bound_far_from_the_resampled_target_has_no_partner_there():
     source_skin = np.setdiff1d(kept, first_row)
     elsewhere = unpartnered(SkinBinding.of(skin, skin.vertices, correspondence), kept, source_skin, reach=0.5)
     assert elsewhere[first_row].all() and elsewhere.sum() < 2 * len(first_row)
+
+
+def test_skin_over_a_curtain_of_the_resampled_target_binds_past_it():
+    """Where a chin overhangs the neck the resampled target hangs a curtain from one to the other,
+    triangles stretched many times their source's (retarget.curtain_triangles), and the jaw line bound to
+    it stayed with the neck. Here a strip of the grid stretched 8 times along its width: skin over it binds
+    to the surface beside it, where it bound to the strip itself."""
+    from stages.core.landmarks import closest_points
+    from stages.retarget import SkinBinding, curtain_triangles
+
+    source = quad_grid(12, 10, size=10.0)
+    column = np.arange(source.n_vertices) // 10
+    stretched = source.vertices.copy()
+    stretched[column >= 6, 0] += 8.0  # columns 5 and 6 now 8.9 apart: the strip between them a curtain
+    resampled = source.with_vertices(stretched)
+    triangles = resampled.triangles()
+    strip = (column[triangles].min(1) == 5) & (column[triangles].max(1) == 6)
+    assert curtain_triangles(source, resampled).tolist() == strip.tolist()
+    skin = stretched.copy()
+    skin[column == 5, 0] += 2.0  # column 5 of the skin lies over the strip, 2 from its near edge
+    over = np.flatnonzero(column == 5)
+    _, corners, _ = closest_points(resampled, skin[over])
+    assert (column[corners] == 6).any(axis=1).all()  # the strip is the closest surface
+    correspondence = (source, np.arange(source.n_vertices), resampled)
+    binding = SkinBinding.of(source.with_vertices(skin), skin, correspondence)
+    assert (column[binding.corners[over]] <= 5).all()
