@@ -49,6 +49,7 @@ from stages.core.parts import (
     Part,
     PartsError,
     bite_of,
+    corner_off_one_lip,
     lip_sides,
     on_other_lip,
     read_named_mesh,
@@ -115,7 +116,8 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
     then the nearest surface vertex whose normal agrees, so that parts that
     move apart stay apart (``turned``). ``sides``: (per point, per surface
     vertex) the lip each lies on (core.parts.lip_sides): a vertex of one lip
-    binds to no face touching the other lip. Returns (corners (N, 3), weights
+    binds to no face touching the other lip, a mouth's corner (neither lip) to
+    no face of one lip alone. Returns (corners (N, 3), weights
     (N, 3), offsets (N, 3), turned (N,)).
     """
     from scipy.spatial import cKDTree
@@ -123,6 +125,7 @@ def bind_to_surface(target: Tents, points: np.ndarray, surface: Mesh, surface_te
     snapped, corners, weights = closest_points(surface, points)
     if sides is not None:
         on_other_lip(points, surface, sides, snapped, corners, weights)
+        corner_off_one_lip(points, surface, sides, snapped, corners, weights)
     target_normals = target.vertex_normals(points)
     surface_normals = surface_tents.vertex_normals(surface.vertices)
     at_binding = np.einsum("nk,nkd->nd", weights, surface_normals[corners])

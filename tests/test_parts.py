@@ -424,6 +424,40 @@ def jaw_open_held_out(request):
     return target, target_landmarks, result, reference
 
 
+def test_a_mouths_corner_goes_down_by_its_lips_on_a_jaw_open():
+    """A mouth's corner, where neither lip is nearer along the skin (core.parts.lip_sides), bound to the
+    lower lip and went down with the jaw: on bench_whole_head's head_g the corner vertex moved 2.55 cm on
+    a jaw open where the reference moves it 1.64, the face region's worst vertex. It binds off the faces
+    of one lip alone now (core.parts.corner_off_one_lip). Here, in-process, the worst vertex within 0.5 cm
+    of a corner: 0.94 cm off before, 0.39 now."""
+    if not ICT.is_dir():
+        pytest.skip(f"ICT FaceKit data not found at {ICT}")
+    from stages.chain import correspond
+    from stages.datasets.ict_capture import ACTOR
+    from stages.datasets.ict_facekit import ICTFaceKit
+    from stages.datasets.ict_whole_heads import TARGETS
+
+    kit = ICTFaceKit(ICT)
+    names = obj_face_names(kit.model_dir / "generic_neutral_mesh.obj")
+    marks = kit.info["idx_to_landmark_verts"]
+    identity = TARGETS["head_g"][0]
+    target = kit.neutral.with_vertices(kit.vertices(identity=identity))
+    source = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
+    source_landmarks, target_landmarks = Landmarks(source.vertices[marks]), Landmarks(target.vertices[marks])
+    chain = correspond(source, source_landmarks, target, target_landmarks)
+    parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
+    own = detect_roles(source, find_parts(source, names), source_landmarks).parts
+    motion = chain.character_motion(target, parts, target_landmarks, source, own, source_landmarks, names)
+    frame = kit.vertices(identity=ACTOR, expression={"jawOpen": 1.0})
+    skin = chain.retargeter(target, frames=1, face_names=names, motion=motion).frames([frame])
+    result = chain.to_target_frame(motion.pose(np.asarray(skin), frame[None])[0])
+    reference = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
+    corners = target.vertices[np.asarray(marks)[[48, 54]]]
+    near = np.flatnonzero(np.linalg.norm(target.vertices[:9409, None] - corners, axis=2).min(1) < 0.5)
+    error = np.linalg.norm(result[near] - reference[near], axis=1)
+    assert error.max() <= 0.5  # 0.94 before, 0.39 after
+
+
 def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(jaw_open_held_out):
     """Skin the cylinder cannot see at the base of the neck (behind the collar's curve) took the jaw's
     rigid motion, 14 cm below its hinge: on this identity 5.0 cm (a skin-only source) and 7.6 cm (a

@@ -347,6 +347,29 @@ def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> Non
         snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
 
 
+def corner_off_one_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
+    """Rebind, in place, the points of neither lip whose closest surface point lies on a face of one lip
+    alone: to their closest point on the faces that are not. A mouth's corner, where neither lip is
+    nearer along the skin by the margin (lip_sides), bound to one lip went down with the jaw: on
+    bench_whole_head's head_g the corner vertex moved 2.55 cm on a jaw open where the reference moves
+    it 1.64 (0.94 cm off, the face region's worst; the same transfer with a perfect correspondence 0.69).
+    Bound off one lip alone (344 vertices of head_g's skin), 0.10 cm off. Over the eight heads with the
+    workflow's arguments in-process, the worst vertex within 3 cm of a mouth's corner changed on head_g
+    (0.94 -> 0.40 and 0.51, with parts and skin only) and head_i_remeshed (1.16 -> 1.13, 1.15 -> 1.12)
+    alone, and flipped faces over all frames went from 3,437 and 3,067 to 3,428 and 3,057."""
+    own, surface_sides = sides
+
+    def of_one_lip(lip_of_corners: np.ndarray) -> np.ndarray:
+        return (lip_of_corners == 1).all(1) | (lip_of_corners == -1).all(1)
+
+    wrong = np.flatnonzero((own == 0) & of_one_lip(surface_sides[corners]))
+    triangles = surface.triangles()
+    allowed = np.unique(triangles[~of_one_lip(surface_sides[triangles])])
+    if len(wrong) and len(allowed):
+        found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
+        snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
+
+
 def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Least-squares sphere: centre, radius, and the RMS distance of the points from it."""
     a = np.column_stack([2 * points, np.ones(len(points))])
