@@ -329,22 +329,30 @@ def lip_sides(mesh: Mesh, landmarks: Landmarks, reach: float = LIP_REACH) -> np.
     return sides[unweld]
 
 
+def bind_past(points, surface: Mesh, sides, side: int, barred, snapped, corners, weights) -> None:
+    """Rebind, in place, the points of lip ``side`` (0: neither) whose closest surface point lies on a
+    face ``barred`` by its corners' lips (a function of their (F, 3) sides): to their closest point on
+    the faces that are not."""
+    own, surface_sides = sides
+    wrong = np.flatnonzero((own == side) & barred(surface_sides[corners]))
+    if len(wrong) == 0:
+        return
+    triangles = surface.triangles()
+    allowed = np.unique(triangles[~barred(surface_sides[triangles])])
+    if len(allowed) == 0:
+        return
+    found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
+    snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
+
+
 def on_other_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
     """Rebind, in place, the points of a lip whose closest surface point lies on a face touching the other
     lip: to their closest point on the faces that do not. Lips that touch in the neutral lie together in
     space, so a closest point may take the other lip (bench_whole_head: on one target 101 upper-lip
     vertices bound to the lower lip and went down with the jaw, 3.1 cm off on a jaw open; 0.79 after)."""
-    own, surface_sides = sides
-    triangles = surface.triangles()
     for side in (1, -1):
-        wrong = np.flatnonzero((own == side) & (surface_sides[corners] == -side).any(1))
-        if len(wrong) == 0:
-            continue
-        allowed = np.unique(triangles[~(surface_sides[triangles] == -side).any(1)])
-        if len(allowed) == 0:
-            continue
-        found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
-        snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
+        bind_past(points, surface, sides, side, lambda lips, other=-side: (lips == other).any(1),
+                  snapped, corners, weights)  # fmt: skip
 
 
 def corner_off_one_lip(points, surface: Mesh, sides, snapped, corners, weights) -> None:
@@ -357,17 +365,11 @@ def corner_off_one_lip(points, surface: Mesh, sides, snapped, corners, weights) 
     workflow's arguments in-process, the worst vertex within 3 cm of a mouth's corner changed on head_g
     (0.94 -> 0.40 and 0.51, with parts and skin only) and head_i_remeshed (1.16 -> 1.13, 1.15 -> 1.12)
     alone, and flipped faces over all frames went from 3,437 and 3,067 to 3,428 and 3,057."""
-    own, surface_sides = sides
 
-    def of_one_lip(lip_of_corners: np.ndarray) -> np.ndarray:
-        return (lip_of_corners == 1).all(1) | (lip_of_corners == -1).all(1)
+    def of_one_lip(lips: np.ndarray) -> np.ndarray:
+        return (lips == 1).all(1) | (lips == -1).all(1)
 
-    wrong = np.flatnonzero((own == 0) & of_one_lip(surface_sides[corners]))
-    triangles = surface.triangles()
-    allowed = np.unique(triangles[~of_one_lip(surface_sides[triangles])])
-    if len(wrong) and len(allowed):
-        found, near, at = closest_points(sub_mesh(surface, allowed)[0], points[wrong])
-        snapped[wrong], corners[wrong], weights[wrong] = found, allowed[near], at
+    bind_past(points, surface, sides, 0, of_one_lip, snapped, corners, weights)
 
 
 def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float, float]:
