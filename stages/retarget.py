@@ -180,6 +180,11 @@ class SkinBinding:
         bound = bind_to_surface(tents, points[keep], surface, surface_tents, lips)
         return cls(tents, keep, unweld, *bound, face_names)
 
+    def points_on(self, vertices: np.ndarray) -> np.ndarray:
+        """Per vertex of the mesh, its bound point on the resampled target's topology at ``vertices``:
+        on the reduced source's, its partner on the source."""
+        return np.einsum("nk,nkd->nd", self.weights, vertices[self.corners])[self.unweld]
+
 
 class HiddenMotion:
     """Motion of target vertices the cylinder cannot see, from the visible ones around them.
@@ -426,8 +431,9 @@ def character_motion(
         elsewhere = unpartnered(binding, correspondence[1], source_skin, reach)
         if sides is not None:  # what the hidden skin's guide keeps apart (core.part_motion.HiddenSkin)
             inner_lips = lip_sides(target, target_landmarks, INNER_LIP_REACH), sides[1]
+    partners = None if binding is None else binding.points_on(correspondence[0].vertices)
     return PartMotion(target, aligned, parts, axes, bite, source, source_parts, source_landmarks, frame,
-                      elsewhere, target_landmarks, binding, inner_lips)  # fmt: skip
+                      elsewhere, target_landmarks, binding, inner_lips, partners)  # fmt: skip
 
 
 def lips_of(target: Mesh, target_landmarks: Landmarks, source: Mesh, source_landmarks: Landmarks):

@@ -424,12 +424,10 @@ def jaw_open_held_out(request):
     return target, target_landmarks, result, reference
 
 
-def test_a_mouths_corner_goes_down_by_its_lips_on_a_jaw_open():
-    """A mouth's corner, where neither lip is nearer along the skin (core.parts.lip_sides), bound to the
-    lower lip and went down with the jaw: on bench_whole_head's head_g the corner vertex moved 2.55 cm on
-    a jaw open where the reference moves it 1.64, the face region's worst vertex. It binds off the faces
-    of one lip alone now (core.parts.corner_off_one_lip). Here, in-process, the worst vertex within 0.5 cm
-    of a corner: 0.94 cm off before, 0.39 now."""
+@pytest.fixture(scope="module")
+def head_g_from_the_actor():
+    """bench_whole_head's head_g driven by the actor with every part through a jaw open and a blink:
+    (target, its landmarks, results, references)."""
     if not ICT.is_dir():
         pytest.skip(f"ICT FaceKit data not found at {ICT}")
     from stages.chain import correspond
@@ -448,14 +446,41 @@ def test_a_mouths_corner_goes_down_by_its_lips_on_a_jaw_open():
     parts = detect_roles(target, find_parts(target, names), target_landmarks).parts
     own = detect_roles(source, find_parts(source, names), source_landmarks).parts
     motion = chain.character_motion(target, parts, target_landmarks, source, own, source_landmarks, names)
-    frame = kit.vertices(identity=ACTOR, expression={"jawOpen": 1.0})
-    skin = chain.retargeter(target, frames=1, face_names=names, motion=motion).frames([frame])
-    result = chain.to_target_frame(motion.pose(np.asarray(skin), frame[None])[0])
-    reference = kit.vertices(identity=identity, expression={"jawOpen": 1.0})
-    corners = target.vertices[np.asarray(marks)[[48, 54]]]
+    expressions = [{"jawOpen": 1.0}, {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}]
+    frames = np.stack([kit.vertices(identity=ACTOR, expression=w) for w in expressions])
+    skin = chain.retargeter(target, frames=len(frames), face_names=names, motion=motion).frames(list(frames))
+    results = np.stack([chain.to_target_frame(p) for p in motion.pose(np.asarray(skin), frames)])
+    references = np.stack([kit.vertices(identity=identity, expression=w) for w in expressions])
+    return target, target_landmarks, results, references
+
+
+def test_a_mouths_corner_goes_down_by_its_lips_on_a_jaw_open(head_g_from_the_actor):
+    """A mouth's corner, where neither lip is nearer along the skin (core.parts.lip_sides), bound to the
+    lower lip and went down with the jaw: on bench_whole_head's head_g the corner vertex moved 2.55 cm on
+    a jaw open where the reference moves it 1.64, the face region's worst vertex. It binds off the faces
+    of one lip alone now (core.parts.corner_off_one_lip). Here, in-process, the worst vertex within 0.5 cm
+    of a corner: 0.94 cm off before, 0.39 now."""
+    target, landmarks, results, references = head_g_from_the_actor
+    corners = landmarks.points[[48, 54]]
     near = np.flatnonzero(np.linalg.norm(target.vertices[:9409, None] - corners, axis=2).min(1) < 0.5)
-    error = np.linalg.norm(result[near] - reference[near], axis=1)
+    error = np.linalg.norm(results[0][near] - references[0][near], axis=1)
     assert error.max() <= 0.5  # 0.94 before, 0.39 after
+
+
+def test_an_eye_socket_the_actor_keeps_still_stays_still_on_a_blink(head_g_from_the_actor):
+    """head_g's eye socket row behind the eyeball's equator lies 0.34 cm higher than the source's, and
+    ICT's blink moves the source's socket with a step across one edge: taking its closest point on the
+    source's hidden skin, the row moved 0.25 cm on a blink where the reference keeps it still. Its partner
+    is now placed by the target's skin bent onto the source's, held at the visible skin's correspondence
+    (core.part_motion.hidden_partner_points): 0.21 cm."""
+    from stages.datasets.ict_facekit import EYE_SOCKET_VERTICES
+
+    target, _, results, references = head_g_from_the_actor
+    sockets = np.asarray(EYE_SOCKET_VERTICES)
+    still = sockets[np.linalg.norm(references[1][sockets] - target.vertices[sockets], axis=1) < 0.01]
+    assert len(still) > 50
+    moved = np.linalg.norm(results[1][still] - target.vertices[still], axis=1)
+    assert moved.max() <= 0.225, moved.max()  # 0.25 before, 0.21 now
 
 
 def test_the_neck_the_actor_keeps_still_stays_still_on_a_jaw_open(jaw_open_held_out):

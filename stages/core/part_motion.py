@@ -111,6 +111,17 @@ MATCH_CANDIDATES = 8  # pieces of a partner a piece is matched against: those wi
 FIT_ROUNDS = 20  # ICP rounds fitting a followed part onto its source partner (fitted_onto)
 BENDING_STIFFNESS = (50.0, 20.0, 10.0, 5.0)  # and then its bending, stiff to supple (fitted_onto)
 BENDING_ROUNDS = 3
+# The hidden skin's partners are the closest points on the source's own hidden skin of where the target's
+# skin is bent to onto the source's (hidden_partner_points): its visible vertices held to their
+# correspondence, its hidden ones drawn to the source's hidden skin by this much times how near that is
+# (``follow``). Over six heads of bench_whole_head on the model's mesh, six frames, in-process, trusted 1, 2
+# and 5 against no fit: with a source with parts, the worst skin vertex 0.851 cm -> 0.838, 0.763, 0.763,
+# what the reference keeps still 0.251 -> 0.198, 0.207, 0.221 cm, the eye sockets on a blink (worst head)
+# 35.7 % of their motion off -> 26.0, 26.9, 29.7 %, flipped faces over all frames 2,613 -> 2,562, 2,547,
+# 2,551; with a skin-only source, the worst skin vertex 0.852 -> 0.837, 0.763, 0.763, flipped faces
+# 2,308 -> 2,256, 2,233, 2,269, its eye sockets 27.5 -> 30.0, 30.4, 30.6 % off. Drawn to the source's
+# whole skin instead (trusted 2): those eye sockets 34.5 %.
+HIDDEN_FIT_TRUST = 2.0
 
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -743,16 +754,34 @@ def fitted_onto(part: Mesh, partner: Mesh, bending: bool) -> Mesh:
         part = part.with_vertices(part.vertices @ fit[:3, :3].T + fit[:3, 3])
     if not bending:
         return part
+    return part.with_vertices(bent_onto(part, partner, np.ones(part.n_vertices)))
+
+
+def bent_onto(mesh: Mesh, partner: Mesh, trust: np.ndarray, held=None):
+    """``mesh``'s vertices moved onto ``partner`` by a non-rigid ICP whose steps are smoothed over the
+    mesh: each step solves (W + s L) d = W (goal - x), L the graph Laplacian, W the per-vertex ``trust``,
+    for each stiffness s of BENDING_STIFFNESS in turn, BENDING_ROUNDS each. A vertex's goal is its closest
+    point on ``partner``, but for the vertices ``held`` (rows, points), held to those points."""
     import scipy.sparse as sp
 
-    n = part.n_vertices
-    laplacian = Tents.of(part).graph_laplacian()
+    from stages.core.landmarks import closest_on, ray_casting_scene
+
+    scene = ray_casting_scene(partner)  # built once for all the rounds
+    triangles = partner.triangles()
+    vertices = mesh.vertices.copy()
+    laplacian = Tents.of(mesh).graph_laplacian()
+    free = np.arange(mesh.n_vertices) if held is None else np.setdiff1d(np.arange(mesh.n_vertices), held[0])
+    goal = vertices.copy()
+    if held is not None:
+        goal[held[0]] = held[1]
     for stiffness in BENDING_STIFFNESS:
-        solve = factorize_spd((sp.identity(n) + stiffness * laplacian).tocsc(), solves=BENDING_ROUNDS)
+        system = (sp.diags(trust) + stiffness * laplacian).tocsc()
+        solve = factorize_spd(system, solves=BENDING_ROUNDS)
         for _ in range(BENDING_ROUNDS):
-            step = closest_points(partner, part.vertices)[0] - part.vertices
-            part = part.with_vertices(part.vertices + solve(step))
-    return part
+            triangle, weights = closest_on(scene, vertices[free])
+            goal[free] = np.einsum("nk,nkd->nd", weights, partner.vertices[triangles[triangle]])
+            vertices = vertices + solve(trust[:, None] * (goal - vertices))
+    return vertices
 
 
 class FollowedParts:
@@ -834,6 +863,38 @@ class RootCorrection:
         followed[:, self.rows] += self.falloff * miss[:, self.root_of_row]
 
 
+@dataclass
+class SkinFit:
+    """The target's skin with its visible vertices' partners on the source, which place the hidden skin's
+    partners (:func:`hidden_partner_points`)."""
+
+    skin: Mesh  # the target's skin alone, in the source's frame
+    vertices: np.ndarray  # its vertices' numbers in the target
+    partners: np.ndarray  # per skin vertex, its partner point on the source (the correspondence's)
+    source_skin: np.ndarray  # the source's skin vertices
+
+
+def hidden_partner_points(fit: SkinFit, hidden: np.ndarray, onto: Mesh, follow: np.ndarray) -> np.ndarray:
+    """(H, 3): where the hidden vertices ``hidden`` lie once the target's skin is bent onto the source's
+    (:func:`bent_onto`), its visible vertices held to their partners and its hidden ones drawn to their
+    closest points on ``onto``, the source's own hidden skin, by HIDDEN_FIT_TRUST times ``follow``, how
+    near that is to each.
+
+    Why: the closest point of a hidden vertex as it lies is another place of the source's skin wherever
+    the two skins differ there. head_g's eye socket row behind the eyeball's equator lies 0.34 cm higher
+    than the source's same row, and ICT's blink moves the source's socket with a step across one edge; the
+    closest point fell on the moving row, so the row moved 0.23 cm on a blink where the reference keeps it
+    still. Under head_g's chin, 0.4 cm in front of the source's, the closest points lay nearer the chin and
+    moved 2.67 cm where the source's same vertices move 2.42. Held at the visible skin, whose partners the
+    correspondence gives, the fitted skin carries those partners inwards (HIDDEN_FIT_TRUST has the
+    figures)."""
+    rows = positions_in(hidden, fit.vertices)
+    visible = np.setdiff1d(np.arange(len(fit.vertices)), rows)
+    trust = np.full(len(fit.vertices), 1.0)
+    trust[rows] = np.maximum(HIDDEN_FIT_TRUST * follow, GUIDE_FLOOR)
+    return bent_onto(fit.skin, onto, trust, (visible, fit.partners[visible]))[rows]
+
+
 class HiddenSkin:
     """The target's skin that the cylinder cannot see, moved by a guide instead of VTC's guess (module doc).
 
@@ -844,7 +905,9 @@ class HiddenSkin:
     mesh's edges (core.vtc.Tents ``tail``, ``head``); ``throat``: per hidden vertex, how far it lies
     behind the throat depth (:func:`throat_shares`; None: no teeth); ``sides``: per target and per source
     vertex, the lip it lies on (core.parts.lip_sides; None: no lips told apart), so that an inner lip
-    follows its own lip's hidden skin (core.parts.on_other_lip): they touch in the neutral.
+    follows its own lip's hidden skin (core.parts.on_other_lip): they touch in the neutral; ``skin_fit``:
+    what places each hidden vertex's partner on the source's skin (:func:`hidden_partner_points`; None:
+    its closest point on the source's hidden skin).
 
     The hidden skin's displacement is the smoothest one (uniform graph Laplacian) that starts from the
     visible skin's around it and keeps to its guide as firmly as the guide is trusted: one sparse system,
@@ -867,6 +930,7 @@ class HiddenSkin:
         self, aligned, hidden, visible, source: Mesh, source_hidden, skull_weight, bones, edges,
         eye_distance: float, modelled: np.ndarray | None = None, yielding: np.ndarray | None = None,
         throat: np.ndarray | None = None, sides: tuple[np.ndarray, np.ndarray] | None = None,
+        skin_fit: SkinFit | None = None,
     ):  # fmt: skip
         import scipy.sparse as sp
         from scipy.spatial import cKDTree
@@ -884,17 +948,23 @@ class HiddenSkin:
             reach = cKDTree(aligned[bones]).query(self.rest)[0] / (BONE_REACH * eye_distance)
             on_bone = np.clip(2.0 - reach, 0.0, 1.0)
         follow = np.zeros(len(hidden))
-        self.partner = None  # the closest points on the source's own hidden skin
+        self.partner = None  # the partner points on the source's own hidden skin
         surface = sub_mesh(source, source_hidden)[0]
         if surface.n_faces:
             snapped, corners, weights = closest_points(surface, self.rest)
+            reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
+            follow = np.clip(1.5 - reach, 0.0, 1.0)  # how near the source's own hidden skin is
+            if skin_fit is not None:  # placed by the visible skin's correspondence
+                points = hidden_partner_points(skin_fit, hidden, surface, follow)
+                snapped, corners, weights = closest_points(surface, points)
             if sides is not None:  # the inner lips touch in the neutral: each follows its own lip
+                # (a partner on the other lip rebinds from where the vertex lies, not from where the fit
+                # put it: from there, a skin-only source's inner lips crossed more, six heads in-process,
+                # flipped faces over all frames 2,297 -> 2,340)
                 on_other_lip(self.rest, surface, (sides[0][hidden], sides[1][source_hidden]), snapped,
                              corners, weights)  # fmt: skip
             self.partner = SurfacePoints(source_hidden[corners], weights)
             self.offset = self.rest - snapped
-            reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
-            follow = np.clip(1.5 - reach, 0.0, 1.0)
         # Where the source's own hidden skin is not wholly near, a region model (SkinModel) guides the
         # sockets, as closely: a skin-only source's nearest hidden skin (inside its lids) lies 0.5-1.4 cm
         # from its eye sockets. On a blink onto ict_b (skin-only source), the eye sockets were 112 % of
@@ -1099,6 +1169,7 @@ class PartMotion:
         target_landmarks: Landmarks | None = None,
         skin_binding=None,
         sides: tuple[np.ndarray, np.ndarray] | None = None,
+        skin_partners: np.ndarray | None = None,
     ):
         """``aligned``: the target neutral's vertices in the source's frame; ``target_axes`` and
         ``bite`` in the target's own frame (core.parts); ``source_parts``: [] for a skin-only source;
@@ -1110,7 +1181,9 @@ class PartMotion:
         ``skin_binding``: the skin's binding to the resampled target where stages.retarget made one, kept for
         the skin's Retargeter so that the skin is bound once for both; ``sides``: the target's inner lips
         (core.parts.lip_sides within INNER_LIP_REACH) and the source's lips, which the hidden skin's guide
-        keeps apart as the binding keeps the lips."""
+        keeps apart as the binding keeps the lips; ``skin_partners``: per skin vertex, its partner point
+        on the source through the correspondence (stages.retarget.SkinBinding.points_on), which places
+        the hidden skin's partners (:func:`hidden_partner_points`; None: their closest points)."""
         self.source_neutral = source_neutral = source.vertices
         self.aligned = aligned
         self.skin = role_vertices(parts, "skin")
@@ -1207,13 +1280,16 @@ class PartMotion:
         if len(hidden):
             source_hidden = source_skin[hidden_vertices(sub_mesh(source, source_skin)[0], frame)]
             visible = np.setdiff1d(self.skin, hidden)
+            skin_fit = None
+            if skin_partners is not None:
+                skin_fit = SkinFit(sub_mesh(surface, self.skin)[0], self.skin, skin_partners, source_skin)
             bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
             tents = Tents.of(target)
             edges = tents.tail, tents.head
             self.hidden_skin = HiddenSkin(aligned, hidden, visible, source, source_hidden,
                                           skull_weight(hidden), bones, edges,
                                           source_axes.eye_distance, self.modelled, yielding,
-                                          throat_weight(hidden), sides)  # fmt: skip
+                                          throat_weight(hidden), sides, skin_fit)  # fmt: skip
         self.roots = None  # followed parts touching the skin keep touching it
         if self.followed is not None:
             followed_parts = [part.vertices for part, _ in pairs]
