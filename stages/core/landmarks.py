@@ -225,13 +225,25 @@ def closest_on(scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return triangle, np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
 
 
+class ClosestPoints:
+    """Closest-point queries on one mesh, its ray-casting scene built once for all of them (a fit that
+    asks round after round)."""
+
+    def __init__(self, mesh: Mesh):
+        self.mesh, self.scene, self.triangles = mesh, ray_casting_scene(mesh), mesh.triangles()
+
+    def __call__(self, points: np.ndarray):
+        """Closest surface points, their triangle's corners and barycentric coordinates (Open3D)."""
+        triangle, weights = closest_on(self.scene, points)
+        # Recompute the points in float64 from the barycentrics (Open3D works in float32).
+        corners = self.triangles[triangle]
+        snapped = np.einsum("nk,nkd->nd", weights, self.mesh.vertices[corners])
+        return snapped, corners, weights
+
+
 def closest_points(mesh: Mesh, points: np.ndarray):
-    """Closest surface points, their triangle and barycentric coordinates (Open3D)."""
-    triangle, weights = closest_on(ray_casting_scene(mesh), points)
-    # Recompute the points in float64 from the barycentrics (Open3D works in float32).
-    corners = mesh.triangles()[triangle]
-    snapped = np.einsum("nk,nkd->nd", weights, mesh.vertices[corners])
-    return snapped, corners, weights
+    """Closest surface points, their triangle's corners and barycentric coordinates (Open3D)."""
+    return ClosestPoints(mesh)(points)
 
 
 def snap_to_surface(mesh: Mesh, landmarks: Landmarks, source: str) -> Landmarks:

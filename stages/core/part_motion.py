@@ -40,7 +40,7 @@ import numpy as np
 
 from stages.core.contacts import RigidObstacle, apart_groups, is_closed
 from stages.core.cylinder import CylinderFrame, hidden_vertices
-from stages.core.landmarks import Landmarks, closest_points
+from stages.core.landmarks import ClosestPoints, Landmarks, closest_points
 from stages.core.mesh_io import Mesh
 from stages.core.parts import FaceAxes, Part, on_other_lip, sheets, sub_mesh, weld_map
 from stages.core.similarity import rigid_motions, similarity_transform
@@ -749,25 +749,23 @@ def fitted_onto(part: Mesh, partner: Mesh, bending: bool) -> Mesh:
     on the other side moved up to 1.87 cm where the reference keeps it still (bench_whole_head, head_e, a
     source with parts). The similarity alone: 0.38 cm; with the bending: 0.17 (and 0.30 -> 0.08, 0.72 ->
     0.09 cm on head_b and head_g). A lash card is not bent: a closest-point step would fold it."""
+    closest = ClosestPoints(partner)
     for _ in range(FIT_ROUNDS):
-        fit = similarity_transform(part.vertices, closest_points(partner, part.vertices)[0], scale=True)
+        fit = similarity_transform(part.vertices, closest(part.vertices)[0], scale=True)
         part = part.with_vertices(part.vertices @ fit[:3, :3].T + fit[:3, 3])
     if not bending:
         return part
-    return part.with_vertices(bent_onto(part, partner, np.ones(part.n_vertices)))
+    return part.with_vertices(bent_onto(part, closest, np.ones(part.n_vertices)))
 
 
-def bent_onto(mesh: Mesh, partner: Mesh, trust: np.ndarray, held=None):
-    """``mesh``'s vertices moved onto ``partner`` by a non-rigid ICP whose steps are smoothed over the
-    mesh: each step solves (W + s L) d = W (goal - x), L the graph Laplacian, W the per-vertex ``trust``,
-    for each stiffness s of BENDING_STIFFNESS in turn, BENDING_ROUNDS each. A vertex's goal is its closest
-    point on ``partner``, but for the vertices ``held`` (rows, points), held to those points."""
+def bent_onto(mesh: Mesh, closest: ClosestPoints, trust: np.ndarray, held=None) -> np.ndarray:
+    """``mesh``'s vertices moved onto the surface of ``closest`` by a non-rigid ICP whose steps are
+    smoothed over the mesh: each step solves (W + s L) d = W (goal - x), L the graph Laplacian, W the
+    per-vertex ``trust``, for each stiffness s of BENDING_STIFFNESS in turn, BENDING_ROUNDS each. A
+    vertex's goal is its closest point there, but for the vertices ``held`` (rows, points), held to those
+    points."""
     import scipy.sparse as sp
 
-    from stages.core.landmarks import closest_on, ray_casting_scene
-
-    scene = ray_casting_scene(partner)  # built once for all the rounds
-    triangles = partner.triangles()
     vertices = mesh.vertices.copy()
     laplacian = Tents.of(mesh).graph_laplacian()
     free = np.arange(mesh.n_vertices) if held is None else np.setdiff1d(np.arange(mesh.n_vertices), held[0])
@@ -778,8 +776,7 @@ def bent_onto(mesh: Mesh, partner: Mesh, trust: np.ndarray, held=None):
         system = (sp.diags(trust) + stiffness * laplacian).tocsc()
         solve = factorize_spd(system, solves=BENDING_ROUNDS)
         for _ in range(BENDING_ROUNDS):
-            triangle, weights = closest_on(scene, vertices[free])
-            goal[free] = np.einsum("nk,nkd->nd", weights, partner.vertices[triangles[triangle]])
+            goal[free] = closest(vertices[free])[0]
             vertices = vertices + solve(trust[:, None] * (goal - vertices))
     return vertices
 
@@ -871,7 +868,6 @@ class SkinFit:
     skin: Mesh  # the target's skin alone, in the source's frame
     vertices: np.ndarray  # its vertices' numbers in the target
     partners: np.ndarray  # per skin vertex, its partner point on the source (the correspondence's)
-    source_skin: np.ndarray  # the source's skin vertices
 
 
 def hidden_partner_points(fit: SkinFit, hidden: np.ndarray, onto: Mesh, follow: np.ndarray) -> np.ndarray:
@@ -892,7 +888,7 @@ def hidden_partner_points(fit: SkinFit, hidden: np.ndarray, onto: Mesh, follow: 
     visible = np.setdiff1d(np.arange(len(fit.vertices)), rows)
     trust = np.full(len(fit.vertices), 1.0)
     trust[rows] = np.maximum(HIDDEN_FIT_TRUST * follow, GUIDE_FLOOR)
-    return bent_onto(fit.skin, onto, trust, (visible, fit.partners[visible]))[rows]
+    return bent_onto(fit.skin, ClosestPoints(onto), trust, (visible, fit.partners[visible]))[rows]
 
 
 class HiddenSkin:
@@ -906,8 +902,8 @@ class HiddenSkin:
     behind the throat depth (:func:`throat_shares`; None: no teeth); ``sides``: per target and per source
     vertex, the lip it lies on (core.parts.lip_sides; None: no lips told apart), so that an inner lip
     follows its own lip's hidden skin (core.parts.on_other_lip): they touch in the neutral; ``skin_fit``:
-    what places each hidden vertex's partner on the source's skin (:func:`hidden_partner_points`; None:
-    its closest point on the source's hidden skin).
+    what places each hidden vertex's partner on the source's hidden skin (:func:`hidden_partner_points`;
+    None: its closest point there).
 
     The hidden skin's displacement is the smoothest one (uniform graph Laplacian) that starts from the
     visible skin's around it and keeps to its guide as firmly as the guide is trusted: one sparse system,
@@ -1282,7 +1278,7 @@ class PartMotion:
             visible = np.setdiff1d(self.skin, hidden)
             skin_fit = None
             if skin_partners is not None:
-                skin_fit = SkinFit(sub_mesh(surface, self.skin)[0], self.skin, skin_partners, source_skin)
+                skin_fit = SkinFit(sub_mesh(surface, self.skin)[0], self.skin, skin_partners)
             bones = np.concatenate([self.with_skull, self.with_jaw, self.gums])
             tents = Tents.of(target)
             edges = tents.tail, tents.head
