@@ -231,6 +231,86 @@ class Face:
         return {"saved": str(self.landmarks_file.name), "backup": backup.name if backup else None}
 
 
+# What a warm Python runs: Snakemake imported, it waits for one command line (JSON, one line) and runs it.
+# Beyond its command line's imports it primes what a run would load first: the plugin registries that
+# building the argument parser fills (a slurm executor plugin alone 0.6 s) and smart_open, which its
+# source cache imports on the first Snakefile it opens (0.3 s). The demo pair's no-op in such a process:
+# 0.74 s, against 1.2 s with the command line's imports alone and 2.0-2.5 s from scratch.
+WARM_SNAKEMAKE = """
+import json, sys
+import smart_open
+import snakemake.persistence, snakemake.scheduling.job_scheduler
+from snakemake.cli import get_argument_parser, main
+get_argument_parser()
+line = sys.stdin.readline()
+if not line:
+    sys.exit(0)  # the editor stopped without a run for it
+sys.argv = ["snakemake", *json.loads(line)]
+main(sys.argv[1:])
+"""
+
+
+class WarmSnakemake:
+    """Snakemake command lines, each run by a fresh Python that imported Snakemake before it was asked.
+
+    Starting Snakemake costs a run 1.3-1.8 s of its 2.0-2.5 s no-op (the demo pair, this machine's 2
+    cores), which a page's dry run and its rerun each waited for. SPARES processes start it ahead: a save's
+    dry run and a rerun clicked while it runs take one each. They are started when the editor opens and
+    when no run is left running (not during one: its jobs want the cores). Each run still has a process of
+    its own, as from the command line."""
+
+    SPARES = 2
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._spares: list[subprocess.Popen] = []
+        self._running = 0
+        self._stopped = False
+
+    @staticmethod
+    def _started() -> subprocess.Popen:
+        pipes = {"stdin": subprocess.PIPE, "stdout": subprocess.PIPE, "stderr": subprocess.PIPE}
+        return subprocess.Popen([sys.executable, "-c", WARM_SNAKEMAKE], text=True, **pipes)
+
+    def prepare(self) -> None:
+        """Start spares up to SPARES, unless a run is running."""
+        with self._lock:
+            while len(self._spares) < self.SPARES and not self._running and not self._stopped:
+                self._spares.append(self._started())
+
+    def run(self, args: list[str], timeout: float) -> subprocess.CompletedProcess:
+        with self._lock:
+            self._running += 1
+            ready = [p for p in self._spares if p.poll() is None]  # (one that died is dropped)
+            process = ready.pop(0) if ready else None
+            self._spares = ready
+        try:
+            process = process or self._started()
+            try:
+                out, err = process.communicate(json.dumps(args) + "\n", timeout=timeout)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.communicate()
+                raise
+        finally:
+            with self._lock:
+                self._running -= 1
+            self.prepare()
+        return subprocess.CompletedProcess(["snakemake", *args], process.returncode, out, err)
+
+    def waiting(self) -> list[int]:
+        """The process ids of the spares started ahead."""
+        with self._lock:
+            return [process.pid for process in self._spares]
+
+    def stop(self) -> None:
+        with self._lock:
+            self._stopped = True
+            spares, self._spares = self._spares, []
+        for process in spares:
+            process.communicate("")  # an empty line: it exits without running anything
+
+
 class Editor:
     """The server's state: the workspace, its faces, the token, and how reruns are run."""
 
@@ -242,9 +322,13 @@ class Editor:
         self.faces: dict[Path, Face] = {}
         self.rerun_lock = threading.Lock()
         self.stopping = threading.Event()
+        self.runs = WarmSnakemake()
 
     def preload(self) -> threading.Thread:
-        """Read every neutral in the background, so that the page opens and drags each one without waiting."""
+        """Read every neutral in the background, so that the page opens and drags each one without waiting;
+        with an inputs tree, have Snakemake imported for the first dry run too."""
+        if self.workspace.inputs_tree() is not None:
+            self.runs.prepare()
 
         def read_all():
             for path in self.workspace.neutrals():
@@ -274,8 +358,8 @@ class Editor:
         snakefile = Path(__file__).resolve().parents[1] / "Snakefile"
         captures, targets = (self.spelt(folder) for folder in tree)
         config = ["inputs=folders", f"captures_dir={captures}", f"targets_dir={targets}", *self.config]
-        command = [sys.executable, "-m", "snakemake", "-s", str(snakefile), "-d", str(self.workdir), *args]
-        return subprocess.run(command + ["--config", *config], capture_output=True, text=True, timeout=1800)
+        command = ["-s", str(snakefile), "-d", str(self.workdir), *args, "--config", *config]
+        return self.runs.run(command, timeout=1800)
 
     def spelt(self, folder: Path) -> str:
         """A folder as a run in the working directory most likely named it: relative where it is inside.
@@ -486,6 +570,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         server.server_close()
         editor.stopping.set()
+        editor.runs.stop()
         if reader is not None:
             reader.join()
     return 0

@@ -16,6 +16,8 @@ import threading
 import time
 import urllib.error
 import urllib.request
+from importlib.metadata import version
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +25,7 @@ import pytest
 from stages.core.landmarks import read_landmarks
 from stages.core.mesh_io import read_mesh
 from stages.datasets.demo import write_demo
-from stages.landmark_editor import Editor, serve
+from stages.landmark_editor import Editor, WarmSnakemake, serve
 from tests.browser import browser, drag_point, wait_for
 from tests.workflow_runs import snakemake
 
@@ -54,6 +56,7 @@ def server(workspace):
     yield editor, base
     httpd.shutdown()
     httpd.server_close()
+    editor.runs.stop()
 
 
 def request(url: str, body: bytes | None = None, headers: dict | None = None) -> tuple[int, bytes]:
@@ -176,10 +179,52 @@ def test_ctrl_c_stops_it_cleanly(workspace):
         signal.signal(signal.SIGINT, previous)
     line = process.stdout.readline()
     assert "landmark editor for" in line and "http://127.0.0.1:" in line, line
+    deadline = time.monotonic() + 30
+    while len(spares := children_of(process.pid)) < WarmSnakemake.SPARES and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert len(spares) == WarmSnakemake.SPARES  # Snakemake started ahead for the tree's reruns
     process.send_signal(signal.SIGINT)
     code = process.wait(timeout=30)  # it finishes the file its reader is in (a whole head, on a busy machine)
     said = process.stdout.read()
     assert code == 0 and "stopped" in said, (code, said)
+    assert not any(alive(pid) for pid in spares)  # stopped with it, not left behind
+
+
+def children_of(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid`` (Linux's /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # it ended while listed
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_reruns_run_in_a_snakemake_started_ahead_that_stops_with_the_editor():
+    runs = WarmSnakemake()
+    runs.prepare()
+    spares = runs.waiting()
+    assert len(spares) == WarmSnakemake.SPARES
+    done = runs.run(["--version"], timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == version("snakemake"), done
+    assert not alive(spares[0])  # it ran the command line: one process per run, as from a terminal
+    again = runs.waiting()
+    assert len(again) == WarmSnakemake.SPARES and spares[1] in again  # topped up once nothing runs
+    runs.stop()
+    assert runs.waiting() == [] and not any(alive(pid) for pid in again)
+    runs.prepare()
+    assert runs.waiting() == []  # a stopped editor starts none
 
 
 # -- in a real browser --------------------------------------------------------------------------------

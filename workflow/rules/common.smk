@@ -553,7 +553,6 @@ def run_summary():
 
 localrules:
     all,
-    build_inputs,
     check_target,
     cylindrical_source,
     frames,

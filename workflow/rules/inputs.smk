@@ -4,6 +4,9 @@
 
 if INPUTS.command is not None:
 
+    localrules:
+        build_inputs,
+
     rule build_inputs:
         output:
             INPUTS.built,
