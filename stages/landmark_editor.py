@@ -236,8 +236,12 @@ class Face:
 # building the argument parser fills (a slurm executor plugin alone 0.6 s) and smart_open, which its
 # source cache imports on the first Snakefile it opens (0.3 s). The demo pair's no-op in such a process:
 # 0.74 s, against 1.2 s with the command line's imports alone and 2.0-2.5 s from scratch.
+# Once the run is over, the process runs its exit handlers (logging's flush, temporary folders' cleanup)
+# and ends without waiting for its threads: Snakemake's job rate limiter leaves timers behind, threads
+# that wake its finished scheduler a second later, and the interpreter waited for them (0.8-1.0 s of a
+# rerun), then for its own teardown (0.7 s).
 WARM_SNAKEMAKE = """
-import json, sys
+import atexit, json, os, sys
 import smart_open
 import snakemake.persistence, snakemake.scheduling.job_scheduler
 from snakemake.cli import get_argument_parser, main
@@ -246,7 +250,15 @@ line = sys.stdin.readline()
 if not line:
     sys.exit(0)  # the editor stopped without a run for it
 sys.argv = ["snakemake", *json.loads(line)]
-main(sys.argv[1:])
+try:
+    main(sys.argv[1:])
+    code = 0
+except SystemExit as done:
+    code = done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
+atexit._run_exitfuncs()
+sys.stdout.flush()
+sys.stderr.flush()
+os._exit(code)
 """
 
 

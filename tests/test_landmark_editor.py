@@ -221,6 +221,9 @@ def test_reruns_run_in_a_snakemake_started_ahead_that_stops_with_the_editor():
     assert not alive(spares[0])  # it ran the command line: one process per run, as from a terminal
     again = runs.waiting()
     assert len(again) == WarmSnakemake.SPARES and spares[1] in again  # topped up once nothing runs
+    wrong = runs.run(["--no-such-option"], timeout=120)  # a failure says so, as from a terminal
+    assert wrong.returncode == 2 and "unrecognized arguments: --no-such-option" in wrong.stderr, wrong
+    again = runs.waiting()
     runs.stop()
     assert runs.waiting() == [] and not any(alive(pid) for pid in again)
     runs.prepare()
