@@ -242,10 +242,14 @@ class Face:
 # rerun), then for its own teardown (0.7 s).
 WARM_SNAKEMAKE = """
 import atexit, json, os, sys
-import smart_open
-import snakemake.persistence, snakemake.scheduling.job_scheduler
-from snakemake.cli import get_argument_parser, main
-get_argument_parser()
+from snakemake.cli import main
+try:  # what a run loads first; where a Snakemake has moved one, the run loads it itself
+    import smart_open
+    import snakemake.persistence, snakemake.scheduling.job_scheduler
+    from snakemake.cli import get_argument_parser
+    get_argument_parser()
+except (ImportError, AttributeError):
+    pass
 line = sys.stdin.readline()
 if not line:
     sys.exit(0)  # the editor stopped without a run for it
