@@ -870,7 +870,9 @@ class SkinFit:
     partners: np.ndarray  # per skin vertex, its partner point on the source (the correspondence's)
 
 
-def hidden_partner_points(fit: SkinFit, hidden: np.ndarray, onto: Mesh, follow: np.ndarray) -> np.ndarray:
+def hidden_partner_points(
+    fit: SkinFit, hidden: np.ndarray, onto: ClosestPoints, follow: np.ndarray
+) -> np.ndarray:
     """(H, 3): where the hidden vertices ``hidden`` lie once the target's skin is bent onto the source's
     (:func:`bent_onto`), its visible vertices held to their partners and its hidden ones drawn to their
     closest points on ``onto``, the source's own hidden skin, by HIDDEN_FIT_TRUST times ``follow``, how
@@ -888,7 +890,7 @@ def hidden_partner_points(fit: SkinFit, hidden: np.ndarray, onto: Mesh, follow: 
     visible = np.setdiff1d(np.arange(len(fit.vertices)), rows)
     trust = np.full(len(fit.vertices), 1.0)
     trust[rows] = np.maximum(HIDDEN_FIT_TRUST * follow, GUIDE_FLOOR)
-    return bent_onto(fit.skin, ClosestPoints(onto), trust, (visible, fit.partners[visible]))[rows]
+    return bent_onto(fit.skin, onto, trust, (visible, fit.partners[visible]))[rows]
 
 
 class HiddenSkin:
@@ -947,12 +949,12 @@ class HiddenSkin:
         self.partner = None  # the partner points on the source's own hidden skin
         surface = sub_mesh(source, source_hidden)[0]
         if surface.n_faces:
-            snapped, corners, weights = closest_points(surface, self.rest)
+            closest = ClosestPoints(surface)  # one ray-casting scene for the queries and the fit
+            snapped, corners, weights = closest(self.rest)
             reach = np.linalg.norm(snapped - self.rest, axis=1) / (HIDDEN_MATCH * eye_distance)
             follow = np.clip(1.5 - reach, 0.0, 1.0)  # how near the source's own hidden skin is
             if skin_fit is not None:  # placed by the visible skin's correspondence
-                points = hidden_partner_points(skin_fit, hidden, surface, follow)
-                snapped, corners, weights = closest_points(surface, points)
+                snapped, corners, weights = closest(hidden_partner_points(skin_fit, hidden, closest, follow))
             if sides is not None:  # the inner lips touch in the neutral: each follows its own lip
                 # (a partner on the other lip rebinds from where the vertex lies, not from where the fit
                 # put it: from there, a skin-only source's inner lips crossed more, six heads in-process,
