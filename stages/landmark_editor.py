@@ -345,6 +345,14 @@ class Editor:
         with an inputs tree, have Snakemake imported for the first dry run too."""
         if self.workspace.inputs_tree() is not None:
             self.runs.prepare()
+        if any(path.suffix.lower() not in PHOTO_SUFFIXES for path in self.workspace.neutrals()):
+            # The mesh libraries are imported here, in the caller's (the main) thread. Used first in
+            # another thread (the reader below, or a request's), pymeshlab (a PLY that the plain reader
+            # does not take) leaves the heap corrupt, and the interpreter aborts at exit with
+            # "malloc_consolidate(): unaligned fastbin chunk detected" (pymeshlab 2025.7, open3d 0.20).
+            import pymeshlab  # noqa: F401
+
+            from stages.core.open3d_lite import o3d  # noqa: F401
 
         def read_all():
             for path in self.workspace.neutrals():

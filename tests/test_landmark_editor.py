@@ -174,7 +174,7 @@ def test_ctrl_c_stops_it_cleanly(workspace):
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         process = subprocess.Popen([sys.executable, "-m", "stages.landmark_editor", str(workspace / "in")],
-                                   stdout=subprocess.PIPE, text=True)  # fmt: skip
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     finally:
         signal.signal(signal.SIGINT, previous)
     line = process.stdout.readline()
@@ -183,11 +183,28 @@ def test_ctrl_c_stops_it_cleanly(workspace):
     while len(spares := children_of(process.pid)) < WarmSnakemake.SPARES and time.monotonic() < deadline:
         time.sleep(0.1)
     assert len(spares) == WarmSnakemake.SPARES  # Snakemake started ahead for the tree's reruns
+    # its reader done: every neutral read and ray-cast (the PLY by pymeshlab) in the reader's thread,
+    # which once made every exit abort (a mesh library used first there left the heap corrupt)
+    wait_until_idle(process.pid)
     process.send_signal(signal.SIGINT)
     code = process.wait(timeout=30)  # it finishes the file its reader is in (a whole head, on a busy machine)
-    said = process.stdout.read()
-    assert code == 0 and "stopped" in said, (code, said)
+    said, complained = process.stdout.read(), process.stderr.read()
+    assert code == 0 and "stopped" in said and "malloc" not in complained, (code, said, complained[-2000:])
     assert not any(alive(pid) for pid in spares)  # stopped with it, not left behind
+
+
+def wait_until_idle(pid: int, still_s: float = 1.0, timeout_s: float = 60) -> None:
+    """Until the process's CPU time (Linux's /proc) has not grown for ``still_s``."""
+    def cpu_ticks() -> int:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return int(fields[11]) + int(fields[12])  # utime, stime
+
+    deadline, last, since = time.monotonic() + timeout_s, cpu_ticks(), time.monotonic()
+    while time.monotonic() - since < still_s:
+        assert time.monotonic() < deadline, f"process {pid} still busy after {timeout_s} s"
+        time.sleep(0.1)
+        if (now := cpu_ticks()) != last:
+            last, since = now, time.monotonic()
 
 
 def children_of(pid: int) -> list[int]:
