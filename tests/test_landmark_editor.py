@@ -195,6 +195,7 @@ def test_ctrl_c_stops_it_cleanly(workspace):
 
 def wait_until_idle(pid: int, still_s: float = 1.0, timeout_s: float = 60) -> None:
     """Until the process's CPU time (Linux's /proc) has not grown for ``still_s``."""
+
     def cpu_ticks() -> int:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
         return int(fields[11]) + int(fields[12])  # utime, stime
