@@ -118,6 +118,26 @@ def sample_exact(target_unrolled: Mesh, target_points: np.ndarray, sv: np.ndarra
     return points, matched
 
 
+def sampling_plan(
+    source: Mesh, source_landmarks: Landmarks, target_landmarks: Landmarks, frame: CylinderFrame
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where each source vertex samples the target, (V, 2) in the target's (s, v), and the source
+    vertices hidden in the cylinder's view (unmatched, whatever the sampler): the same for every
+    sampler, so the stage that runs two computes them once."""
+    on_source, on_target = shared_feature_points(source_landmarks, target_landmarks)
+    locations = sample_locations(
+        unrolled(frame, source.vertices), unrolled(frame, on_source), unrolled(frame, on_target)
+    )
+    return locations, hidden_vertices(source, frame)
+
+
+def sampled(sampler, locations: np.ndarray, hidden: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A sampler's (points (V, 3), matched (V,)) at the plan's locations, hidden vertices unmatched."""
+    points, matched = sampler(locations)
+    points[hidden] = np.nan
+    return points, matched & ~hidden
+
+
 def resample(
     source: Mesh,
     source_landmarks: Landmarks,
@@ -131,14 +151,7 @@ def resample(
     ``target`` and its landmarks are aligned onto the source; ``sampler``
     maps (V, 2) target (s, v) locations to (points, matched).
     """
-    on_source, on_target = shared_feature_points(source_landmarks, target_landmarks)
-    locations = sample_locations(
-        unrolled(frame, source.vertices), unrolled(frame, on_source), unrolled(frame, on_target)
-    )
-    points, matched = sampler(locations)
-    hidden = hidden_vertices(source, frame)
-    points[hidden] = np.nan
-    return points, matched & ~hidden
+    return sampled(sampler, *sampling_plan(source, source_landmarks, target_landmarks, frame))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -168,12 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         def exact_sampler(sv):
             return sample_exact(target_unrolled, target.vertices, sv)
 
-        image_points, image_matched = resample(
-            source, source_landmarks, target, target_landmarks, frame, image_sampler
-        )
-        exact_points, exact_matched = resample(
-            source, source_landmarks, target, target_landmarks, frame, exact_sampler
-        )
+        plan = sampling_plan(source, source_landmarks, target_landmarks, frame)
+        image_points, image_matched = sampled(image_sampler, *plan)
+        exact_points, exact_matched = sampled(exact_sampler, *plan)
         both = image_matched & exact_matched
         error = np.linalg.norm(image_points[both] - exact_points[both], axis=1)
         chosen = (

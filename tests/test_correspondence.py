@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from stages.chain import correspond
+from stages.core import mesh_image_file
 from stages.core.cylinder import cylindrical_mesh, face_frame
 from stages.core.landmarks import LandmarkError, Landmarks, closest_points, read_landmarks, snap_to_surface
-from stages.core.mesh_image_file import ImageExtent
+from stages.core.mesh_image_file import ImageExtent, read_exr, write_exr
 from stages.core.similarity import AlignmentError, apply_transform, rigid_motions, similarity_transform
 from stages.datasets.demo import BROAD, actor, demo_weights, grid_face
 from stages.datasets.remesh import remesh
@@ -112,6 +113,24 @@ def test_mesh_image_matches_exact_ray_casting(face):
     error = np.linalg.norm(xyz[both] - exact.reshape(xyz.shape)[both], axis=1)
     size = np.linalg.norm(np.ptp(face.mesh.vertices, axis=0))
     assert error.mean() < 1e-4 * size and np.percentile(error, 99) < 2e-3 * size
+
+
+def test_the_mesh_image_file_reads_back_what_was_written_from_memory_or_disk(face, tmp_path):
+    frame = face_frame(face.landmarks())
+    flat = cylindrical_mesh(face.mesh, frame)
+    extent = ImageExtent.around(flat.vertices, 256)
+    xyz, covered = mesh_image(flat, frame, extent)
+    path = tmp_path / "mesh_image.exr"
+    write_exr(path, xyz, covered, extent)
+    remembered = read_exr(path)  # the process that wrote it (one correspondence job)
+    mesh_image_file._written.clear()
+    from_disk = read_exr(path)  # any other
+    for got in (remembered, from_disk):
+        assert np.array_equal(got[0], xyz) and np.array_equal(got[1], covered) and got[2] == extent
+    write_exr(path, xyz, covered, extent)
+    write_exr(tmp_path / "other.exr", xyz + 1, covered, extent)
+    (tmp_path / "other.exr").replace(path)  # replaced by another writer: the file, not the memory
+    assert np.array_equal(read_exr(path)[0], xyz + 1)
 
 
 def test_topology_correction_drops_unmatched_vertices_and_their_faces():

@@ -7,6 +7,7 @@ the EXR header (``expression_analogy:extent``) so the file stands on its own.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,6 +56,17 @@ class ImageExtent:
         return cls(**{k: data[k] for k in ("s0", "s1", "v0", "v1", "width", "height")})
 
 
+# The image this process wrote last, by its file's identity: the correspondence job writes the mesh
+# image and resamples it in one process (stages.one_process), and reading 45 MB of EXR back cost 0.2 s
+# of its 3 s. What the file holds is what was written (float32 kept exactly, coverage as 0 or 1).
+_written: dict[tuple, tuple[np.ndarray, np.ndarray, ImageExtent]] = {}
+
+
+def _identity(path: Path) -> tuple:
+    status = os.stat(path)
+    return str(Path(path).resolve()), status.st_ino, status.st_size, status.st_mtime_ns
+
+
 def write_exr(path: Path, xyz: np.ndarray, covered: np.ndarray, extent: ImageExtent) -> None:
     import OpenImageIO as oiio
 
@@ -72,11 +84,17 @@ def write_exr(path: Path, xyz: np.ndarray, covered: np.ndarray, extent: ImageExt
         out.close()
         if not ok:
             raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
+    _written.clear()
+    _written[_identity(path)] = (pixels[..., :3], pixels[..., 3] > 0.5, extent)
 
 
 def read_exr(path: Path) -> tuple[np.ndarray, np.ndarray, ImageExtent]:
     import OpenImageIO as oiio
 
+    try:
+        return _written[_identity(path)]
+    except (OSError, KeyError):
+        pass
     image = oiio.ImageInput.open(str(path))
     if image is None:
         raise OSError(f"{path}: cannot read the mesh image ({oiio.geterror()})")
