@@ -237,9 +237,10 @@ class Face:
 # source cache imports on the first Snakefile it opens (0.3 s). The demo pair's no-op in such a process:
 # 0.74 s, against 1.2 s with the command line's imports alone and 2.0-2.5 s from scratch.
 # Once the run is over, the process runs its exit handlers (logging's flush, temporary folders' cleanup)
-# and ends without waiting for its threads: Snakemake's job rate limiter leaves timers behind, threads
-# that wake its finished scheduler a second later, and the interpreter waited for them (0.8-1.0 s of a
-# rerun), then for its own teardown (0.7 s).
+# and ends without waiting for its threads or the interpreter's teardown (0.7 s). The threads: Snakemake's
+# job rate limiter leaves timers behind that wake its finished scheduler a second later (0.8-1.0 s of a
+# rerun); the workflow makes them daemon threads too (stages/core/snakemake_exit.py), but a Snakemake
+# that renamed what it replaces would wait for them again.
 WARM_SNAKEMAKE = """
 import atexit, json, os, sys
 from snakemake.cli import main

@@ -8,7 +8,9 @@ import re
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -183,6 +185,23 @@ def test_a_method_list_runs_each_into_its_folder_and_the_report_shows_them(tmp_p
 
 def test_nothing_edited_means_nothing_rerun(finished_run):
     assert planned_jobs(finished_run) == {}
+
+
+def test_a_finished_run_exits_without_waiting_for_the_schedulers_timers():
+    # what the workflow does to this Snakemake (workflow/rules/common.smk): its job rate limiter's timers
+    # as daemon threads, which a run that is over does not wait for (1.0-1.3 s of every run that ran a job)
+    from snakemake.scheduling.job_scheduler import JobScheduler
+
+    from stages.core.snakemake_exit import exit_without_waiting_for_timers, reevaluate_after
+
+    assert exit_without_waiting_for_timers()  # else this Snakemake renamed the method: runs wait again
+    assert JobScheduler._schedule_reevalutation is reevaluate_after
+    scheduler = SimpleNamespace(_open_jobs=threading.Semaphore(0))
+    before = set(threading.enumerate())
+    JobScheduler._schedule_reevalutation(scheduler, 0.05)
+    started = set(threading.enumerate()) - before
+    assert started and all(thread.daemon for thread in started)
+    assert scheduler._open_jobs.acquire(timeout=10)  # and it still wakes the scheduler
 
 
 def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
