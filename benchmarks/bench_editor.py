@@ -8,7 +8,11 @@ demo's target (3.6k vertices) and for ICT FaceKit's whole head (26,719
 vertices, its model landmarks saved beside it). The cycle: on the demo's inputs
 tree, already run once through the workflow (one pair, no pictures or
 metrics), drag the nose tip 30 px, save, and rerun from the page until it says
-done. Needs Debian's chromium and chromium-driver and selenium.
+done; three times (right, back, right again), the median and the worst
+reported. The first cycle starts as soon as the pages above are ready, while
+the editor may still be reading its meshes and starting its spare Snakemakes;
+the others after a pause of a few seconds. Needs Debian's chromium and
+chromium-driver and selenium.
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ from stages.landmark_editor import Editor, serve  # noqa: E402
 from tests.browser import browser, drag_point, wait_for  # noqa: E402
 from tests.test_landmark_editor import CONFIG  # noqa: E402
 from tests.workflow_runs import snakemake  # noqa: E402
+
+CYCLE_DRAGS = (30, -30, 30)  # px: each cycle moves the point, and so has a change to rerun
+PAUSE_S = 3  # between cycles
 
 
 def started(folder: Path, workdir: Path):
@@ -86,28 +93,45 @@ def measure(work: Path, ict: Path, figures: Figures) -> None:
             rows.append([item, vertices, round(interactive_seconds(driver, f"{url}?item={item}"), 2)])
             print(f"{item}: interactive in {rows[-1][2]} s")
         saved = work / "in" / "targets" / "broad" / "landmarks.json"
-        before = saved.read_bytes()
         driver.get(f"{url}?item=targets/broad/neutral.obj")
         wait_for(driver, "return window.editor.ready")
-        cycle = time.perf_counter()
-        drag_point(driver, 30, 30)  # the nose tip
-        driver.find_element("id", "save").click()
-        wait_for(driver, "return document.getElementById('status').textContent.startsWith('saved')")
-        saved_s = time.perf_counter() - cycle
-        if saved.read_bytes() == before:
-            raise SystemExit("the drag moved nothing: the cycle would time a rerun with no change")
-        driver.find_element("id", "rerun").click()
-        wait_for(driver, "return document.getElementById('rerun-status').textContent === 'done'", timeout=600)
-        total = time.perf_counter() - cycle
-        figures.number("drag_and_save_s", round(saved_s, 2))
-        figures.number("drag_save_rerun_s", round(total, 1))
-        log = max((work / ".snakemake" / "log").glob("*.snakemake.log"), key=lambda f: f.stat().st_mtime)
-        ran = re.findall(r"^(?:local)?rule (\w+):", log.read_text(), re.M)
-        figures.number("rerun_jobs", {rule: ran.count(rule) for rule in sorted(set(ran))})
-        print(f"drag and save {saved_s:.2f} s; with the rerun of the demo pair {total:.1f} s")
+        title = "Drag, save and rerun cycles (s): the nose tip dragged 30 px, saved, the demo pair rerun"
+        cycles = figures.table("cycles", title, ["cycle", "drag and save", "drag, save and rerun", "jobs run"])
+        for cycle, pixels in enumerate(CYCLE_DRAGS, start=1):
+            saved_s, total_s, ran = one_cycle(driver, work, saved, pixels)
+            cycles.append([cycle, round(saved_s, 2), round(total_s, 1), sum(ran.values())])
+            print(f"cycle {cycle}: drag and save {saved_s:.2f} s, and rerun {total_s:.1f} s")
+        totals = sorted(row[2] for row in cycles)
+        figures.number("drag_save_rerun_s: median", totals[len(totals) // 2])
+        figures.number("drag_save_rerun_s: worst", totals[-1])
+        figures.number("rerun_jobs (each cycle)", ran)
     finally:
         driver.quit()
         httpd.shutdown()
+
+
+def one_cycle(driver, work: Path, saved: Path, pixels: int) -> tuple[float, float, dict]:
+    """Drag the nose tip ``pixels`` to the right, save, rerun from the page until done: the seconds to
+    saved, to done, and the jobs the rerun ran (rule: count, from Snakemake's newest log)."""
+    before = saved.read_bytes()
+    start = time.perf_counter()
+    drag_point(driver, 30, pixels)  # the nose tip
+    driver.find_element("id", "save").click()
+    wait_for(driver, "return document.getElementById('status').textContent.startsWith('saved')")
+    saved_s = time.perf_counter() - start
+    if saved.read_bytes() == before:
+        raise SystemExit("the drag moved nothing: the cycle would time a rerun with no change")
+    driver.execute_script("document.getElementById('rerun-status').textContent = ''")
+    driver.find_element("id", "rerun").click()
+    wait_for(driver, "return document.getElementById('rerun-status').textContent === 'done'", timeout=600)
+    total_s = time.perf_counter() - start
+    log = max((work / ".snakemake" / "log").glob("*.snakemake.log"), key=lambda f: f.stat().st_mtime)
+    ran = re.findall(r"^(?:local)?rule (\w+):", log.read_text(), re.M)
+    # Not part of the cycle: the page's dry run once the rerun is done (nothing left to do), and a
+    # user's pause, in which the editor has its spare Snakemakes ready again (started after each run).
+    wait_for(driver, "return document.getElementById('dry-run').textContent.startsWith('nothing')")
+    time.sleep(PAUSE_S)
+    return saved_s, total_s, {rule: ran.count(rule) for rule in sorted(set(ran))}
 
 
 if __name__ == "__main__":
