@@ -96,7 +96,8 @@ def measure(work: Path, ict: Path, figures: Figures) -> None:
         driver.get(f"{url}?item=targets/broad/neutral.obj")
         wait_for(driver, "return window.editor.ready")
         title = "Drag, save and rerun cycles (s): the nose tip dragged 30 px, saved, the demo pair rerun"
-        cycles = figures.table("cycles", title, ["cycle", "drag and save", "drag, save and rerun", "jobs run"])
+        columns = ["cycle", "drag and save", "drag, save and rerun", "jobs run"]
+        cycles = figures.table("cycles", title, columns)
         for cycle, pixels in enumerate(CYCLE_DRAGS, start=1):
             saved_s, total_s, ran = one_cycle(driver, work, saved, pixels)
             cycles.append([cycle, round(saved_s, 2), round(total_s, 1), sum(ran.values())])
