@@ -30,8 +30,8 @@ CONDA_ENV = "../envs/stages.yaml"
 REPORT = "../report"
 
 from stages.core.job_resources import mesh_job, photo_job  # noqa: E402
-from stages.core.snakemake_exit import exit_without_waiting_for_timers  # noqa: E402
 from stages.core.mesh_io import USD_SUFFIXES, frame_suffix  # noqa: E402
+from stages.core.snakemake_exit import exit_without_waiting_for_timers  # noqa: E402
 from stages.datasets.registry import ConfigError, is_photo, resolve_inputs  # noqa: E402
 
 # a finished run exits at once, not a second later (the job rate limiter's timers: the module says why)
