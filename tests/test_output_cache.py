@@ -134,3 +134,43 @@ def test_a_sheet_of_unchanged_meshes_is_taken_whole_and_one_of_an_edited_mesh_dr
     assert len(put_together) == 3
     assert (tmp_path / "edited.png").read_bytes() == (tmp_path / "uncached.png").read_bytes()
     assert (tmp_path / "edited.png").read_bytes() != (tmp_path / "first.png").read_bytes()
+
+
+def test_a_sheet_made_after_its_frames_views_takes_the_results_view_from_them(
+    finished_run, tmp_path, monkeypatch
+):
+    """The front view of a pictured result is the picture of it that its sheet shows: made by the views
+    first (the pictures job), the sheet takes it rather than render it again, and comes out the same."""
+    from stages.core.frames import read_points
+    from stages.core.landmarks import read_landmarks
+    from stages.core.mesh_io import read_mesh
+    from stages.evaluation import pictures
+
+    pair = finished_run / "results" / "actor" / "broad"
+    target = finished_run / "in" / "targets" / "broad" / "neutral.obj"
+    marks = finished_run / "results" / "targets" / "broad" / "landmarks.json"
+    source_marks = finished_run / "results" / "actor" / "landmarks.json"
+    names, points = read_points(sorted((pair / "points").glob("chunk_*.npz")))
+    name = names[1]
+    result = next((pair / "chunks").glob(f"*/{name}.obj"))
+    cache = pictures.picture_cache(tmp_path / "cache")
+    template = read_mesh(target)
+    pictures.views(template, read_landmarks(marks).points, {name: points[1]}, None, tmp_path / "views", cache)
+    drawn = []
+    render = pictures.render
+    monkeypatch.setattr(pictures, "render", lambda *a, **k: drawn.append(1) or render(*a, **k))
+
+    def sheet(out, cached=True):
+        meshes = [
+            finished_run / "in" / "captures" / "actor" / p for p in ("neutral.obj", f"frames/{name}.obj")
+        ]
+        argv = ["sheet", "--labels", "source neutral", "source", "target", "vtc", "--meshes"]
+        argv += [str(path) for path in (*meshes, target, result)]
+        argv += ["--landmarks", *map(str, [source_marks, source_marks, marks, marks]), "--out", str(out)]
+        assert pictures.main(argv + (["--cache-dir", str(tmp_path / "cache")] if cached else [])) == 0
+
+    sheet(tmp_path / "sheet.png")
+    assert len(drawn) == 3  # the source's neutral and frame, the target: the result's view was kept
+    sheet(tmp_path / "drawn.png", cached=False)
+    assert len(drawn) == 3 + 4
+    assert (tmp_path / "sheet.png").read_bytes() == (tmp_path / "drawn.png").read_bytes()

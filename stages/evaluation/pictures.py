@@ -139,7 +139,10 @@ def views(
             continue
         mesh = template.with_vertices(vertices)
         for view, (front, up, frame) in cameras.items():
-            write_png(pictures[view], render(mesh, front, up, frame))
+            picture = render(mesh, front, up, frame)
+            write_png(pictures[view], picture)
+            if view == "front":  # the very view of this result that its sheet shows (mesh_sheet)
+                cache.keep_array(sheet_view_key(cache, mesh, front, up, frame), picture)
         if reference is not None:
             error, moving = per_vertex_error(reference - template.vertices, vertices - template.vertices)
             front, up, frame = cameras["front"]
@@ -170,6 +173,14 @@ def preview(
             writer.release()
 
 
+def sheet_view_key(cache: OutputCache, mesh: Mesh, front, up, frame) -> str:
+    """The key of a front view in a sheet. The views of a pictured frame keep their front view under it
+    too: it is the same picture of that result (the target's camera, the same size), so a sheet made
+    after them takes it rather than render it again."""
+    centre, span = frame
+    return cache.key("sheet view", SIZE, mesh_parts(mesh), front, up, centre, span)
+
+
 def mesh_sheet(
     meshes: list[Mesh], landmarks: list[np.ndarray], labels: list[str], cache: OutputCache | None = None
 ) -> np.ndarray:
@@ -182,8 +193,7 @@ def mesh_sheet(
         if person not in cameras:
             front, up = camera_axes(points)
             cameras[person] = (front, up, framing(mesh, front, up))
-        front, up, (centre, span) = cameras[person]
-        key = cache.key("sheet view", SIZE, mesh_parts(mesh), front, up, centre, span)
+        key = sheet_view_key(cache, mesh, *cameras[person])
         picture = cache.take_array(key)
         if picture is None:
             picture = render(mesh, *cameras[person])
