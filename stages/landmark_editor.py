@@ -346,20 +346,19 @@ class Editor:
         with an inputs tree, have Snakemake imported for the first dry run too."""
         if self.workspace.inputs_tree() is not None:
             self.runs.prepare()
-        if any(path.suffix.lower() not in PHOTO_SUFFIXES for path in self.workspace.neutrals()):
-            # The mesh libraries are imported here, in the caller's (the main) thread. Used first in
-            # another thread (the reader below, or a request's), pymeshlab (a PLY that the plain reader
-            # does not take) leaves the heap corrupt, and the interpreter aborts at exit with
-            # "malloc_consolidate(): unaligned fastbin chunk detected" (pymeshlab 2025.7, open3d 0.20).
+        faces = [self.faces.setdefault(path, Face(path)) for path in self.workspace.neutrals()]
+        if not all(face.photo for face in faces):
+            # pymeshlab is imported here, in the caller's (the main) thread. Used first in another thread
+            # (the reader below, or a request's: a PLY that the plain reader does not take), it left the
+            # heap corrupt, and the interpreter aborted at exit with "malloc_consolidate(): unaligned
+            # fastbin chunk detected" (pymeshlab 2025.7; every time on the demo's inputs tree, never with
+            # this import)
             import pymeshlab  # noqa: F401
 
-            from stages.core.open3d_lite import o3d  # noqa: F401
-
         def read_all():
-            for path in self.workspace.neutrals():
+            for face in faces:
                 if self.stopping.is_set():
                     return
-                face = self.faces.setdefault(path, Face(path))
                 try:
                     # a mesh's ray-casting scene too: the first drag step would wait for it otherwise
                     _ = face.rgb if face.photo else (face.triangles, face.scene)
