@@ -28,7 +28,7 @@ from stages.core.files import atomic_path
 from stages.core.frames import read_named_points
 from stages.core.mesh_io import USD_SUFFIXES, Mesh, MeshError, read_mesh
 from stages.core.usd_io import define_mesh, prim_name, write_animated_copy, write_over
-from stages.core.vtc import Tents
+from stages.core.vtc import VertexNormals
 
 
 def write_animation(
@@ -61,14 +61,14 @@ def write_animation(
         extent_attr = mesh.CreateExtentAttr()
         normals_attr = mesh.CreateNormalsAttr()
         mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-        tents = Tents.of(template)
+        normals = VertexNormals.of(template)
         for k, points in enumerate(frames):
             time = Usd.TimeCode(start + k)
             points32 = points.astype(np.float32)
             points_attr.Set(Vt.Vec3fArray.FromNumpy(points32), time)
             low, high = points32.min(0), points32.max(0)
             extent_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]), time)
-            normals_attr.Set(Vt.Vec3fArray.FromNumpy(tents.vertex_normals(points).astype(np.float32)), time)
+            normals_attr.Set(Vt.Vec3fArray.FromNumpy(normals(points).astype(np.float32)), time)
         stage.GetRootLayer().Save()
         del stage
 

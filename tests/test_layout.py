@@ -121,3 +121,28 @@ def test_open3d_comes_without_its_web_visualizer():
             elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "open3d":
                 direct.append(path.name)
     assert direct == ["open3d_lite.py"]
+
+
+def test_the_usd_export_of_an_animation_imports_no_scipy(tmp_path):
+    """Writing a mesh's frames with their normals needs numpy and pxr alone (core.vtc.VertexNormals):
+    scipy's import was 0.3 s of the stage's 1.0 s."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from stages.core.mesh_io import write_mesh
+    from tests.meshes import quad_grid
+
+    template = quad_grid()
+    write_mesh(template, tmp_path / "template.obj")
+    frames = template.vertices + np.zeros((2, 1, 1))
+    np.savez(tmp_path / "points.npz", names=np.array(["f0", "f1"]), points=frames)
+    arguments = ["--template", str(tmp_path / "template.obj"), "--points", str(tmp_path / "points.npz")]
+    arguments += ["--out", str(tmp_path / "animation.usdc")]
+    check = f"import sys; from stages.usd_export import main; main({arguments!r}); "
+    check += "print(sorted(m for m in sys.modules if m.startswith('scipy')))"
+    done = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, cwd=STAGES.parent)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "animation.usdc").is_file()
+    assert done.stdout.strip().splitlines()[-1] == "[]"

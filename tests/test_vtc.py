@@ -7,7 +7,15 @@ import pytest
 
 from stages.core.mesh_io import Mesh
 from stages.core.similarity import apply_transform
-from stages.core.vtc import DegenerateMeshError, RepeatedFactor, SourceNeutral, Tents, VTCSolver, vtc_transfer
+from stages.core.vtc import (
+    DegenerateMeshError,
+    RepeatedFactor,
+    SourceNeutral,
+    Tents,
+    VertexNormals,
+    VTCSolver,
+    vtc_transfer,
+)
 from stages.transfer import transfer
 from tests.meshes import expression, quad_grid, random_rigid, triangulated, uv_sphere
 
@@ -73,6 +81,27 @@ def test_normals_do_not_depend_on_where_the_mesh_is(make):
     here = tents.vertex_normals(mesh.vertices)
     far = tents.vertex_normals(mesh.vertices + [3e4, -2e4, 1e4])
     assert np.abs(far - here).max() <= 1e-9  # measured: 1.1e-12 to 1.4e-12 (Newell's corner sum: 6e-8)
+
+
+def flat_with_an_isolated_vertex() -> Mesh:
+    """A flat grid in the z = 0 plane (normals with exact zeros, signs of zero included) and one vertex
+    that no face uses."""
+    grid = quad_grid()
+    return Mesh(np.vstack([grid.vertices * [1, 1, 0], [[9, 9, 9]]]), grid.face_vertex_counts,
+                grid.face_vertex_indices)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "make",
+    [quad_grid, lambda: triangulated(quad_grid()), polygons, jittered_sphere, flat_with_an_isolated_vertex],
+)
+def test_the_numpy_normals_are_the_tents_normals_bit_for_bit(make):
+    """The USD export writes VertexNormals' normals, the VTCs stand on Tents': one set of numbers."""
+    mesh = make()
+    moved = mesh.vertices if make is flat_with_an_isolated_vertex else expression(mesh)
+    for vertices in (mesh.vertices, moved):
+        ours, theirs = VertexNormals.of(mesh)(vertices), Tents.of(mesh).vertex_normals(vertices)
+        assert ours.tobytes() == theirs.tobytes()
 
 
 def test_result_is_invariant_to_rigid_motion_of_the_source_pair():

@@ -95,15 +95,11 @@ class Tents:
         import scipy.sparse as sp
         from scipy.sparse.csgraph import connected_components
 
-        counts = mesh.face_vertex_counts
-        idx = mesh.face_vertex_indices.astype(np.int64)
         n_v = mesh.n_vertices
-        if len(idx) and (idx.min() < 0 or idx.max() >= n_v):
+        indices = mesh.face_vertex_indices
+        if len(indices) and (indices.min() < 0 or indices.max() >= n_v):
             raise DegenerateMeshError("a face refers to a vertex index outside the vertex list")
-        starts = mesh.face_starts
-        corner_face = np.repeat(np.arange(len(counts)), counts)
-        position = np.arange(len(idx)) - starts[corner_face]
-        following = idx[starts[corner_face] + (position + 1) % counts[corner_face]]
+        corner_face, idx, following = polygon_corners(mesh)
         keep = idx != following
         a, b = idx[keep], following[keep]
         # polygon edges, both directions, once each, sorted by tail then head: the
@@ -133,7 +129,7 @@ class Tents:
             corner_face,
             idx,
             following,
-            len(counts),
+            mesh.n_faces,
         )
 
     def adjacency(self) -> sp.csr_matrix:
@@ -173,26 +169,9 @@ class Tents:
         return np.bincount(self.part[self.active], minlength=self.n_parts)
 
     @cached_property
-    def _polygons(self) -> dict:
-        """Corner vertices of the triangles (T, 3) and quads (Q, 4), with their face indices;
-        the other polygons' corners, each with its polygon's first vertex, and their face sum."""
-        import scipy.sparse as sp
-
-        counts = np.bincount(self.corner_face, minlength=self.face_count)
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-        groups = {}
-        for size in (3, 4):
-            faces = np.flatnonzero(counts == size)
-            groups[size] = (faces, self.corner_vertex[starts[faces][:, None] + np.arange(size)])
-        other = np.flatnonzero((counts != 3) & (counts != 4))
-        corners = np.flatnonzero(np.isin(self.corner_face, other))
-        # (n_other, corners) ones: adds each corner's product into its polygon, in corner order
-        indptr = np.concatenate([[0], np.cumsum(counts[other])])
-        face_sum = sp.csr_matrix(
-            (np.ones(len(corners)), np.arange(len(corners)), indptr), shape=(len(other), len(corners))
-        )
-        first = self.corner_vertex[starts[self.corner_face[corners]]]
-        return {"groups": groups, "other": other, "corners": corners, "first": first, "face_sum": face_sum}
+    def _normals(self) -> VertexNormals:
+        return VertexNormals(self.corner_face, self.corner_vertex, self.next_corner_vertex, self.face_count,
+                             len(self.valence))  # fmt: skip
 
     @cached_property
     def _vertex_face_sum(self) -> sp.csr_matrix:
@@ -211,19 +190,83 @@ class Tents:
         )
 
     def vertex_normals(self, vertices: np.ndarray) -> np.ndarray:
-        """Unit area-weighted vertex normals (polygon area vectors, as Newell's)."""
+        """Unit area-weighted vertex normals (VertexNormals'), summed by a sparse product: 3-8 times
+        faster than its bincounts (the VTCs take them every frame), the same numbers."""
+        vertices = self._normals.checked(vertices)
+        return _unit_rows(self._vertex_face_sum @ self._normals.area_vectors(vertices))
+
+    def tent_vectors(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The VTC vectors: ring edge vectors (E, 3) and tip vectors (V, 3)."""
+        ring = np.take(vertices, self.head, axis=0) - np.take(vertices, self.tail, axis=0)
+        mean_edge = (self.ring_sum @ _row_norms(ring)) / np.maximum(self.valence, 1)
+        return ring, self.vertex_normals(vertices) * mean_edge[:, None]
+
+    def sum_outer(self, a_ring, b_ring, a_tip, b_tip) -> np.ndarray:
+        """Per vertex sum_k a_k b_k^T over its ring and tip, (V, 3, 3): w' w^T-type products."""
+        ring = (a_ring[:, :, None] * b_ring[:, None, :]).reshape(-1, 9)
+        return (self.ring_sum @ ring).reshape(-1, 3, 3) + a_tip[:, :, None] * b_tip[:, None, :]
+
+
+def polygon_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per polygon corner: its face, its vertex and the vertex of the polygon's next corner."""
+    counts = mesh.face_vertex_counts
+    idx = mesh.face_vertex_indices.astype(np.int64)
+    corner_face = np.repeat(np.arange(len(counts)), counts)
+    starts = mesh.face_starts
+    position = np.arange(len(idx)) - starts[corner_face]
+    return corner_face, idx, idx[starts[corner_face] + (position + 1) % counts[corner_face]]
+
+
+@dataclass(frozen=True)
+class VertexNormals:
+    """Unit area-weighted vertex normals of a polygon mesh (polygon area vectors, as Newell's), with
+    numpy alone: the USD export writes them every frame and needs nothing else of scipy, whose import
+    was 0.3 s of that stage's 1.0 s. Each vertex sums its polygons' vectors in corner order, one
+    addition after another from zero (np.bincount), which is what Tents' sparse product does, so the
+    two give the same bits (tests/test_vtc.py)."""
+
+    corner_face: np.ndarray  # (C,) face of each polygon corner
+    corner_vertex: np.ndarray  # (C,) vertex of each corner
+    next_corner_vertex: np.ndarray  # (C,) vertex of the next corner of the same polygon
+    face_count: int
+    n_vertices: int
+
+    @classmethod
+    def of(cls, mesh: Mesh) -> VertexNormals:
+        return cls(*polygon_corners(mesh), mesh.n_faces, mesh.n_vertices)
+
+    @cached_property
+    def _polygons(self) -> dict:
+        """Corner vertices of the triangles (T, 3) and quads (Q, 4), with their face indices; the other
+        polygons' corners, each with its polygon's first vertex and its polygon's place among them."""
+        counts = np.bincount(self.corner_face, minlength=self.face_count)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        groups = {}
+        for size in (3, 4):
+            faces = np.flatnonzero(counts == size)
+            groups[size] = (faces, self.corner_vertex[starts[faces][:, None] + np.arange(size)])
+        other = np.flatnonzero((counts != 3) & (counts != 4))
+        corners = np.flatnonzero(np.isin(self.corner_face, other))
+        place = np.searchsorted(other, self.corner_face[corners])
+        first = self.corner_vertex[starts[self.corner_face[corners]]]
+        return {"groups": groups, "other": other, "corners": corners, "first": first, "place": place}
+
+    def checked(self, vertices: np.ndarray) -> np.ndarray:
         vertices = np.asarray(vertices, dtype=np.float64)
-        if len(vertices) != len(self.valence):
-            raise ValueError(f"need one position per vertex ({len(self.valence)}), got {len(vertices)}")
+        if len(vertices) != self.n_vertices:
+            raise ValueError(f"need one position per vertex ({self.n_vertices}), got {len(vertices)}")
+        return vertices
+
+    def area_vectors(self, vertices: np.ndarray) -> np.ndarray:
+        """(F, 3): twice each polygon's area vector."""
 
         def at(indices):  # np.take: faster than vertices[indices] for rows
             return np.take(vertices, indices, axis=0)
 
-        # Twice each polygon's area vector. For a triangle and a quad it is one
-        # cross product (of two edges, of the diagonals): exactly Newell's sum
-        # of corner products, in a quarter of the work, and relative to the
-        # polygon, so no large products of coordinates cancel. Other polygons:
-        # Newell's sum about their first vertex, for the same reason.
+        # For a triangle and a quad it is one cross product (of two edges, of the diagonals): exactly
+        # Newell's sum of corner products, in a quarter of the work, and relative to the polygon, so no
+        # large products of coordinates cancel. Other polygons: Newell's sum about their first vertex,
+        # for the same reason, added in corner order.
         polygons = self._polygons
         area = np.empty((self.face_count, 3))
         faces, corner = polygons["groups"][3]
@@ -236,22 +279,24 @@ class Tents:
             products = _cross(
                 at(self.corner_vertex[corners]) - first, at(self.next_corner_vertex[corners]) - first
             )
-            area[polygons["other"]] = polygons["face_sum"] @ products
-        summed = self._vertex_face_sum @ area
-        length = _row_norms(summed)[:, None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(length > 0, summed / length, 0.0)
+            area[polygons["other"]] = _sums(polygons["place"], products, len(polygons["other"]))
+        return area
 
-    def tent_vectors(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The VTC vectors: ring edge vectors (E, 3) and tip vectors (V, 3)."""
-        ring = np.take(vertices, self.head, axis=0) - np.take(vertices, self.tail, axis=0)
-        mean_edge = (self.ring_sum @ _row_norms(ring)) / np.maximum(self.valence, 1)
-        return ring, self.vertex_normals(vertices) * mean_edge[:, None]
+    def __call__(self, vertices: np.ndarray) -> np.ndarray:
+        """(V, 3) unit normals; a vertex of no polygon, or of polygons that cancel, gets zero."""
+        area = self.area_vectors(self.checked(vertices))
+        return _unit_rows(_sums(self.corner_vertex, np.take(area, self.corner_face, axis=0), self.n_vertices))
 
-    def sum_outer(self, a_ring, b_ring, a_tip, b_tip) -> np.ndarray:
-        """Per vertex sum_k a_k b_k^T over its ring and tip, (V, 3, 3): w' w^T-type products."""
-        ring = (a_ring[:, :, None] * b_ring[:, None, :]).reshape(-1, 9)
-        return (self.ring_sum @ ring).reshape(-1, 3, 3) + a_tip[:, :, None] * b_tip[:, None, :]
+
+def _sums(into: np.ndarray, rows: np.ndarray, count: int) -> np.ndarray:
+    """(count, 3): rows (N, 3) added into ``into`` (N,), in row order from zero."""
+    return np.stack([np.bincount(into, weights=rows[:, k], minlength=count) for k in range(3)], axis=1)
+
+
+def _unit_rows(rows: np.ndarray) -> np.ndarray:
+    length = _row_norms(rows)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(length > 0, rows / length, 0.0)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
