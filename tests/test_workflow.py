@@ -217,9 +217,9 @@ def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
         # ... and the figures (only that chunk is scored again, by its transfer job, then joined), the
         # pictures of the sequence (f0003 is pictured), the sheet of that frame, the table
         expected |= {"metrics": 2, "pictures": 2, "sheet": 2, "evaluation": 1}
-        # ... and the capture's weights over its shapes (once), each target's rig and its correction;
-        # the shapes themselves are not transferred again
-        expected |= {"shape_weights": 1, "rig": 2, "rig_residual": 2}
+        # ... and the capture's weights over its shapes (once), each target's rig and its correction (one
+        # job); the shapes themselves are not transferred again
+        expected |= {"shape_weights": 1, "rig": 2}
         plan = Plan(finished_run)
         assert plan.counts == expected
         assert {(j["target"], j["chunk"]) for j in plan.of("transfer")} == {
@@ -242,7 +242,7 @@ def test_editing_one_shape_reruns_the_shape_set_and_the_rigs_not_the_frames(fini
         # as right-hand sides of the pair's factored system), gathered, the weights solved again,
         # each target's rig, correction and shape scores remade, and the table
         expected = {"check_frames": 1, "transfer": 2, "shapes": 2, "shape_weights": 1}
-        expected |= {"rig": 2, "rig_residual": 2, "shape_set_metrics": 2}
+        expected |= {"rig": 2, "shape_set_metrics": 2}
         expected |= {"evaluation": 1, "all": 1}
         plan = Plan(finished_run)
         assert plan.counts == expected
@@ -311,7 +311,7 @@ def test_editing_a_landmark_file_reruns_that_pairs_correspondence_and_frames(fin
         expected |= {"pictures": 1, "sheet": len(PICTURED), "evaluation": 1}
         # the pair's shape set: transferred again (one more job), gathered, its rig and scores
         expected["transfer"] += 1
-        expected |= {"shapes": 1, "rig": 1, "rig_residual": 1, "shape_set_metrics": 1}
+        expected |= {"shapes": 1, "rig": 1, "shape_set_metrics": 1}
         plan = Plan(finished_run)
         assert plan.counts == expected
         assert all(job["target"] == "broad" for rule in expected if rule not in ("all", "evaluation")

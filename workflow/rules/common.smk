@@ -7,6 +7,7 @@
 #   {chunk}             a job's frames (chunk_000, chunk_001, ...: frames_per_job each, in time order)
 #   {frame}             a frame's file name without its suffix; {suffix} a result's file suffix
 import json
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -127,6 +128,16 @@ def method_dir(method):
 
 
 METHOD_OF_DIR = {method_dir(m): m for m in METHODS_3D + METHODS_2D}
+
+
+def names_pattern(names):
+    """A wildcard constraint matching exactly these names (folder names, escaped); none: nothing."""
+    return "|".join(re.escape(n) for n in names) or "(?!)"
+
+
+# a capture's rig is made with its correction where it has frames (rig.smk)
+CAPTURES_WITH_FRAMES = names_pattern(c for c, (_, frames) in CAPTURES.items() if frames)
+SHAPE_SETS_ALONE = names_pattern(c for c, (_, frames) in CAPTURES.items() if not frames)
 
 
 # -- result paths: every path is spelt once, here ---------------------------------------------------
@@ -513,11 +524,12 @@ def all_results():
 def rig_results(capture, pair):
     """A shape set's results on a pair: its shapes' folder, the rig, and with frames the rig's correction."""
     files = [at(rules.shapes.output[0], **pair)]
-    files.append(at(rules.rig.output[0], **pair))
-    if config["rig_usda"]:
-        files.append(at(rules.rig_usda.output[0], **pair))
     if CAPTURES[capture][1]:
-        files.append(at(rules.rig_residual.output[0], **pair))
+        files += [at(rules.rig.output.rig, **pair), at(rules.rig.output.residual, **pair)]
+    else:
+        files.append(at(rules.shape_set_rig.output.rig, **pair))
+    if config["rig_usda"]:
+        files.append(at(rules.rig_usda.output.rig, **pair))
     return files
 
 

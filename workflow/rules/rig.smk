@@ -25,14 +25,48 @@ rule shape_weights:
 
 
 rule rig:
+    """A capture with frames: the rig, then the rig with what the weights miss of the transferred
+    frames (it sublayers rig.usdc), in one process (stages/one_process.py): the two always rerun
+    together, and as two jobs each paid Python's, numpy's and USD's start."""
+    input:
+        template=usd_template,
+        shapes=shape_points,
+        weights=capture_weights,
+        frames=chunk_points,
+    output:
+        rig=method_file("rig.usdc"),
+        residual=method_file("rig_residual.usdc"),
+    wildcard_constraints:
+        method_dir="|".join(method_dir(m) for m in METHODS_3D),
+        capture=CAPTURES_WITH_FRAMES,
+    conda:
+        CONDA_ENV
+    log:
+        method_file("logs/rig.log"),
+    params:
+        arguments=rig_arguments,
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    shell:
+        "python -m stages.one_process stages.rig_export --template {input.template:q}"
+        " --shapes {input.shapes:q} --out {output.rig:q} {params.arguments}"
+        " --then stages.rig_export --template {input.template:q} --shapes {input.shapes:q}"
+        " --rig {output.rig:q} {params.arguments} --frames {input.frames:q}"
+        " --residual-out {output.residual:q} 2> {log:q}"
+
+
+rule shape_set_rig:
+    """A shape set alone (a capture without frames): its rig."""
     input:
         template=usd_template,
         shapes=shape_points,
         weights=capture_weights,
     output:
-        method_file("rig.usdc"),
+        rig=method_file("rig.usdc"),
     wildcard_constraints:
         method_dir="|".join(method_dir(m) for m in METHODS_3D),
+        capture=SHAPE_SETS_ALONE,
     conda:
         CONDA_ENV
     log:
@@ -44,38 +78,13 @@ rule rig:
         runtime=10,
     shell:
         "python -m stages.rig_export --template {input.template:q} --shapes {input.shapes:q}"
-        " --out {output:q} {params.arguments} 2> {log:q}"
+        " --out {output.rig:q} {params.arguments} 2> {log:q}"
 
 
-use rule rig as rig_usda with:
+use rule shape_set_rig as rig_usda with:
     output:
-        method_file("rig.usda"),
-    log:
-        method_file("logs/rig_usda.log"),
-
-
-rule rig_residual:
-    """The rig with what the weights miss of the transferred frames: it sublayers rig.usdc."""
-    input:
-        template=usd_template,
-        shapes=shape_points,
-        weights=capture_weights,
-        frames=chunk_points,
-        rig=rules.rig.output[0],
-    output:
-        method_file("rig_residual.usdc"),
+        rig=method_file("rig.usda"),
     wildcard_constraints:
         method_dir="|".join(method_dir(m) for m in METHODS_3D),
-    conda:
-        CONDA_ENV
     log:
-        method_file("logs/rig_residual.log"),
-    params:
-        arguments=rig_arguments,
-    resources:
-        mem_mb=4000,
-        runtime=10,
-    shell:
-        "python -m stages.rig_export --template {input.template:q} --shapes {input.shapes:q}"
-        " --rig {input.rig:q} {params.arguments} --frames {input.frames:q}"
-        " --residual-out {output:q} 2> {log:q}"
+        method_file("logs/rig_usda.log"),
