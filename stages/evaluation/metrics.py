@@ -208,7 +208,9 @@ def entering_rigid_parts(neutral: Mesh, parts, vertices: np.ndarray) -> int:
 class SurfaceCheck:
     """Flips, collapses, spikes and new self-intersections of frames against a neutral."""
 
-    def __init__(self, neutral: Mesh, size: float):
+    def __init__(self, neutral: Mesh, size: float, cache: OutputCache | None = None):
+        """``cache`` keeps the neutral's own self-intersections (a transfer job scores a source and a
+        target neutral; pymeshlab's test is 40 ms on ICT's face, more on a whole head)."""
         self.triangles = neutral.triangles()
         self.neutral = neutral.vertices
         self.area, self.normal = triangle_geometry(self.neutral, self.triangles)
@@ -218,7 +220,13 @@ class SurfaceCheck:
         from stages.core.parts import weld_map
 
         self.welded = weld_map(neutral)
-        self.intersecting = set(self_intersecting(self.neutral, self.triangles, self.welded).tolist())
+        cache = cache or OutputCache(None, [])
+        key = cache.key("neutral self-intersections", mesh_parts(neutral))
+        intersecting = cache.take_array(key)
+        if intersecting is None:
+            intersecting = self_intersecting(self.neutral, self.triangles, self.welded)
+            cache.keep_array(key, intersecting)
+        self.intersecting = set(intersecting.tolist())
 
     def __call__(self, vertices: np.ndarray) -> dict[str, float]:
         area, normal = triangle_geometry(vertices, self.triangles)
@@ -278,7 +286,7 @@ def mesh_metrics(
     source_rest = source_tracker.points(source_neutral.vertices)
     target_rest = target_tracker.points(target_neutral.vertices)
     size = face_height(target_rest)
-    surface = SurfaceCheck(target_neutral, size)
+    surface = SurfaceCheck(target_neutral, size, cache)
     # the source's own flips and intersections: a model's lids may fold as they close. They are the same
     # for every target of the capture (pymeshlab's intersection test is 48 ms a frame on ICT's face), so
     # they are kept by the source frame alone: a target added later takes them from the cache
@@ -296,7 +304,7 @@ def mesh_metrics(
         source_figures = cache.take_row(source_key)
         if source_figures is None:
             if source_surface is None:
-                source_surface = SurfaceCheck(source_neutral, face_height(source_rest))
+                source_surface = SurfaceCheck(source_neutral, face_height(source_rest), cache)
             source_figures = source_surface(source)
             cache.keep_row(source_key, source_figures)
         row |= {f"source_{key}": value for key, value in source_figures.items() if key != "max_departure"}
