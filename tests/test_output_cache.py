@@ -121,13 +121,19 @@ def test_a_sheet_of_unchanged_meshes_is_taken_whole_and_one_of_an_edited_mesh_dr
         argv += ["--landmarks", *map(str, marks), "--out", str(out)]
         assert pictures.main(argv + (["--cache-dir", str(tmp_path / "cache")] if cache else [])) == 0
 
-    put_together = []
-    side_by_side = pictures.side_by_side
+    put_together, reads = [], []
+    side_by_side, read_mesh_of = pictures.side_by_side, pictures.read_mesh
     monkeypatch.setattr(pictures, "side_by_side", lambda *a: put_together.append(1) or side_by_side(*a))
+    monkeypatch.setattr(pictures, "read_mesh", lambda path: reads.append(path) or read_mesh_of(path))
     sheet(tmp_path / "first.png")
+    assert len(reads) == 4
     sheet(tmp_path / "again.png")
-    assert len(put_together) == 1
+    assert len(put_together) == 1 and len(reads) == 4  # the same files: not even read as meshes
     assert (tmp_path / "again.png").read_bytes() == (tmp_path / "first.png").read_bytes()
+    result.write_text(result.read_text() + "# the same mesh, other bytes\n")
+    sheet(tmp_path / "same.png")
+    assert len(put_together) == 1 and len(reads) == 8  # read, and taken by what the meshes hold
+    assert (tmp_path / "same.png").read_bytes() == (tmp_path / "first.png").read_bytes()
     write_mesh(mesh.with_vertices(mesh.vertices + [0.0, 0.01, 0.0]), result)  # the result edited
     sheet(tmp_path / "edited.png")
     sheet(tmp_path / "uncached.png", cache=False)

@@ -22,12 +22,11 @@ sequence's front views as an MP4 (OpenCV).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import atomic_path
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 from stages.core.output_cache import OutputCache, mesh_parts
@@ -253,15 +252,21 @@ def main(argv: list[str] | None = None) -> int:
             _, points = read_points(args.points)
             preview(template, read_landmarks(args.landmarks).points, points, args.out, args.fps)
         elif args.meshes:
-            meshes = [read_mesh(p) for p in args.meshes]
-            points = [read_landmarks(p).points for p in args.landmarks]
             cache = picture_cache(args.cache_dir)
             # the whole sheet too: taken, it is not put together and encoded again (0.25 of the 0.8 s
-            # of a sheet whose views were all kept)
+            # of a sheet whose views were all kept), nor its meshes read (0.15 of the 0.5 s left): it is
+            # kept by its files' bytes, and by what they hold
+            files = [path.read_bytes() for path in (*args.meshes, *args.landmarks)]
+            files_key = cache.key("sheet of files", args.labels, files)
+            if cache.take(files_key, args.out):
+                return
+            meshes = [read_mesh(p) for p in args.meshes]
+            points = [read_landmarks(p).points for p in args.landmarks]
             key = cache.key("sheet", args.labels, [mesh_parts(mesh) for mesh in meshes], points)
             if not cache.take(key, args.out):
                 write_png(args.out, mesh_sheet(meshes, points, args.labels, cache))
                 cache.keep(key, args.out)
+            cache.keep(files_key, args.out)
         else:  # nothing to draw: photos put side by side
             photos = [to_uint8(read_image(p)[0]) for p in args.photos]
             write_png(args.out, side_by_side(photos, args.labels))
@@ -270,4 +275,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())
