@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.image_io import ImageError, ImageInfo, read_image, rgb_to_yuv, write_image, yuv_to_rgb
 from stages.core.landmarks import (
     JAW,
@@ -740,4 +740,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

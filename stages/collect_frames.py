@@ -20,7 +20,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 
 
 def collect_frames(job_folders: list[Path], out: Path) -> int:
@@ -59,4 +59,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -26,10 +26,9 @@ Source and target (aligned onto the source) use the source's frame.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.cylinder import cylindrical_mesh, face_frame
 from stages.core.files import write_json_atomically
 from stages.core.landmarks import (
@@ -58,4 +57,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import atomic_path
 from stages.core.landmarks import LandmarkError, Landmarks, read_landmarks, snap_to_surface, write_landmarks
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
@@ -91,4 +91,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -26,12 +26,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.cylinder import CylinderFrame
 from stages.core.files import write_json_atomically
 from stages.core.mesh_image_file import ImageExtent, write_exr
@@ -115,4 +114,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -19,6 +19,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from stages.core.cli import exit_now
+
 THEN = "--then"  # no stage takes an option of this name
 
 
@@ -59,4 +61,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -15,7 +15,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.landmarks import LandmarkError, read_landmarks
 from stages.core.mesh_io import MeshError
 from stages.core.parts import PartsError, detect_roles, find_parts, read_named_mesh, read_parts, write_parts
@@ -46,4 +46,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import write_json_atomically, write_npz_atomically
 from stages.core.landmarks import LandmarkError, Landmarks, ray_casting_scene, read_landmarks
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
@@ -228,4 +228,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.core.baselines3d import DeformationTransfer, ExpressionCloning
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.cylinder import CylinderFrame, hidden_vertices
 from stages.core.files import write_json_atomically, write_npz_atomically
 from stages.core.frames import output_paths, read_frames
@@ -597,4 +597,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

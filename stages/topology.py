@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import write_npy_atomically
 from stages.core.mesh_io import Mesh, MeshError, read_mesh, write_mesh
 
@@ -63,4 +63,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

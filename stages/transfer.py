@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.frames import output_paths, read_frames
 from stages.core.mesh_io import Mesh, MeshError, MeshWriter, read_mesh
 from stages.core.similarity import apply_transform, similarity_transform
@@ -96,4 +96,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.mesh_io import Mesh, MeshError, MeshWriter
 from stages.core.usd_io import read_usd, sample_names, time_samples
 
@@ -57,4 +57,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

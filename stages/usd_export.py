@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import atomic_path
 from stages.core.frames import read_named_points
 from stages.core.mesh_io import USD_SUFFIXES, Mesh, MeshError, read_mesh
@@ -105,4 +105,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -33,12 +33,11 @@ have landmark files beside them.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import atomic_path, write_json_atomically
 from stages.core.landmarks import LandmarkError, write_landmarks
 from stages.core.video import VideoError, frame_names, read_frames, video_info
@@ -145,4 +144,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -204,6 +204,40 @@ def test_a_finished_run_exits_without_waiting_for_the_schedulers_timers():
     assert scheduler._open_jobs.acquire(timeout=10)  # and it still wakes the scheduler
 
 
+@pytest.mark.parametrize(
+    ("ending", "status", "message"),
+    [("sys.exit(0)", 0, ""), ("sys.exit(3)", 3, ""), ("sys.exit('it failed')", 1, "it failed")],
+)
+def test_a_snakemake_process_ends_with_its_status_and_exit_handlers(tmp_path, ending, status, message):
+    """The workflow ends its Snakemake without the interpreter's teardown (core.snakemake_exit): the status
+    is the one given to sys.exit, what was printed comes out, and the exit handlers run (a temporary
+    folder's removal, Snakemake's own among them); read twice, the workflow sets this up once."""
+    code = "import sys, tempfile; from stages.core.snakemake_exit import exit_without_teardown; "
+    code += "exit_without_teardown(); exit_without_teardown(); "
+    code += "folder = tempfile.TemporaryDirectory(); print(folder.name, end=''); " + ending
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == status
+    assert done.stdout and not Path(done.stdout).exists()
+    assert done.stderr.strip() == message
+
+
+def test_a_stage_ends_with_its_status_and_its_output(tmp_path):
+    """A stage's process ends without the interpreter's teardown (core.cli.exit_now): its status, its
+    files and what it printed are those of an ordinary exit."""
+    from tests.meshes import quad_grid
+
+    write_mesh(quad_grid(), tmp_path / "neutral.obj")
+    check = [sys.executable, "-m", "stages.check_inputs", "--neutral"]
+    good = subprocess.run([*check, str(tmp_path / "neutral.obj"), "--out", str(tmp_path / "ok.json")],
+                          capture_output=True, text=True)  # fmt: skip
+    assert good.returncode == 0, good.stderr
+    assert json.loads((tmp_path / "ok.json").read_text())["frames"] == 0
+    bad = subprocess.run([*check, str(tmp_path / "missing.obj"), "--out", str(tmp_path / "bad.json")],
+                         capture_output=True, text=True)  # fmt: skip
+    assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "missing.obj" in bad.stderr
+    assert not (tmp_path / "bad.json").exists()
+
+
 def test_editing_one_frame_reruns_only_its_chunk_and_the_usd(finished_run):
     frame = finished_run / "in" / "captures" / "actor" / "frames" / "f0003.obj"
     original = frame.read_bytes()

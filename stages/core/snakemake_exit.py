@@ -9,11 +9,20 @@ instead: the option takes whole units, and "250ms" reads as 250 minutes (its pat
 
 The timers are made daemon threads, which the interpreter does not wait for at exit; while a run goes
 on they wake the scheduler as before.
+
+Then the interpreter's teardown: freeing every object of some 1,700 modules took a Snakemake of the
+ICT workflow 0.3-0.8 s after its run was over, as much as a fifth of a no-op rerun. The exit handlers
+run (Snakemake's temporary folders removed, its log closed), then the process ends with the status
+Snakemake gave ``sys.exit`` (:func:`exit_without_teardown`), as the stages do (``core.cli.exit_now``).
 """
 
 from __future__ import annotations
 
+import atexit
+import sys
 import threading
+
+from stages.core.cli import end_process
 
 
 def reevaluate_after(scheduler, delay: float) -> None:
@@ -34,3 +43,34 @@ def exit_without_waiting_for_timers() -> bool:
         return False
     JobScheduler._schedule_reevalutation = reevaluate_after
     return True
+
+
+_ENDING: list = []  # the handler below, once per process however often the workflow is read
+
+
+def exit_without_teardown() -> None:
+    """At exit, run the exit handlers, then end the process with the status Snakemake passed to
+    ``sys.exit``, skipping the interpreter's teardown; a process that ends otherwise (an uncaught
+    exception) is torn down as before."""
+    if _ENDING:
+        return
+    statuses = []
+    system_exit = sys.exit
+
+    def recording_exit(status=None):
+        statuses.append(status)
+        system_exit(status)
+
+    def end() -> None:
+        atexit.unregister(end)
+        if not statuses:
+            return
+        status = statuses[-1]
+        # as the interpreter reads it: None is success, a message (printed already) is failure
+        code = 0 if status is None else status if isinstance(status, int) else 1
+        atexit._run_exitfuncs()  # the handlers registered before this one, which would run after it
+        end_process(code)
+
+    sys.exit = recording_exit
+    atexit.register(end)
+    _ENDING.append(end)

@@ -22,12 +22,12 @@ writes them in the folder layout the workflow reads (``inputs: folders``)::
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from stages.core.cli import exit_now
 from stages.core.landmarks import Landmarks, write_landmarks
 from stages.core.mesh_io import Mesh, MeshWriter, write_mesh
 
@@ -365,4 +365,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -18,12 +18,11 @@ against the performance's own.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.landmarks import Landmarks, closest_points, write_landmarks
 from stages.core.mesh_io import Mesh, MeshWriter, write_mesh
 from stages.datasets.ict_facekit import ICTFaceKit
@@ -132,4 +131,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

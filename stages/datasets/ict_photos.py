@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.landmarks import Landmarks, write_landmarks
 from stages.core.mesh_io import Mesh
 from stages.core.parts import obj_face_names, sphere_fit, sub_mesh
@@ -289,4 +289,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -20,13 +20,12 @@ follows the model's surface point it was made at.
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.landmarks import Landmarks, closest_points, write_landmarks
 from stages.core.mesh_io import Mesh, MeshWriter, write_mesh
 from stages.core.part_motion import SurfacePoints
@@ -184,4 +183,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from stages.core.cli import exit_now
 from stages.core.landmarks import Landmarks, closest_points, write_landmarks
 from stages.core.mesh_io import Mesh, MeshWriter, write_mesh
 from stages.datasets.ict_capture import performance_weights
@@ -146,4 +146,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -56,13 +56,12 @@ import argparse
 import csv
 import io
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import write_json_atomically, write_text_atomically
 from stages.core.mesh_io import Mesh, MeshError, read_mesh
 from stages.core.output_cache import OutputCache, mesh_parts
@@ -491,4 +490,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -17,11 +17,10 @@ import csv
 import html
 import io
 import json
-import sys
 from collections import defaultdict
 from pathlib import Path
 
-from stages.core.cli import run_stage
+from stages.core.cli import exit_now, run_stage
 from stages.core.files import write_text_atomically
 
 # (summary key, column title, format); a column shows only where some row has the figure
@@ -145,4 +144,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -32,11 +32,13 @@ REPORT = "../report"
 
 from stages.core.job_resources import mesh_job, photo_job  # noqa: E402
 from stages.core.mesh_io import USD_SUFFIXES, frame_suffix  # noqa: E402
-from stages.core.snakemake_exit import exit_without_waiting_for_timers  # noqa: E402
+from stages.core.snakemake_exit import exit_without_teardown, exit_without_waiting_for_timers  # noqa: E402
 from stages.datasets.registry import ConfigError, is_photo, resolve_inputs  # noqa: E402
 
-# a finished run exits at once, not a second later (the job rate limiter's timers: the module says why)
+# a finished run exits at once, not a second later (the job rate limiter's timers) nor after the
+# interpreter's teardown: the module says why
 exit_without_waiting_for_timers()
+exit_without_teardown()
 
 RESULTS = Path(config["results_dir"])
 # pictures and scores kept by the content of what made them (stages/core/output_cache.py): an edited
