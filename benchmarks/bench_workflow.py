@@ -9,12 +9,15 @@ identities, one remeshed) in a temporary working directory, then times
 rerun after changing the content of one frame (the middle one, which is
 pictured: its job's pictures and sheets rerun too), and one after changing
 the last frame (not pictured; at 30 frames its job holds no pictured frame,
-the common case of a long capture), each for one target and for both.
+the common case of a long capture), each for one target and for both. The
+no-op and each edit are run three times (each edit a new change of the same
+frame), and the median and the worst are reported: the machine is noisy.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -27,6 +30,8 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.recording import Figures, add_out_argument  # noqa: E402
 from stages.core.mesh_io import read_mesh, write_mesh  # noqa: E402
 from stages.datasets.ict_capture import CAPTURE, TARGETS  # noqa: E402
+
+ROUNDS = 3
 
 
 def run(workdir: Path, cores: int, config: Path, extra: list[str]) -> float:
@@ -51,9 +56,10 @@ def main() -> None:
     figures = Figures("bench_workflow")
     rows = figures.table(
         "runs",
-        "Wall time of `snakemake` on the ICT configuration",
+        f"Wall time of `snakemake` on the ICT configuration; the reruns, median and worst of {ROUNDS}",
         ["targets", "frames", "frames per job", "cores", "cold (s)", "no-op rerun (s)",
-         "one frame edited (s)", "the last frame edited (s)"],
+         "no-op rerun, worst (s)", "one frame edited (s)", "one frame edited, worst (s)",
+         "the last frame edited (s)", "the last frame edited, worst (s)"],
     )  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
@@ -79,17 +85,20 @@ def main() -> None:
             pair_config = workdir / f"pairs{len(targets)}.yaml"
             pair_config.write_text(config.read_text() + f"pairs: {pairs}\n")
             cold = run(workdir, args.cores, pair_config, [])
-            noop = run(workdir, args.cores, pair_config, [])
-            edits = []
+            reruns = [[run(workdir, args.cores, pair_config, []) for _ in range(ROUNDS)]]
             for edited in (frame, last):
-                mesh = read_mesh(edited)
-                write_mesh(mesh.with_vertices(mesh.vertices * 1.0001), edited)
-                edits.append(run(workdir, args.cores, pair_config, []))
+                times = []
+                for _ in range(ROUNDS):
+                    mesh = read_mesh(edited)
+                    write_mesh(mesh.with_vertices(mesh.vertices * 1.0001), edited)
+                    times.append(run(workdir, args.cores, pair_config, []))
+                reruns.append(times)
+            noop, edit, edit_last = (statistics.median(times) for times in reruns)
             print(f"{len(targets)} target(s), {args.frames} frames in jobs of {args.frames_per_job}, "
-                  f"--cores {args.cores}: cold {cold:.1f} s, no-op rerun {noop:.1f} s, "
-                  f"one frame edited {edits[0]:.1f} s, the last frame edited {edits[1]:.1f} s")  # fmt: skip
-            rows.append([len(targets), args.frames, args.frames_per_job, args.cores,
-                         round(cold, 1), round(noop, 1), round(edits[0], 1), round(edits[1], 1)])  # fmt: skip
+                  f"--cores {args.cores}: cold {cold:.1f} s; median of {ROUNDS}: no-op rerun {noop:.1f} s, "
+                  f"one frame edited {edit:.1f} s, the last frame edited {edit_last:.1f} s")  # fmt: skip
+            row = [len(targets), args.frames, args.frames_per_job, args.cores, round(cold, 1)]
+            rows.append(row + [round(f(times), 1) for times in reruns for f in (statistics.median, max)])
             for path in (workdir / "results").glob("*"):
                 subprocess.run(["rm", "-rf", str(path)], check=True)
     figures.write(args.out)
