@@ -206,7 +206,12 @@ def test_a_finished_run_exits_without_waiting_for_the_schedulers_timers():
 
 @pytest.mark.parametrize(
     ("ending", "status", "message"),
-    [("sys.exit(0)", 0, ""), ("sys.exit(3)", 3, ""), ("sys.exit('it failed')", 1, "it failed")],
+    [
+        ("sys.exit(0)", 0, ""),
+        ("sys.exit(3)", 3, ""),
+        ("sys.exit('it failed')", 1, "it failed"),
+        ("\ntry:\n    sys.exit(0)\nexcept SystemExit:\n    raise ValueError('late')", 1, "ValueError: late"),
+    ],
 )
 def test_a_snakemake_process_ends_with_its_status_and_exit_handlers(tmp_path, ending, status, message):
     """The workflow ends its Snakemake without the interpreter's teardown (core.snakemake_exit): the status
@@ -218,7 +223,7 @@ def test_a_snakemake_process_ends_with_its_status_and_exit_handlers(tmp_path, en
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == status
     assert done.stdout and not Path(done.stdout).exists()
-    assert done.stderr.strip() == message
+    assert done.stderr.strip().splitlines()[-1:] == ([message] if message else [])
 
 
 def test_a_stage_ends_with_its_status_and_its_output(tmp_path):

@@ -55,11 +55,15 @@ def exit_without_teardown() -> None:
     if _ENDING:
         return
     statuses = []
-    system_exit = sys.exit
+    system_exit, excepthook = sys.exit, sys.excepthook
 
     def recording_exit(status=None):
         statuses.append(status)
         system_exit(status)
+
+    def uncaught(*exception):
+        statuses.clear()  # the process ends in this exception, not with a status given before it
+        excepthook(*exception)
 
     def end() -> None:
         atexit.unregister(end)
@@ -71,6 +75,6 @@ def exit_without_teardown() -> None:
         atexit._run_exitfuncs()  # the handlers registered before this one, which would run after it
         end_process(code)
 
-    sys.exit = recording_exit
+    sys.exit, sys.excepthook = recording_exit, uncaught
     atexit.register(end)
     _ENDING.append(end)
