@@ -34,8 +34,9 @@ def run_stage(
 
 def exit_now(status: int) -> None:
     """End a stage's process with ``status``: its exit handlers run and its output is flushed, but the
-    interpreter is not torn down (every module's objects freed, the native libraries' destructors run),
-    which cost a transfer job of the ICT workflow 0.17 s of its 3.0-3.4 s (measured twice each way).
+    interpreter is not torn down (every module's objects freed, the native libraries' destructors run):
+    a transfer job of the ICT workflow lived 0.41-0.45 s after its ``main`` ended, 0.23-0.25 s without
+    the teardown (measured twice each way).
     Where a thread of its own still runs, the process exits as ``sys.exit`` would, waiting for it."""
     main = threading.main_thread()
     if any(t is not main and not t.daemon and t.is_alive() for t in threading.enumerate()):
