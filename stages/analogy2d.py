@@ -683,9 +683,16 @@ def analogy(geometry: FrameGeometry, method: str, shared: SharedSystem | None = 
 # -- command line ----------------------------------------------------------------------------------
 
 
+# A result frame is a PNG of zlib's level 3: on a 720p frame 0.036 s and 373 KB, against 0.088 s and 337 KB
+# at OpenImageIO's default (6), the same pixels (best of 5 writes, one core; levels 1, 2, 4 and 5 took
+# 0.043, 0.045, 0.045 and 0.065 s). A video's 300 frames are then 11 % larger, and written 15 s sooner.
+RESULT_PNG_COMPRESSION = 3
+
 # The warped pictures of --intermediates are PNGs of zlib's fastest level: on a 720p frame 0.041 s each
 # and 505 KB, against 0.093 s and 442 KB at the default level (6; core.image_io's row filter either way);
 # two of them a frame had cost a video more than its factorizations did.
+# The workflow leaves them out with its pictures (config `pictures: false`, --no-warped-pictures): they
+# are pictures to look at, as the 3D pictures are, and bench_video's video made 600 of them, 270 MB.
 INTERMEDIATE_PNG_COMPRESSION = 1
 
 
@@ -702,6 +709,12 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         help="also write the landmarks used (the landmarks.json schema: correct them and put them beside the "
         "photos to override) and, per frame, the warped target and the source warped to the expression",
+    )
+    parser.add_argument(
+        "--no-warped-pictures",
+        action="store_true",
+        help="with --intermediates, write the landmarks alone (and remove these frames' warped pictures "
+        "of an earlier run): the workflow's `pictures: false`",
     )
     parser.add_argument("--target-landmarks-out", type=Path, help="also write the target's landmarks used")
 
@@ -728,12 +741,20 @@ def main(argv: list[str] | None = None) -> int:
         for (path, image, landmarks), shared in zip(frames, shared_systems(regions), strict=True):
             geometry = frame_geometry(source, source_landmarks, image, landmarks, target, target_landmarks)
             result = analogy(geometry, args.method, shared)
-            write_image(args.out_dir / f"{path.stem}{args.suffix}", result, info)
+            write_image(
+                args.out_dir / f"{path.stem}{args.suffix}",
+                result,
+                info,
+                png_compression=RESULT_PNG_COMPRESSION,
+            )
             if keep:
                 write_landmarks(landmarks, keep / "landmarks" / f"{path.stem}.json")
                 for name, image in (("target", geometry.target_warped), ("source", geometry.source_warped)):
-                    write_image(keep / f"{path.stem}_{name}_warped.png", image,
-                                png_compression=INTERMEDIATE_PNG_COMPRESSION)  # fmt: skip
+                    warped = keep / f"{path.stem}_{name}_warped.png"
+                    if args.no_warped_pictures:
+                        warped.unlink(missing_ok=True)  # not left to be taken for this run's
+                    else:
+                        write_image(warped, image, png_compression=INTERMEDIATE_PNG_COMPRESSION)
         print(f"{args.method}: {len(frames)} frames to {args.out_dir}", file=sys.stderr)
 
     return run_stage(parser, argv, work, errors=(ImageError, LandmarkError, ValueError))

@@ -40,6 +40,7 @@ import numpy as np
 from stages.core.cli import exit_now, run_stage
 from stages.core.files import atomic_path, write_json_atomically
 from stages.core.landmarks import LandmarkError, write_landmarks
+from stages.core.overlap import Background
 from stages.core.video import VideoError, frame_names, read_frames, video_info
 
 # One-euro filter: the cutoff (Hz) of a still face, how fast it rises with the points' speed (eye distances
@@ -106,18 +107,27 @@ def unpack(video: Path, out_dir: Path) -> list[Path]:
     info = video_info(video)
     names = frame_names(info["frames"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths, points = [], []
-    for k, rgb in enumerate(read_frames(video)):
-        if k >= len(names):
-            raise VideoError(
-                f"{video}: holds more frames than its container says ({len(names)}); re-encode it"
-            )
-        path = out_dir / f"{names[k]}.png"
+
+    def write_png(path: Path, rgb: np.ndarray) -> None:
         with atomic_path(path) as tmp:  # whole or not at all, as every file a stage writes
-            cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-        found = facemesh_points(rgb)
-        points.append(None if found is None else found * [rgb.shape[1], rgb.shape[0]])
-        paths.append(path)
+            if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+                raise VideoError(f"{path}: OpenCV cannot write this frame there (disk full? permissions?)")
+
+    paths, points = [], []
+    # each frame's PNG is written on a thread of its own while this one decodes and finds the landmarks
+    # of the next: bench_video's 300 frames of 720p video 7.0-10.2 s -> 5.7-7.2 s (three runs each,
+    # alternating), the same files
+    with Background() as background:
+        for k, rgb in enumerate(read_frames(video)):
+            if k >= len(names):
+                raise VideoError(
+                    f"{video}: holds more frames than its container says ({len(names)}); re-encode it"
+                )
+            path = out_dir / f"{names[k]}.png"
+            background.submit(write_png, path, rgb)
+            found = facemesh_points(rgb)
+            points.append(None if found is None else found * [rgb.shape[1], rgb.shape[0]])
+            paths.append(path)
     if len(paths) < len(names):
         raise VideoError(
             f"{video}: {len(paths)} frames decoded of the {len(names)} its container says; re-encode it"

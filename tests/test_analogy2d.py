@@ -159,7 +159,7 @@ def test_a_source_that_brightens_brightens_the_targets_face_without_a_seam(photo
     assert max(down.max(), across.max()) < 0.02, (down.max(), across.max())
 
 
-def test_the_stage_writes_the_targets_size_and_bit_depth(photo, tmp_path):
+def test_the_stage_writes_the_targets_size_and_bit_depth_and_its_warped_pictures(photo, tmp_path):
     rgb, landmarks = photo
     expressive, expressive_landmarks = expressive_version(rgb, landmarks)
     import json
@@ -180,11 +180,22 @@ def test_the_stage_writes_the_targets_size_and_bit_depth(photo, tmp_path):
         }
         path.with_suffix(".landmarks.json").write_text(json.dumps(data))
     neutral, frame = str(tmp_path / "neutral.png"), str(tmp_path / "frames" / "smile.png")
-    code = analogy2d.main(["--source-neutral", neutral, "--source-frames", frame, "--target-neutral", neutral,
-                           "--out-dir", str(tmp_path / "out")])  # fmt: skip
-    assert code == 0
+    kept = tmp_path / "intermediates"
+    argv = ["--source-neutral", neutral, "--source-frames", frame, "--target-neutral", neutral,
+            "--out-dir", str(tmp_path / "out"), "--intermediates", str(kept)]  # fmt: skip
+    assert analogy2d.main(argv) == 0
     result, info = read_image(tmp_path / "out" / "smile.png")
     assert result.shape == rgb.shape and info.format == "uint16"
+    warped = ["smile_source_warped.png", "smile_target_warped.png"]
+    assert sorted(p.name for p in kept.glob("*.png")) == warped
+    assert read_image(kept / "smile_target_warped.png")[0].shape == rgb.shape
+    # without the pictures (the workflow's `pictures: false`): the landmarks alone, and the pictures the
+    # first run left are gone rather than taken for this run's
+    landmarks_before = (kept / "landmarks" / "smile.json").read_bytes()
+    assert analogy2d.main([*argv, "--no-warped-pictures"]) == 0
+    assert not list(kept.glob("*.png"))
+    assert (kept / "landmarks" / "smile.json").read_bytes() == landmarks_before
+    assert read_image(tmp_path / "out" / "smile.png")[0].tolist() == result.tolist()
 
 
 def test_landmarks_outside_the_image_are_refused(photo, tmp_path):

@@ -109,6 +109,38 @@ def test_an_unreadable_video_is_named_before_any_job_and_by_the_stage(tmp_path):
     assert sorted(p.name for p in capture.iterdir()) == ["frames.mp4", "neutral.png"]  # nothing written
 
 
+def test_a_frame_that_cannot_be_written_or_read_is_named(tmp_path, capsys, monkeypatch):
+    """The frames' PNGs are written (video_capture) and read (animation_video) on threads beside the
+    stage's own work: a frame that fails there is still the stage's error, naming the file, and nothing
+    is left half written."""
+    import cv2
+
+    from stages import animation_video, video_capture
+
+    write_video(tmp_path / "frames.mp4", still_frames(6, noise=0.0))
+    out = tmp_path / "out"
+    write = cv2.imwrite
+    # frame 3's write fails as on a full disk (OpenCV says so by returning False)
+    monkeypatch.setattr(cv2, "imwrite", lambda path, image: ".f0003." not in path and write(path, image))
+    assert video_capture.main(["--video", str(tmp_path / "frames.mp4"), "--out-dir", str(out)]) == 2
+    assert "f0003.png: OpenCV cannot write this frame" in capsys.readouterr().err
+    assert not (out / "video.json").exists() and not (out / "f0003.png").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    monkeypatch.setattr(cv2, "imwrite", write)
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for k in range(6):
+        cv2.imwrite(str(frames / f"f{k:04d}.png"), still_frames(1, noise=0.0)[0])
+    (frames / "f0004.png").write_bytes(b"not a picture")
+    (tmp_path / "video.json").write_text(json.dumps({"fps": FPS}))
+    argv = ["--frames-dir", str(frames), "--video-info", str(tmp_path / "video.json")]
+    assert animation_video.main([*argv, "--out", str(tmp_path / "animation.mp4")]) == 2
+    assert "f0004.png: not a" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+    assert not (tmp_path / "animation.mp4").exists()
+
+
 def test_a_video_capture_runs_through_the_workflow_into_an_animation_at_its_frame_rate(tmp_path):
     """A capture folder with neutral.png and frames.mp4: its frames are unpacked under the results (the
     capture folder is left alone), each result frame is a PNG, and animation.mp4 holds them all at the
@@ -135,6 +167,12 @@ def test_a_video_capture_runs_through_the_workflow_into_an_animation_at_its_fram
     ]
     frames = sorted((results / "someone" / "frames").glob("*.png"))
     assert [p.name for p in frames] == [f"f{k:04d}.png" for k in range(4)]
+    # pictures: false leaves out the warped pictures, and keeps the landmarks the jobs used
+    intermediates = results / "someone" / "intermediates"
+    assert sorted(p.name for p in (intermediates / "landmarks").glob("f*.json")) == [
+        f"f{k:04d}.json" for k in range(4)
+    ]
+    assert not list(intermediates.glob("*.png"))
     video = cv2.VideoCapture(str(results / "someone" / "animation.mp4"))
     assert video.get(cv2.CAP_PROP_FPS) == 12.0
     decoded = []

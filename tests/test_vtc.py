@@ -302,6 +302,35 @@ def test_frames_of_one_pattern_are_analysed_once_and_each_solves_as_alone():
         VTCSolver(grid, fixed=~frees[0], unknowns=frees[1])
 
 
+def test_a_repeated_pattern_gives_feral_the_same_matrix_bit_for_bit():
+    """RepeatedFactor sets a new matrix's values into the last one's CscMatrix where the pattern is the
+    same (rather than sorting its triplets anew): feral gets what from_scipy makes, entry for entry, on
+    the same pattern again, on a pattern of its own, and on the first pattern once more."""
+    import feral
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(5)
+
+    def system(pattern_seed: int, values_seed: int) -> sp.csr_matrix:
+        b = sp.random(300, 300, density=0.02, random_state=pattern_seed, format="csr")
+        b.data = np.random.default_rng(values_seed).normal(size=b.nnz)
+        # B B^T in floating point need not be symmetric in its last bits: the lower triangle is read
+        return (b @ b.T + sp.identity(300) * rng.uniform(1, 2)).tocsr()
+
+    repeated = RepeatedFactor()
+    last_given, last_seed = None, None
+    for pattern_seed, values_seed in [(1, 1), (1, 2), (1, 3), (2, 4), (2, 5), (1, 6)]:
+        matrix = system(pattern_seed, values_seed)
+        given, expected = repeated.matrix(matrix), feral.from_scipy(matrix, symmetric="full")
+        assert (given is last_given) == (pattern_seed == last_seed)  # the values set into the last one
+        last_given, last_seed = given, pattern_seed
+        for field in ("indptr", "row_idx", "values"):
+            assert np.array_equal(getattr(given, field)(), getattr(expected, field)()), (pattern_seed, field)
+        status, _ = repeated.solver.factor(given)
+        assert status == feral.FactorStatus.SUCCESS
+    assert repeated.solver.symbolic_call_count == 3  # one analysis per change of pattern
+
+
 @pytest.mark.parametrize("region", ["face", "head"])
 def test_ict_self_mapping_is_exact_for_real_expressions(ict, region):
     names = ["jawOpen", "eyeBlink_L", "mouthSmile_R", "browInnerUp_L"]

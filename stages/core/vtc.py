@@ -675,6 +675,36 @@ class RepeatedFactor:
         import feral
 
         self.solver = feral.Solver()
+        self._pattern: tuple[np.ndarray, np.ndarray] | None = None  # the last matrix's (indptr, indices)
+        self._lower: np.ndarray | None = None  # its lower triangle's entries, in feral's (CSC) order
+        self._matrix = None  # feral's CscMatrix of that pattern
+
+    def matrix(self, matrix: sp.csr_matrix):
+        """feral's matrix of ``matrix`` (a symmetric CSR with sorted indices), as
+        ``feral.from_scipy(matrix, symmetric="full")`` makes it: where the pattern is the last one's, its
+        values are set into the last CscMatrix, in the order found once, instead of sorting the
+        triplets anew (0.015-0.025 s of a 720p frame's 62.5k unknowns). The same matrix, bit for bit."""
+        import feral
+
+        pattern = (matrix.indptr, matrix.indices)
+        if self._pattern is not None and all(map(np.array_equal, pattern, self._pattern)):
+            self._matrix.set_values(matrix.data[self._lower])
+            return self._matrix
+        built = feral.from_scipy(matrix, symmetric="full")
+        rows = np.repeat(np.arange(matrix.shape[0]), np.diff(matrix.indptr))
+        lower = np.flatnonzero(rows >= matrix.indices)
+        lower = lower[np.lexsort((rows[lower], matrix.indices[lower]))]  # by column, then row
+        columns = np.bincount(matrix.indices[lower], minlength=matrix.shape[0])
+        if (
+            np.array_equal(built.indptr(), np.concatenate([[0], np.cumsum(columns)]))
+            and np.array_equal(built.row_idx(), rows[lower])
+            and np.array_equal(built.values(), matrix.data[lower])
+        ):
+            self._pattern = (matrix.indptr.copy(), matrix.indices.copy())
+            self._lower, self._matrix = lower, built
+        else:  # duplicate entries, which feral sums: no order to keep
+            self._pattern = None
+        return built
 
 
 def factorize_spd(matrix: sp.spmatrix, solves: int | None = None, repeated: RepeatedFactor | None = None):
@@ -704,7 +734,10 @@ def factorize_spd(matrix: sp.spmatrix, solves: int | None = None, repeated: Repe
         import feral
 
         solver = repeated.solver if repeated is not None else feral.Solver()
-        status, inertia = solver.factor(feral.from_scipy(matrix, symmetric="full"))
+        factored = (
+            repeated.matrix(matrix) if repeated is not None else feral.from_scipy(matrix, symmetric="full")
+        )
+        status, inertia = solver.factor(factored)
         if status != feral.FactorStatus.SUCCESS or inertia.n_pos != n:
             raise ValueError(f"the matrix is not positive definite ({inertia})")
 

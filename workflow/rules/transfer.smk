@@ -81,6 +81,7 @@ rule analogy2d:
     params:
         intermediates=method_file("intermediates"),
         method=lambda w: METHOD_OF_DIR[w.method_dir],
+        warped_pictures="" if config["pictures"] else " --no-warped-pictures",
     resources:
         # from the photos' sizes (stages/core/job_resources.py)
         mem_mb=lambda w: photo_job(source_neutral(w), target_neutral(w), len(chunk_frames(w)))["mem_mb"],
@@ -88,8 +89,8 @@ rule analogy2d:
     shell:
         "python -m stages.analogy2d --source-neutral {input.neutral:q} --source-frames {input.frames:q}"
         " --target-neutral {input.target:q} --out-dir {output.frames:q} --method {params.method}"
-        " --intermediates {params.intermediates:q} --target-landmarks-out {output.landmarks:q}"
-        " 2> {log:q}"
+        " --intermediates {params.intermediates:q}{params.warped_pictures}"
+        " --target-landmarks-out {output.landmarks:q} 2> {log:q}"
 
 
 rule frames:

@@ -141,7 +141,7 @@ properties:
   pictures:
     type: boolean
     default: true
-    description: "shaded views (`pictures/`), error heat maps where a reference is given, and side-by-side sheets (`sheets/`) of the pictured frames"
+    description: "shaded views (`pictures/`), error heat maps where a reference is given, and side-by-side sheets (`sheets/`) of the pictured frames; in 2D the warped pictures of `intermediates/`"
   preview:
     type: boolean
     default: false
