@@ -339,10 +339,19 @@ def residual_motion(
 
 
 def follow(where: np.ndarray, flow: np.ndarray) -> np.ndarray:
-    """A backward map (H, W, 2) that reads, at each pixel, where ``where`` reads at that pixel + ``flow``."""
-    h, w = where.shape[:2]
-    xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    return remap(where, (np.stack([xs, ys], -1) + flow).astype(np.float32))
+    """A backward map (H, W, 2) that reads, at each pixel, where ``where`` reads at that pixel + ``flow``.
+
+    Only the box of the pixels that ``flow`` moves is remapped: elsewhere a pixel reads ``where`` at its
+    own place, which bilinear interpolation gives exactly (weights 1, 0, 0, 0). The same floats as
+    remapping the whole frame; the flow reaches a face and some context, a tenth of a 720p frame."""
+    moved = np.any(flow != 0, axis=-1)
+    out = np.array(where, dtype=np.float32)
+    if not moved.any():
+        return out
+    rows, cols = crop_box(moved, 0)
+    ys, xs = np.mgrid[rows, cols].astype(np.float32)
+    out[rows, cols] = remap(where, (np.stack([xs, ys], -1) + flow[rows, cols]).astype(np.float32))
+    return out
 
 
 # -- what the source shows and the target's photo cannot (beyond the paper) ------------------------
@@ -481,12 +490,19 @@ def exterior_luminance(
                                 (0, 0), sigma / shrink)  # fmt: skip
 
     ratio = (low_pass(expressive_y) + 1e-3) / (low_pass(source_y) + 1e-3)
+    # The change is read on the box where the fade reaches alone: beyond it the fade is 0 and a pixel
+    # keeps target_y (times 1.0, exactly). (The distances are the whole frame's: OpenCV's, taken on the
+    # box, differed from them in the last bit.)
+    fading = EXTERIOR_FADE * geometry.eye_distances[1]
+    rows, cols = crop_box(geometry.face, int(np.ceil(FACE_MARGIN + fading)) + 1)
     # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
-    at = (geometry.target_to_source + 0.5) * [small[0] / ws, small[1] / hs] - 0.5
+    at = (geometry.target_to_source[rows, cols] + 0.5) * [small[0] / ws, small[1] / hs] - 0.5
     change = remap(ratio, at.astype(np.float32)) - 1.0
-    away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)
-    fade = np.clip(1.0 - (away - FACE_MARGIN) / (EXTERIOR_FADE * geometry.eye_distances[1]), 0.0, 1.0)
-    return target_y * (1.0 + change * fade)
+    away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)[rows, cols]
+    fade = np.clip(1.0 - (away - FACE_MARGIN) / fading, 0.0, 1.0)
+    out = target_y.copy()
+    out[rows, cols] = target_y[rows, cols] * (1.0 + change * fade)
+    return out
 
 
 # What the source keeps still, the target keeps still (as 3D's stages.retarget.hold_still): where the
@@ -532,10 +548,16 @@ def hold_still(solved_y: np.ndarray, geometry: FrameGeometry, target_y: np.ndarr
     reach = 2 * max(1, round(HOLD_REACH * geometry.eye_distances[0])) + 1
     near = cv2.dilate(np.abs(change), np.ones((reach, reach), np.uint8))  # the largest change around
     hold = np.clip((STILL_FADE_CHANGE - near) / (STILL_FADE_CHANGE - STILL_CHANGE), 0.0, 1.0)
-    where = geometry.target_to_source.astype(np.float32)
+    # read on the face's box alone: the rest keeps solved_y (each pixel's interpolation is its own)
+    rows, cols = crop_box(geometry.face, 0)
+    where = geometry.target_to_source[rows, cols].astype(np.float32)
     hold, change = remap(hold, where), remap(change, where)
-    held = solved_y + hold * (target_y + change - solved_y)
-    return np.where(geometry.face, held, solved_y)
+    solved = solved_y[rows, cols]
+    out = solved_y.copy()
+    out[rows, cols] = np.where(
+        geometry.face[rows, cols], solved + hold * (target_y[rows, cols] + change - solved), solved
+    )
+    return out
 
 
 # Frames of one capture are solved on one system's pattern while the union of their solved regions
