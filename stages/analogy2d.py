@@ -342,8 +342,8 @@ def follow(where: np.ndarray, flow: np.ndarray) -> np.ndarray:
     """A backward map (H, W, 2) that reads, at each pixel, where ``where`` reads at that pixel + ``flow``.
 
     Only the box of the pixels that ``flow`` moves is remapped: elsewhere a pixel reads ``where`` at its
-    own place, which bilinear interpolation gives exactly (weights 1, 0, 0, 0). The same floats as
-    remapping the whole frame; the flow reaches a face and some context, a tenth of a 720p frame."""
+    own place, which bilinear interpolation gives exactly (weights 1, 0, 0, 0): the same floats as
+    remapping the whole frame (residual_motion's flow reaches the face and its context alone)."""
     moved = np.any(flow != 0, axis=-1)
     out = np.array(where, dtype=np.float32)
     if not moved.any():
@@ -707,14 +707,14 @@ def analogy(geometry: FrameGeometry, method: str, shared: SharedSystem | None = 
 
 # A result frame is a PNG of zlib's level 3: on a 720p frame 0.036 s and 373 KB, against 0.088 s and 337 KB
 # at OpenImageIO's default (6), the same pixels (best of 5 writes, one core; levels 1, 2, 4 and 5 took
-# 0.043, 0.045, 0.045 and 0.065 s). A video's 300 frames are then 11 % larger, and written 15 s sooner.
+# 0.043, 0.045, 0.045 and 0.065 s). A video's 300 frames are then 11 % larger, and take 15 job-seconds less.
 RESULT_PNG_COMPRESSION = 3
 
 # The warped pictures of --intermediates are PNGs of zlib's fastest level: on a 720p frame 0.041 s each
 # and 505 KB, against 0.093 s and 442 KB at the default level (6; core.image_io's row filter either way);
 # two of them a frame had cost a video more than its factorizations did.
 # The workflow leaves them out with its pictures (config `pictures: false`, --no-warped-pictures): they
-# are pictures to look at, as the 3D pictures are, and bench_video's video made 600 of them, 270 MB.
+# are pictures to look at, as the 3D pictures are, and bench_video's video made 600 of them, 264 MB.
 INTERMEDIATE_PNG_COMPRESSION = 1
 
 
