@@ -6,7 +6,11 @@ with moved vertices (same vertex count and faces) at the neutral's scale (a
 frame several times larger or smaller is another unit, not an expression).
 Photos must be readable, complete images, a capture's frames of its
 neutral's size, and any landmark file beside them (``landmarks.json`` beside
-a neutral, ``<frame>.landmarks.json`` beside a frame) valid. A problem stops
+a neutral, ``<frame>.landmarks.json`` beside a frame) valid. A capture given
+as one video (``--video``) is checked once, before it is unpacked: its
+neutral as a photo, and the video's frame size, as its container gives it,
+against the neutral's. Its frames are then this project's own PNGs
+(stages/video_capture.py), which the analogy reads and checks again. A problem stops
 the workflow with one message naming the file and saying what to do; inputs
 are only read, never modified.
 
@@ -16,6 +20,7 @@ so a mesh's vertex count is compared with the count its file declares, and an
 OBJ whose last line is cut off is refused.
 
     python -m stages.check_inputs --neutral N.obj [--frames F1.obj ...] --out checked.json
+    python -m stages.check_inputs --neutral N.png --video frames.mp4 --out checked.json
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ from stages.core.mesh_io import (
     read_mesh,
     read_mesh_header,
 )
+from stages.core.video import VideoError, video_info
 from stages.core.vtc import DegenerateMeshError, check_finite
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr")
@@ -203,20 +209,40 @@ def check_photos(neutral_path: Path, frame_paths: list[Path]) -> dict:
     return {"kind": "photo", "width": width, "height": height, "frames": len(frame_paths)}
 
 
+def check_video(neutral_path: Path, video_path: Path) -> dict:
+    """A video capture: its neutral photo, and the video's frames of the neutral's size."""
+    report = check_photos(neutral_path, [])
+    info = video_info(video_path)
+    width, height = info["size"]
+    if (width, height) != (report["width"], report["height"]):
+        raise ImageError(
+            f"{video_path}: the video's frames are {width} x {height} pixels and the capture's neutral "
+            f"{neutral_path.name} is {report['width']} x {report['height']}; a capture's photos must all "
+            "have one size (they are not resized): give a neutral of the video's size, such as one of its "
+            "frames"
+        )
+    return report | {"frames": info["frames"], "video": video_path.name}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.check_inputs", description=__doc__.split("\n")[0])
     parser.add_argument("--neutral", required=True, type=Path)
     parser.add_argument("--frames", nargs="*", type=Path, default=[])
+    parser.add_argument("--video", type=Path, help="the capture's frames as one video (with a photo neutral)")
     parser.add_argument("--out", required=True, type=Path)
 
     def work(args: argparse.Namespace) -> None:
-        if args.neutral.suffix.lower() in IMAGE_SUFFIXES:
+        if args.video is not None:
+            report = check_video(args.neutral, args.video)
+        elif args.neutral.suffix.lower() in IMAGE_SUFFIXES:
             report = check_photos(args.neutral, args.frames)
         else:
             report = check_meshes(args.neutral, args.frames)
         write_json_atomically(args.out, report)
 
-    return run_stage(parser, argv, work, errors=(MeshError, ImageError, DegenerateMeshError, LandmarkError))
+    return run_stage(
+        parser, argv, work, errors=(MeshError, ImageError, DegenerateMeshError, LandmarkError, VideoError)
+    )
 
 
 if __name__ == "__main__":

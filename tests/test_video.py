@@ -109,6 +109,30 @@ def test_an_unreadable_video_is_named_before_any_job_and_by_the_stage(tmp_path):
     assert sorted(p.name for p in capture.iterdir()) == ["frames.mp4", "neutral.png"]  # nothing written
 
 
+def test_a_video_is_checked_once_against_its_neutral_before_it_is_unpacked(tmp_path, capsys):
+    """The workflow's check_video: the neutral's size against the video's, from the container alone."""
+    import cv2
+
+    from stages.check_inputs import main
+
+    capture = tmp_path / "talk"
+    capture.mkdir()
+    neutral = london("london_001_neutral")
+    cv2.imwrite(str(capture / "neutral.png"), neutral)
+    write_video(capture / "frames.mp4", [neutral] * 3)
+    args = ["--neutral", str(capture / "neutral.png"), "--video", str(capture / "frames.mp4")]
+    assert main([*args, "--out", str(tmp_path / "checked.json")]) == 0
+    height, width = neutral.shape[:2]
+    report = json.loads((tmp_path / "checked.json").read_text())
+    assert report == {"kind": "photo", "width": width, "height": height, "frames": 3, "video": "frames.mp4"}
+    cv2.imwrite(str(capture / "neutral.png"), neutral[:-20])  # a neutral cropped after the video was made
+    assert main([*args, "--out", str(tmp_path / "refused.json")]) == 2
+    said = capsys.readouterr().err
+    assert "frames.mp4" in said and "a capture's photos must all have one size" in said, said
+    assert f"{width} x {height - 20}" in said and not (tmp_path / "refused.json").exists()
+    assert sorted(p.name for p in capture.iterdir()) == ["frames.mp4", "neutral.png"]
+
+
 def test_a_frame_that_cannot_be_written_or_read_is_named(tmp_path, capsys, monkeypatch):
     """The frames' PNGs are written (video_capture) and read (animation_video) on threads beside the
     stage's own work: a frame that fails there is still the stage's error, naming the file, and nothing
@@ -162,6 +186,8 @@ def test_a_video_capture_runs_through_the_workflow_into_an_animation_at_its_fram
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert sorted(p.name for p in capture.iterdir()) == ["frames.mp4", "neutral.png"]
     results = tmp_path / "results" / "talk"
+    # checked once, as a video, not per chunk of the frames the workflow itself unpacked
+    assert sorted(p.name for p in (results / "checks").iterdir()) == ["video.json"]
     assert sorted(p.name for p in (results / "video_frames").glob("*.png")) == [
         f"f{k:04d}.png" for k in range(4)
     ]

@@ -290,8 +290,15 @@ def labels(w):
 # -- the correspondence rules' inputs (correspondence.smk) ----------------------------------
 
 
+def frames_checked(capture, chunk):
+    """The check a job of a capture's frames waits for: its chunk's, or a video capture's one check."""
+    if capture in INPUTS.video_captures:
+        return at(rules.check_video.output[0], capture=capture)
+    return at(rules.check_frames.output[0], capture=capture, chunk=chunk)
+
+
 def capture_checks(w):
-    return [at(rules.check_frames.output[0], capture=w.capture, chunk=c) for c in capture_chunks(w.capture)]
+    return list(dict.fromkeys(frames_checked(w.capture, c) for c in capture_chunks(w.capture)))
 
 
 

@@ -22,6 +22,29 @@ rule check_frames:
         " --out {output:q} 2> {log:q}"
 
 
+rule check_video:
+    """A capture given as one video, checked once, on the other core while it is unpacked, rather than
+    per chunk of the frames the unpacking writes: its neutral, and the video's frame size against the
+    neutral's. Those frames are the workflow's own PNGs, which stages.analogy2d reads and checks again.
+    bench_video's 300 frames, ddce1c3 and this alternating, cold: the 12 chunk checks took 9.8
+    job-seconds and the first analogy jobs started 8.7 s into the run; with this check (0.2-0.3 s)
+    they start at 4.4-6.3 s, and the runs took 176.0 and 152.1 s against 184.8 and 162.7 s, with
+    every result file the same."""
+    input:
+        neutral=source_neutral,
+        video=lambda w: INPUTS.video_captures[w.capture],
+        landmarks=lambda w: photo_landmark_files(w.capture, []),
+    output:
+        capture_file("checks/video.json"),
+    conda:
+        CONDA_ENV
+    log:
+        capture_file("logs/check_video.log"),
+    shell:
+        "python -m stages.check_inputs --neutral {input.neutral:q} --video {input.video:q}"
+        " --out {output:q} 2> {log:q}"
+
+
 rule check_target:
     input:
         neutral=target_neutral,

@@ -62,7 +62,7 @@ rule transfer:
 
 rule analogy2d:
     input:
-        checked=lambda w: at(rules.check_frames.output[0], capture=w.capture, chunk=w.chunk),
+        checked=lambda w: frames_checked(w.capture, w.chunk),
         checked_target=rules.check_target.output[0],
         neutral=source_neutral,
         frames=chunk_frames,
