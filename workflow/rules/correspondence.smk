@@ -28,8 +28,8 @@ rule check_video:
     neutral's. Those frames are the workflow's own PNGs, which stages.analogy2d reads and checks again.
     bench_video's 300 frames, ddce1c3 and this alternating, cold: the 12 chunk checks took 9.8
     job-seconds and the first analogy jobs started 8.7 s into the run; with this check (0.2-0.3 s)
-    they start at 4.4-6.3 s, and the runs took 176.0 and 152.1 s against 184.8 and 162.7 s, with
-    every result file the same."""
+    they start at 4.4-6.3 s, and the runs took 176.0, 152.1 and 131.9 s against 184.8, 162.7 and
+    142.0 s, with every result file the same."""
     input:
         neutral=source_neutral,
         video=lambda w: INPUTS.video_captures[w.capture],
