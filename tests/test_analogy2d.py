@@ -198,6 +198,34 @@ def test_the_stage_writes_the_targets_size_and_bit_depth_and_its_warped_pictures
     assert read_image(tmp_path / "out" / "smile.png")[0].tolist() == result.tolist()
 
 
+@pytest.mark.parametrize(
+    "channels, suffix", [(3, ".png"), (4, ".png"), (1, ".png"), (2, ".png"), (3, ".jpg")]
+)
+def test_an_8_bit_photo_reads_as_openimageios_own_floats(tmp_path, channels, suffix):
+    """read_image takes an 8-bit file's bytes and scales them itself (faster): every level, with or
+    without alpha, gives the bits OpenImageIO's conversion to float gives, in contiguous arrays."""
+    import OpenImageIO as oiio
+
+    levels = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    stored = np.stack([np.roll(levels, k, axis=1) for k in range(channels)], axis=2)
+    path = tmp_path / f"levels{suffix}"
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(16, 16, channels, oiio.UINT8))
+    out.write_image(stored)
+    out.close()
+    image = oiio.ImageInput.open(str(path))
+    floats = np.asarray(image.read_image(oiio.FLOAT)).reshape(16, 16, channels)
+    image.close()
+    rgb, info = read_image(path)
+    colour = floats[..., : 3 if channels >= 3 else 1]
+    np.testing.assert_array_equal(rgb, np.repeat(colour, 3 // colour.shape[2], axis=2))
+    assert rgb.dtype == np.float32 and rgb.flags.c_contiguous and info.format == "uint8"
+    if channels in (2, 4):
+        np.testing.assert_array_equal(info.alpha, floats[..., -1])
+    else:
+        assert info.alpha is None
+
+
 def test_landmarks_outside_the_image_are_refused(photo, tmp_path):
     rgb, landmarks = photo
     write_image(tmp_path / "neutral.png", rgb)

@@ -40,7 +40,11 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
     if image is None:
         raise ImageError(f"{path}: cannot be read as an image ({' '.join(oiio.geterror().split())})")
     spec = image.spec()
-    pixels = image.read_image(oiio.FLOAT)
+    # An 8-bit file is read as stored and scaled here: OpenImageIO's own conversion to float is this
+    # product (level * float32(1 / 255), the same bits for all 256 levels), and reading a 720p PNG so
+    # took 12.2-13.0 ms against 21.7-25.1 ms for its floats (one core; a video's analogy job reads 25)
+    eight_bit = spec.format == oiio.UINT8
+    pixels = image.read_image(oiio.UINT8 if eight_bit else oiio.FLOAT)
     # libjpeg fills a cut-off JPEG with grey and only warns: OpenImageIO keeps that as an error
     problem = " ".join(image.geterror().split())
     image.close()
@@ -50,7 +54,12 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
             f"{path}: the image data cannot be read, the file is cut off (truncated) or damaged{detail}; "
             "export or copy the file again"
         )
-    pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    pixels = np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)
+    if eight_bit:
+        pixels = pixels.astype(np.float32)
+        pixels *= np.float32(1 / 255)
+    else:
+        pixels = pixels.astype(np.float32, copy=False)
     # A CMYK JPEG arrives as RGB (OpenImageIO converts it, without colour management)
     if spec.nchannels > 4:
         raise ImageError(
@@ -63,7 +72,8 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
     if pixels.shape[2] == 1:
         pixels = np.repeat(pixels, 3, axis=2)
     info = ImageInfo(str(spec.format), spec.nchannels, alpha)
-    return np.clip(pixels, 0.0, None), info
+    # (8-bit levels are in [0, 1] already; contiguous, as OpenCV wants them, where the alpha was cut off)
+    return (np.ascontiguousarray(pixels) if eight_bit else np.clip(pixels, 0.0, None)), info
 
 
 # Every PNG row is filtered by its difference from the row above (libpng's PNG_FILTER_UP) rather than by
