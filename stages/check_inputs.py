@@ -7,12 +7,12 @@ frame several times larger or smaller is another unit, not an expression).
 Photos must be readable, complete images, a capture's frames of its
 neutral's size, and any landmark file beside them (``landmarks.json`` beside
 a neutral, ``<frame>.landmarks.json`` beside a frame) valid. A capture given
-as one video (``--video``) is checked once, before it is unpacked: its
-neutral as a photo, and the video's frame size, as its container gives it,
-against the neutral's. Its frames are then this project's own PNGs
-(stages/video_capture.py), which the analogy reads and checks again. A problem stops
-the workflow with one message naming the file and saying what to do; inputs
-are only read, never modified.
+as one video (``--video``) is checked once, beside its unpacking and before
+any analogy job: its neutral as a photo, and the video's frame size, as its
+container gives it, against the neutral's. Its frames are then this
+project's own PNGs (stages/video_capture.py), which the analogy reads and
+checks again. A problem stops the workflow with one message naming the file
+and saying what to do; inputs are only read, never modified.
 
 pymeshlab drops vertices with NaN or infinite coordinates (and their faces)
 without a word, and reads an OBJ cut off in its face list as a smaller mesh;

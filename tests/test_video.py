@@ -109,7 +109,7 @@ def test_an_unreadable_video_is_named_before_any_job_and_by_the_stage(tmp_path):
     assert sorted(p.name for p in capture.iterdir()) == ["frames.mp4", "neutral.png"]  # nothing written
 
 
-def test_a_video_is_checked_once_against_its_neutral_before_it_is_unpacked(tmp_path, capsys):
+def test_a_video_is_checked_once_against_its_neutral_from_its_container(tmp_path, capsys):
     """The workflow's check_video: the neutral's size against the video's, from the container alone."""
     import cv2
 
