@@ -6,7 +6,7 @@
 rule shape_weights:
     """Each frame as the neutral plus weighted shapes, weights in [0, 1]: once per capture."""
     input:
-        checked=lambda w: [at(rules.check_frames.output[0], capture=w.capture, chunk=c) for c in capture_chunks(w.capture)],
+        checked=capture_checks,
         neutral=lambda w: CAPTURES[w.capture][0],
         shapes=lambda w: SHAPES[w.capture],
         frames=lambda w: frame_files(w.capture, CAPTURES[w.capture][1]),

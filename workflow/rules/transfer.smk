@@ -9,7 +9,7 @@
 
 rule transfer:
     input:
-        checked=lambda w: at(rules.check_frames.output[0], capture=w.capture, chunk=w.chunk),
+        checked=lambda w: frames_checked(w.capture, w.chunk),
         neutral=source_neutral,
         frames=chunk_frames,
         reduced=rules.correspondence.output.reduced,
