@@ -13,7 +13,10 @@ mean and largest error and the largest motion of what the reference keeps
 still (below 0.01 cm); per frame: the largest error outside and inside the
 face region, inside it with a perfect correspondence, the largest gap of
 vertex pairs that coincide in the neutral, spikes and flipped faces (the
-workflow's metrics) beside the source frame's and the reference's, and the
+workflow's metrics) beside the source frame's and the reference's, the
+reference's own and those of the same transfer with a perfect correspondence
+(targets on the model's mesh) against the source frame's, as the goal counts
+them (what no correspondence could meet), and the
 whole head's self-intersecting triangles beside the reference's; and the
 interior and the lids' parts of issue #30: on the jaw open the lower teeth's
 mean error and the gums' and the mouth socket's mean error over their mean
@@ -49,7 +52,8 @@ parts touching in the neutral; the triangles that intersect others (result
 against reference), by pair of part groups where the result has more, and with
 a perfect correspondence; and the front view of the mouth. Then the cost
 per frame of a ``--frames`` performance (stages.datasets.ict_capture) onto the
-whole head and onto the same person's face region alone, in the same run.
+whole head and onto the same person's face region alone, in the same run,
+alternating, the median of three passes each.
 """
 
 from __future__ import annotations
@@ -218,6 +222,7 @@ INTERIOR = {  # figure: (frame, piece, whether as a share of the motion, goal)
     "blink: lashes, error over motion": ("f2_blink", "lashes", True, 0.15),
 }
 SCALED = " (size-scaled reference)"  # the same figure against T + r (S' - S)
+SPEED_ROUNDS = 3
 STILL_MOTION = 0.01  # cm: a vertex the reference moves less than this is kept still by the actor
 GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the source frame's, since a
     # skin-only source's frame has no gums or eye meshes, where the reference itself spikes and flips
@@ -228,6 +233,10 @@ GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the
     "touching pairs: largest gap": 0.005,
     "spikes over the source frame's": 10,
     "flipped faces over the source frame's": 10,
+    "the reference: spikes over the source frame's": 10,
+    "the reference: flipped faces over the source frame's": 10,
+    "perfect correspondence: spikes over the source frame's": 10,
+    "perfect correspondence: flipped faces over the source frame's": 10,
     "spikes over the reference's": 10,
     "flipped faces over the reference's": 10,
     "self-intersecting triangles over the reference's": 0,
@@ -292,18 +301,15 @@ def interior_figures(frame: str, pieces, result, reference, neutral) -> dict[str
     return figures
 
 
-def perfect_worst(kit, names, capture: str, identity, frames: np.ndarray) -> np.ndarray:
-    """Per frame, the largest face-region error of the same transfer with a perfect correspondence."""
+def perfect_frames(kit, names, capture: str, identity, frames: np.ndarray) -> np.ndarray:
+    """(F, V, 3): the same transfer with a perfect correspondence, the target's vertices per frame."""
     from stages.core.parts import sub_mesh
 
     head = kit.neutral.with_vertices(kit.vertices(identity=ACTOR))
     whole = CAPTURES[capture]
     source = head if whole else sub_mesh(head, CAPTURED_SKIN)[0]
     target = kit.neutral.with_vertices(kit.vertices(identity=identity))
-    result = Head(kit, names, source, target, whole, len(frames), perfect=True).frames(frames)
-    reference = np.stack([kit.vertices(identity=identity, expression=w) for w in FRAMES.values()])
-    face = np.arange(FACE_REGION_VERTICES)
-    return np.linalg.norm(result[:, face] - reference[:, face], axis=2).max(1)
+    return Head(kit, names, source, target, whole, len(frames), perfect=True).frames(frames)
 
 
 def population(kit, figures: Figures, scratch: Path) -> None:
@@ -368,11 +374,13 @@ def population(kit, figures: Figures, scratch: Path) -> None:
             touching = cKDTree(neutral.vertices).query_pairs(1e-7 * size, output_type="ndarray")
             inside = face_region_of(head)
             pieces = interior_pieces(head, parts)
-            perfect = [None] * len(FRAMES)
+            perfect, paired = [None] * len(FRAMES), None
             if remeshing is None:
-                perfect = [
-                    round(float(p), 3) for p in perfect_worst(kit, names, capture, identity, source_frames)
-                ]
+                paired = perfect_frames(kit, names, capture, identity, source_frames)
+                assert paired.shape == result.shape, (paired.shape, result.shape)
+                face = np.flatnonzero(inside)
+                perfect = [round(float(p), 3) for p in np.linalg.norm(paired[:, face] - reference[:, face],
+                                                                       axis=2).max(1)]  # fmt: skip
             error = np.linalg.norm(result - reference, axis=2)
             # the target's size over the source's: the alignment the workflow made (its similarity's scale)
             size_ratio = 1.0 / json.loads((pair / "alignment.json").read_text())["scale"]
@@ -410,6 +418,22 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     "flipped faces over the reference's": row["flipped_faces"] - answer["flipped_faces"],
                     "self-intersecting triangles over the reference's": crossing[0] - crossing[1],
                 }
+                # the same goal met by the exact answer, and by the transfer with a perfect correspondence:
+                # what no correspondence can give
+                figures_of_frame["the reference: spikes over the source frame's"] = (
+                    answer["spikes"] - row["source_spikes"]
+                )
+                figures_of_frame["the reference: flipped faces over the source frame's"] = (
+                    answer["flipped_faces"] - row["source_flipped_faces"]
+                )
+                if paired is not None:
+                    exact = check(paired[k])
+                    figures_of_frame["perfect correspondence: spikes over the source frame's"] = (
+                        exact["spikes"] - row["source_spikes"]
+                    )
+                    figures_of_frame["perfect correspondence: flipped faces over the source frame's"] = (
+                        exact["flipped_faces"] - row["source_flipped_faces"]
+                    )
                 figures_of_frame |= interior_figures(frame, pieces, result[k], reference[k], neutral.vertices)
                 scaled_interior = interior_figures(frame, pieces, result[k], scaled[k], neutral.vertices)
                 figures_of_frame |= {name + SCALED: value for name, value in scaled_interior.items()}
@@ -600,11 +624,15 @@ def main() -> None:
     whole = Head(kit, names, source, target, False, args.frames)
     face = kit.face_region(target.vertices)
     face_only = Head(kit, None, source, face, False, args.frames)
-    seconds = {
-        "whole head": per_frame_seconds(whole, performance),
-        "face only": per_frame_seconds(face_only, performance),
-    }
-    speed = figures.table("speed", f"Cost per frame of a {args.frames}-frame performance, in one run",
+    # alternating, the median of SPEED_ROUNDS each: one pass each read a ratio of 2.06 and 2.88 on two
+    # runs whose results were the same (the face alone 4.3 and 3.1 ms per frame), the machine being noisy
+    rounds = {"whole head": [], "face only": []}
+    for _ in range(SPEED_ROUNDS):
+        rounds["whole head"].append(per_frame_seconds(whole, performance))
+        rounds["face only"].append(per_frame_seconds(face_only, performance))
+    seconds = {name: float(np.median(times)) for name, times in rounds.items()}
+    speed = figures.table("speed", f"Cost per frame of a {args.frames}-frame performance, in one run, "
+                          f"alternating, the median of {SPEED_ROUNDS}",
                           ["target", "vertices", "ms per frame"])  # fmt: skip
     speed.append(["whole head", target.n_vertices, round(1000 * seconds["whole head"], 1)])
     speed.append(["face region only", face.n_vertices, round(1000 * seconds["face only"], 1)])
