@@ -16,7 +16,9 @@ vertex pairs that coincide in the neutral, spikes and flipped faces (the
 workflow's metrics) beside the source frame's and the reference's, the
 reference's own and those of the same transfer with a perfect correspondence
 (targets on the model's mesh) against the source frame's, as the goal counts
-them (what no correspondence could meet), and the
+them (what no correspondence could meet; the same transfer's largest motion
+of what the reference keeps still and its largest error outside the face
+too), and the
 whole head's self-intersecting triangles beside the reference's; and the
 interior and the lids' parts of issue #30: on the jaw open the lower teeth's
 mean error and the gums' and the mouth socket's mean error over their mean
@@ -227,7 +229,9 @@ STILL_MOTION = 0.01  # cm: a vertex the reference moves less than this is kept s
 GOALS = {  # figure: its goal (issue #30); the reference's own counts beside the source frame's, since a
     # skin-only source's frame has no gums or eye meshes, where the reference itself spikes and flips
     "still: largest motion": 0.05,
+    "perfect correspondence: still: largest motion": 0.05,
     "outside the face: largest error": 0.5,
+    "perfect correspondence: outside the face: largest error": 0.5,
     "outside the face: largest error against the size-scaled reference": 0.5,
     "inside the face: largest error over the perfect correspondence's": 0.1,
     "touching pairs: largest gap": 0.005,
@@ -428,6 +432,12 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                 )
                 if paired is not None:
                     exact = check(paired[k])
+                    figures_of_frame["perfect correspondence: still: largest motion"] = float(
+                        np.linalg.norm(paired[k] - neutral.vertices, axis=1)[still[k]].max()
+                    )
+                    figures_of_frame["perfect correspondence: outside the face: largest error"] = float(
+                        np.linalg.norm(paired[k] - reference[k], axis=1)[~inside].max()
+                    )
                     figures_of_frame["perfect correspondence: spikes over the source frame's"] = (
                         exact["spikes"] - row["source_spikes"]
                     )
