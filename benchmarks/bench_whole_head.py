@@ -406,7 +406,7 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                                      round(float(errors.max()), 3), still_max])  # fmt: skip
                 gap = np.linalg.norm(result[k][touching[:, 0]] - result[k][touching[:, 1]], axis=1)
                 row = metrics[frame]
-                answer = check(reference[k])
+                answer = check.shape(reference[k])
                 figures_of_frame = {
                     "still: largest motion": float(motion[k][still[k]].max()),
                     "outside the face: largest error": float(error[k][~inside].max()),
@@ -431,7 +431,7 @@ def population(kit, figures: Figures, scratch: Path) -> None:
                     answer["flipped_faces"] - row["source_flipped_faces"]
                 )
                 if paired is not None:
-                    exact = check(paired[k])
+                    exact = check.shape(paired[k])
                     figures_of_frame["perfect correspondence: still: largest motion"] = float(
                         np.linalg.norm(paired[k] - neutral.vertices, axis=1)[still[k]].max()
                     )

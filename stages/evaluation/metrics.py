@@ -227,21 +227,25 @@ class SurfaceCheck:
             cache.keep_array(key, intersecting)
         self.intersecting = set(intersecting.tolist())
 
-    def __call__(self, vertices: np.ndarray) -> dict[str, float]:
+    def shape(self, vertices: np.ndarray) -> dict[str, float]:
+        """Flips, collapses and spikes alone: without the self-intersection test, the costly part
+        (pymeshlab, 0.26 s on a whole head)."""
         area, normal = triangle_geometry(vertices, self.triangles)
         valid = self.valid
         flipped = np.einsum("ij,ij->i", normal[valid], self.normal[valid]) < 0
         collapsed = area[valid] < COLLAPSED_AREA * self.area[valid]
         motion = vertices - self.neutral
         departure = np.linalg.norm(motion - self.neighbour_mean @ motion, axis=1)
-        new = set(self_intersecting(vertices, self.triangles, self.welded).tolist()) - self.intersecting
         return {
             "flipped_faces": int(flipped.sum()),
             "collapsed_faces": int(collapsed.sum()),
             "spikes": int((departure > SPIKE_FRACTION * self.size).sum()),
             "max_departure": float(departure.max() / self.size),
-            "new_self_intersections": len(new),
         }
+
+    def __call__(self, vertices: np.ndarray) -> dict[str, float]:
+        new = set(self_intersecting(vertices, self.triangles, self.welded).tolist()) - self.intersecting
+        return self.shape(vertices) | {"new_self_intersections": len(new)}
 
 
 def reference_figures(neutral: np.ndarray, result: np.ndarray, reference: np.ndarray, size: float) -> dict:
