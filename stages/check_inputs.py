@@ -187,6 +187,16 @@ def check_meshes(neutral_path: Path, frame_paths: list[Path]) -> dict:
 # -- photos ----------------------------------------------------------------------------------------
 
 
+def other_size(path: Path, what: str, size: tuple[int, int], neutral_path: Path, neutral_size, remedy: str):
+    """The refusal of a capture's photo (``what``: the frame, the video's frames) whose (width, height)
+    ``size`` is not its neutral's."""
+    return ImageError(
+        f"{path}: {what} {size[0]} x {size[1]} pixels and the capture's neutral {neutral_path.name} is "
+        f"{neutral_size[0]} x {neutral_size[1]}; a capture's photos must all have one size (they are not "
+        f"resized): {remedy}"
+    )
+
+
 def check_photos(neutral_path: Path, frame_paths: list[Path]) -> dict:
     from stages.core.photo_landmarks import check_inside_image, given_landmarks_2d
 
@@ -198,11 +208,8 @@ def check_photos(neutral_path: Path, frame_paths: list[Path]) -> dict:
     for path in frame_paths:
         frame, _ = read_image(path)
         if frame.shape[:2] != (height, width):
-            raise ImageError(
-                f"{path}: the frame is {frame.shape[1]} x {frame.shape[0]} pixels and the capture's neutral "
-                f"{neutral_path.name} is {width} x {height}; a capture's photos must all have one size "
-                "(they are not resized): crop or scale the frame to the neutral's size"
-            )
+            raise other_size(path, "the frame is", (frame.shape[1], frame.shape[0]), neutral_path,
+                             (width, height), "crop or scale the frame to the neutral's size")  # fmt: skip
         landmarks = given_landmarks_2d(path)
         if landmarks is not None:
             check_inside_image(landmarks, path, frame)
@@ -215,12 +222,9 @@ def check_video(neutral_path: Path, video_path: Path) -> dict:
     info = video_info(video_path)
     width, height = info["size"]
     if (width, height) != (report["width"], report["height"]):
-        raise ImageError(
-            f"{video_path}: the video's frames are {width} x {height} pixels and the capture's neutral "
-            f"{neutral_path.name} is {report['width']} x {report['height']}; a capture's photos must all "
-            "have one size (they are not resized): give a neutral of the video's size, such as one of its "
-            "frames"
-        )
+        raise other_size(video_path, "the video's frames are", (width, height), neutral_path,
+                         (report["width"], report["height"]),
+                         "give a neutral of the video's size, such as one of its frames")  # fmt: skip
     return report | {"frames": info["frames"], "video": video_path.name}
 
 
