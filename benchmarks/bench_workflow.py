@@ -1,7 +1,7 @@
 """The workflow's wall times on the ICT configuration: cold, no-op rerun, one edited frame.
 
     python benchmarks/bench_workflow.py [--ict ../shared/data/ict-facekit] [--frames 300] [--cores 2] \\
-        [--frames-per-job 25] [--out FILE]
+        [--frames-per-job 25] [--no-shipped] [--out FILE]
 
 Builds the ICT capture (300 frames of the 9.4k-vertex face region; two target
 identities, one remeshed) in a temporary working directory, then times
@@ -12,6 +12,9 @@ the last frame (not pictured; at 30 frames its job holds no pictured frame,
 the common case of a long capture), each for one target and for both. The
 no-op and each edit are run three times (each edit a new change of the same
 frame), and the median and the worst are reported: the machine is noisy.
+Then the shipped ``config/ict.yaml`` (300 frames and 53 shapes onto both
+targets) from empty results, its inputs built beforehand: at its own
+``frames_per_job`` and at the default's, in turn, twice (``--no-shipped``: not).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from stages.core.mesh_io import read_mesh, write_mesh  # noqa: E402
 from stages.datasets.ict_capture import CAPTURE, TARGETS  # noqa: E402
 
 ROUNDS = 3
+SHIPPED = ROOT / "config" / "ict.yaml"
 
 
 def run(workdir: Path, cores: int, config: Path, extra: list[str]) -> float:
@@ -51,6 +55,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--cores", type=int, default=2)
     parser.add_argument("--frames-per-job", type=int, default=25)
+    parser.add_argument("--no-shipped", action="store_true", help="leave out config/ict.yaml's runs")
     add_out_argument(parser, "bench_workflow")
     args = parser.parse_args()
     figures = Figures("bench_workflow")
@@ -101,7 +106,37 @@ def main() -> None:
             rows.append(row + [round(f(times), 1) for times in reruns for f in (statistics.median, max)])
             for path in (workdir / "results").glob("*"):
                 subprocess.run(["rm", "-rf", str(path)], check=True)
+    if not args.no_shipped:
+        shipped_config(args, figures)
     figures.write(args.out)
+
+
+def shipped_config(args, figures: Figures) -> None:
+    """config/ict.yaml as a user runs it, cold: at its own frames_per_job and at the default's, in turn."""
+    import yaml
+
+    own = yaml.safe_load(SHIPPED.read_text())["frames_per_job"]
+    schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
+    default = schema["properties"]["frames_per_job"]["default"]
+    rows = figures.table(
+        "shipped",
+        "Wall time of `snakemake` on the shipped `config/ict.yaml` (300 frames and 53 shapes onto two "
+        "targets) from empty results, its inputs built beforehand; the sizes in turn, twice",
+        ["frames per job", "cores", "cold, first pass (s)", "cold, second pass (s)"],
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        workdir = Path(tmp)
+        given = ["--config", f"ict_facekit_dir={args.ict.resolve()}"]
+        run(workdir, args.cores, SHIPPED, given + ["--until", "build_inputs"])
+        results = workdir / yaml.safe_load(SHIPPED.read_text())["results_dir"]
+        colds = {own: [], default: []}
+        for _ in range(2):
+            for size in colds:
+                subprocess.run(["rm", "-rf", str(results)], check=True)
+                cold = run(workdir, args.cores, SHIPPED, given + [f"frames_per_job={size}"])
+                colds[size].append(cold)
+                print(f"config/ict.yaml in jobs of {size}, --cores {args.cores}: cold {cold:.1f} s")
+        rows += [[size, args.cores, *(round(t, 1) for t in times)] for size, times in colds.items()]
 
 
 if __name__ == "__main__":

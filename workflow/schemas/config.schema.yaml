@@ -87,7 +87,7 @@ properties:
     minimum: 1
     maximum: 10000
     default: 25
-    description: "frames solved by one job; each job starts Python once and factors the VTC system once"
+    description: "frames solved by one job; each job starts Python once and factors the VTC system once. Longer captures run faster in larger jobs, and an edited frame reruns its job's frames: `config/ict.yaml` (300 frames) takes 50 (figures: docs/benchmarks.md, bench_workflow)"
   mesh_image_width:
     type: integer
     minimum: 64
