@@ -462,6 +462,30 @@ EXTERIOR_BLUR = 0.12
 EXTERIOR_FADE = 0.25
 
 
+def source_brightening(
+    geometry: FrameGeometry, source_y: np.ndarray, expressive_y: np.ndarray, rows: slice, cols: slice
+) -> np.ndarray:
+    """On the target's crop (``rows``, ``cols``): how much the source brightens (S' / S_warped - 1,
+    low-passed by EXTERIOR_BLUR of its eye distance) at each pixel's source pixel. The blur is taken on
+    the source scaled down to some 4 pixels per sigma: the same low-pass at a fraction of the cost on a
+    720p frame."""
+    import cv2
+
+    sigma = EXTERIOR_BLUR * geometry.eye_distances[0]
+    shrink = max(1.0, sigma / 4.0)
+    hs, ws = source_y.shape
+    small = (max(1, round(ws / shrink)), max(1, round(hs / shrink)))
+
+    def low_pass(y):
+        return cv2.GaussianBlur(cv2.resize(y.astype(np.float32), small, interpolation=cv2.INTER_AREA),
+                                (0, 0), sigma / shrink)  # fmt: skip
+
+    ratio = (low_pass(expressive_y) + 1e-3) / (low_pass(source_y) + 1e-3)
+    # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
+    at = (geometry.target_to_source[rows, cols] + 0.5) * [small[0] / ws, small[1] / hs] - 0.5
+    return remap(ratio, at.astype(np.float32)) - 1.0
+
+
 def exterior_luminance(
     geometry: FrameGeometry, target_y: np.ndarray, source_y: np.ndarray, expressive_y: np.ndarray
 ) -> np.ndarray:
@@ -476,32 +500,61 @@ def exterior_luminance(
     source's ratio S' / S_warped (where its pixel lies), blurred by EXTERIOR_BLUR eye distances so that
     neither the landmark warp's misregistration nor a strand of hair is carried, in full up to
     FACE_MARGIN pixels from the face and fading to none over EXTERIOR_FADE of the target's eye distance
-    beyond (no seam). The blur is taken on the source scaled down to some 4 pixels per sigma: the same
-    low-pass at a fraction of the cost on a 720p frame."""
+    beyond (no seam)."""
     import cv2
 
-    sigma = EXTERIOR_BLUR * geometry.eye_distances[0]
-    shrink = max(1.0, sigma / 4.0)
-    hs, ws = source_y.shape
-    small = (max(1, round(ws / shrink)), max(1, round(hs / shrink)))
-
-    def low_pass(y):
-        return cv2.GaussianBlur(cv2.resize(y.astype(np.float32), small, interpolation=cv2.INTER_AREA),
-                                (0, 0), sigma / shrink)  # fmt: skip
-
-    ratio = (low_pass(expressive_y) + 1e-3) / (low_pass(source_y) + 1e-3)
     # The change is read on the box where the fade reaches alone: beyond it the fade is 0 and a pixel
     # keeps target_y (times 1.0, exactly). (The distances are the whole frame's: OpenCV's, taken on the
     # box, differed from them in the last bit.)
     fading = EXTERIOR_FADE * geometry.eye_distances[1]
     rows, cols = crop_box(geometry.face, int(np.ceil(FACE_MARGIN + fading)) + 1)
-    # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
-    at = (geometry.target_to_source[rows, cols] + 0.5) * [small[0] / ws, small[1] / hs] - 0.5
-    change = remap(ratio, at.astype(np.float32)) - 1.0
+    change = source_brightening(geometry, source_y, expressive_y, rows, cols)
     away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)[rows, cols]
     fade = np.clip(1.0 - (away - FACE_MARGIN) / fading, 0.0, 1.0)
     out = target_y.copy()
     out[rows, cols] = target_y[rows, cols] * (1.0 + change * fade)
+    return out
+
+
+# The face's own low frequencies follow the source's low-passed brightening as well: VTC fits
+# differences of neighbouring pixels, and on a large photo small errors in them add up over hundreds of
+# pixels into blotches of brightness, which ERI's per-pixel ratio does not have. Past this share of the
+# target's eye distance, the solved face takes the low frequencies of the warped target times that
+# brightening (source_brightening); its detail stays VTC's. bench_2d's London self-maps, VTC's face PSNR
+# (dB) at 1350 x 1350, without and then with blurs of 0.15, 0.25 and 0.35: person 001 37.58 / 39.54,
+# 39.87, 39.56 (ERI 40.69); 002 44.25 / 43.95, 45.92, 46.35; 009 45.96 / 43.55, 46.01, 46.18; 012
+# 39.18 / 44.52, 43.64, 42.50 (a first trial, in colour after the hold: 0.12 and 0.5 below 0.25).
+LOW_FREQUENCY_BLUR = 0.25
+
+
+def low_frequencies(
+    geometry: FrameGeometry, solved_y: np.ndarray, target_y: np.ndarray, source_y: np.ndarray,
+    expressive_y: np.ndarray
+) -> np.ndarray:  # fmt: skip
+    """``solved_y`` (H_t, W_t) with its face's low frequencies, past LOW_FREQUENCY_BLUR of the target's eye
+    distance, those of the warped target ``target_y`` brightened as the source brightens: a low-pass
+    of their difference over the face alone (normalized, so the hull's edge does not darken it), on a
+    crop scaled down to some 4 pixels per sigma."""
+    import cv2
+
+    sigma = LOW_FREQUENCY_BLUR * geometry.eye_distances[1]
+    rows, cols = crop_box(geometry.face, int(np.ceil(3 * sigma)))
+    face = geometry.face[rows, cols]
+    guide = target_y[rows, cols] * (1.0 + source_brightening(geometry, source_y, expressive_y, rows, cols))
+    difference = np.where(face, guide - solved_y[rows, cols], 0.0).astype(np.float32)
+    shrink = max(1.0, sigma / 4.0)
+    h, w = face.shape
+    small = (max(1, round(w / shrink)), max(1, round(h / shrink)))
+
+    def low_pass(image):
+        image = cv2.resize(image, small, interpolation=cv2.INTER_AREA)
+        blurred = cv2.GaussianBlur(image, (0, 0), sigma / shrink)
+        return cv2.resize(blurred, (w, h), interpolation=cv2.INTER_LINEAR)
+
+    weight = low_pass(face.astype(np.float32))
+    correction = low_pass(difference) / np.maximum(weight, 1e-6)
+    out = solved_y.copy()
+    out[rows, cols] = np.where(face, solved_y[rows, cols] + correction, solved_y[rows, cols])
     return out
 
 
@@ -679,6 +732,8 @@ def vtc_appearance(
     out = target_yuv.copy()
     out[..., 0] = np.where(geometry.face, out[..., 0], outside)
     out[t_rows, t_cols, 0] = solved[:, 0].reshape(face.shape) / HEIGHT_SCALE
+    if exterior is None and not source_margin:  # (the check that takes the solve apart stays exact)
+        out[..., 0] = low_frequencies(geometry, out[..., 0], target_yuv[..., 0], source_y, expressive_y)
     out[..., 0] = hold_still(out[..., 0], geometry, target_yuv[..., 0], source_y, expressive_y)
     return yuv_to_rgb(out)
 

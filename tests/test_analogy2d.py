@@ -159,6 +159,31 @@ def test_a_source_that_brightens_brightens_the_targets_face_without_a_seam(photo
     assert max(down.max(), across.max()) < 0.02, (down.max(), across.max())
 
 
+def test_the_solved_face_loses_a_blotch_of_brightness_and_keeps_its_detail(photo):
+    """VTC integrates the source's per-pixel transforms, and on a large photo their small errors add up
+    into smooth blotches that ERI's ratio does not have (analogy2d.low_frequencies): the solved face
+    takes its low frequencies from the warped target brightened as the source brightens (here not at
+    all), and keeps its fine detail."""
+    rgb, landmarks = photo
+    geometry = frame_geometry(rgb, landmarks, rgb, landmarks, rgb, landmarks)
+    target_y = rgb_to_yuv(geometry.target_warped)[..., 0]
+    ys, xs = np.mgrid[0 : rgb.shape[0], 0 : rgb.shape[1]]
+    centre = landmarks.points[30]  # the nose tip
+    blotch = 0.05 * np.exp(-((xs - centre[0]) ** 2 + (ys - centre[1]) ** 2) / (2 * 60.0**2))
+    detail = 0.02 * np.sin(xs / 1.5) * np.sin(ys / 1.5)  # a period of some 9 pixels
+    face = geometry.features
+    solved = np.where(geometry.face, target_y + blotch + detail, target_y)
+    source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
+    out = analogy2d.low_frequencies(geometry, solved, target_y, source_y, source_y)
+    left = out - target_y
+    # 5 % of the blotch is left, measured (a blotch of sigma 30 pixels, near the low-pass's, kept 19 %)
+    assert np.abs(left[face] - detail[face]).mean() < 0.1 * np.abs(blotch[face]).mean()
+    # what it keeps of the detail: its correlation with the pattern
+    kept = (left[face] * detail[face]).sum() / (detail[face] ** 2).sum()
+    assert 0.95 < kept < 1.05, kept  # 1.0002, measured
+    np.testing.assert_array_equal(out[~geometry.face], solved[~geometry.face])  # outside the face
+
+
 def test_the_stage_writes_the_targets_size_and_bit_depth_and_its_warped_pictures(photo, tmp_path):
     rgb, landmarks = photo
     expressive, expressive_landmarks = expressive_version(rgb, landmarks)
