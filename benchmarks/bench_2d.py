@@ -20,8 +20,10 @@ the source); and the time of each method's appearance step, with VTC's solve
 cholespy's time for the first person's system, and the same timing at the full
 1350 x 1350. Before that: the lighting checks (a synthetic pair with a known
 answer, the source side-lit; the cross-person pairs again onto their target
-under a multiplicative side light) and the cross-person sheets. Photos:
-DeBruine & Jones (2017), CC BY 4.0.
+under a multiplicative side light), the cross-person sheets, and where
+MediaPipe's iris model finds each iris on the cross-person results, against
+the target's iris moved by the source's gaze change. Photos: DeBruine & Jones
+(2017), CC BY 4.0.
 """
 
 from __future__ import annotations
@@ -133,6 +135,35 @@ def save_sheets(london: Path, pairs: list[tuple[str, str]], folder: Path) -> lis
         f"{a}->{b} {v:+.3f} | {e:+.3f}" for (a, b), (v, e) in zip(pairs, shifts, strict=True)))  # fmt: skip
     print("   photos: DeBruine & Jones (2017), Face Research Lab London Set, CC BY 4.0")
     return [[f"{a} -> {b}", round(v, 3), round(e, 3)] for (a, b), (v, e) in zip(pairs, shifts, strict=True)]
+
+
+def iris_experiment(london: Path, pairs: list[tuple[str, str]]) -> list[list]:
+    """Per cross-person pair (311 x 419) and eye: how far the iris that MediaPipe's iris model finds on
+    each method's result lies from where the warp takes the target's (its own iris moved by the
+    source's gaze change), and that gaze change itself, in pixels. A ghost of the source's iris beside
+    the target's pulls the centre found towards it."""
+    from stages.analogy2d import N_IBUG, feature_motion, shared_extras
+
+    rows = []
+    for a, b in pairs:
+        photos = [load(london / folder / f"{person}_{shot}.jpg", (311, 419))
+                  for folder, person, shot in (("neutral_front", a, "03"), ("smiling_front", a, "08"),
+                                               ("neutral_front", b, "03"))]  # fmt: skip
+        marks = [detect_landmarks_2d(x, name) for x, name in zip(photos, (a, a, b), strict=True)]
+        motion = feature_motion(*marks)
+        names = sorted(set(shared_extras(marks[0], marks[2])) & set(marks[1].extra))
+        expected = {iris: motion.t_moved[N_IBUG + names.index(iris)] for iris in ("iris_right", "iris_left")}
+        geometry = frame_geometry(photos[0], marks[0], photos[1], marks[1], photos[2], marks[2])
+        row = [f"{a} -> {b}"]
+        for method in ("vtc", "eri"):
+            found = detect_landmarks_2d(analogy(geometry, method), f"{a} onto {b}").extra
+            row += [round(float(np.linalg.norm(found[iris] - at)), 2) for iris, at in expected.items()]
+        row += [round(float(np.linalg.norm(marks[2].extra[iris] - at)), 2) for iris, at in expected.items()]
+        rows.append(row)
+    worst = [max(row[k] for row in rows) for k in range(1, 5)]
+    print("-- irises on the cross-person results, px from the target's iris moved by the source's gaze: "
+          f"worst VTC {max(worst[:2]):.2f}, ERI {max(worst[2:]):.2f}")  # fmt: skip
+    return rows
 
 
 factoring: list[float] = []  # seconds of each sparse factorization in the step being timed
@@ -277,6 +308,13 @@ def main() -> None:
         ["pair", "method", "PSNR (dB)", "SSIM", "carried, bright half", "carried, dark half",
          "light, bright half", "light, dark half"],
     ).extend(relit_target_experiment(args.london, pairs))  # fmt: skip
+    iris_pairs = pairs + [("009", "002"), ("006", "012")]  # each person once a source, once a target
+    figures.table(
+        "cross_person_irises",
+        "Cross-person pairs (311 x 419): the distance (px) from each iris MediaPipe's iris model finds on "
+        "the result to the target's iris moved by the source's gaze change (the goal: 1.5), and that change",
+        ["pair", "VTC right", "VTC left", "ERI right", "ERI left", "gaze change right", "gaze change left"],
+    ).extend(iris_experiment(args.london, iris_pairs))
     sizes = [(311, 419)] + ([None] if args.full_size else [])
     for size in sizes:
         label = "1350 x 1350" if size is None else f"{size[0]} x {size[1]}"
