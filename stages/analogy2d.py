@@ -67,7 +67,7 @@ from stages.core.landmarks import (
     write_landmarks,
 )
 from stages.core.mesh_io import Mesh
-from stages.core.photo_landmarks import face_mask, landmarks_2d
+from stages.core.photo_landmarks import FACE_MARGIN, face_mask, landmarks_2d
 from stages.core.similarity import apply_transform, similarity_transform
 from stages.core.vtc import RepeatedFactor, SourceNeutral, Tents, VTCSolver
 
@@ -197,7 +197,6 @@ class FrameGeometry:
     # name -> (target pixels that take the source's, ring width in pixels); see fill_openings
     openings: dict[str, tuple[np.ndarray, int]]
     eye_distances: tuple[float, float]  # the source's and the target's, outer eye corners (pixels)
-    margin: int  # pixels the solved face reaches past the landmarks' hull (face_margin)
 
 
 @dataclass
@@ -232,24 +231,9 @@ def feature_motion(source_landmarks: Landmarks, expressive_landmarks: Landmarks,
     return FeatureMotion(s, e_to_s, e_in_s, t, s_to_t, t_moved)
 
 
-# The face solved for reaches this share of the target's eye distance past the landmarks' hull: 8 pixels
-# on the London Set's photos at the paper's size (eye distances of 84-95 pixels), where it was 8 pixels
-# at any size. At 1350 x 1350 the fixed 8 pixels left VTC's error at the hull's edge (person 001: within
-# 5 pixels of it an RMS of 0.028 in Y against ERI's 0.013, a third of its squared error); bench_2d's
-# London self-maps at 1350 x 1350, VTC's face PSNR (dB) with 8 pixels and with this (24-30 pixels):
-# 001 39.87 -> 40.63 (ERI 40.69), 004 41.17 -> 41.39, 006 40.50 -> 42.24, 012 43.64 -> 43.44.
-FACE_MARGIN_SHARE = 0.09
-
-
-def face_margin(motion: FeatureMotion) -> int:
-    """Pixels the solved face reaches past the landmarks' hull (FACE_MARGIN_SHARE): the target's alone,
-    so every frame of a capture onto it has the same."""
-    return max(1, round(FACE_MARGIN_SHARE * float(np.linalg.norm(motion.t[45] - motion.t[36]))))
-
-
 def solved_region(motion: FeatureMotion, shape: tuple[int, int]) -> np.ndarray:
     """The target pixels (H_t, W_t) whose luminance the appearance step solves for (FrameGeometry.face)."""
-    return face_mask(pull_contour_inwards(motion.t_moved), shape, face_margin(motion))
+    return face_mask(pull_contour_inwards(motion.t_moved), shape)
 
 
 def frame_geometry(
@@ -300,7 +284,7 @@ def frame_geometry(
     features = face_mask(t_moved_pulled, (ht, wt), margin=0)
     openings = opening_regions(s[:N_IBUG], e_in_s[:N_IBUG], t[:N_IBUG], t_moved[:N_IBUG], (ht, wt))
     return FrameGeometry(source_warped, expressive_aligned, target_warped, correspondence, face, features,
-                         openings, eye_distances, face_margin(motion))  # fmt: skip
+                         openings, eye_distances)  # fmt: skip
 
 
 # The landmark warp moves the skin between the points piecewise affinely, which the skin does not: a
@@ -515,7 +499,7 @@ def exterior_luminance(
     a blur of 8 pixels keeps nearly whole), and 38.0 against 36.8 with this. So the surroundings take the
     source's ratio S' / S_warped (where its pixel lies), blurred by EXTERIOR_BLUR eye distances so that
     neither the landmark warp's misregistration nor a strand of hair is carried, in full up to
-    the face's margin from it and fading to none over EXTERIOR_FADE of the target's eye distance
+    FACE_MARGIN pixels from the face and fading to none over EXTERIOR_FADE of the target's eye distance
     beyond (no seam)."""
     import cv2
 
@@ -523,10 +507,10 @@ def exterior_luminance(
     # keeps target_y (times 1.0, exactly). (The distances are the whole frame's: OpenCV's, taken on the
     # box, differed from them in the last bit.)
     fading = EXTERIOR_FADE * geometry.eye_distances[1]
-    rows, cols = crop_box(geometry.face, int(np.ceil(geometry.margin + fading)) + 1)
+    rows, cols = crop_box(geometry.face, int(np.ceil(FACE_MARGIN + fading)) + 1)
     change = source_brightening(geometry, source_y, expressive_y, rows, cols)
     away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)[rows, cols]
-    fade = np.clip(1.0 - (away - geometry.margin) / fading, 0.0, 1.0)
+    fade = np.clip(1.0 - (away - FACE_MARGIN) / fading, 0.0, 1.0)
     out = target_y.copy()
     out[rows, cols] = target_y[rows, cols] * (1.0 + change * fade)
     return out
@@ -653,11 +637,10 @@ class SharedSystem:
     tents: Tents
 
 
-def shared_systems(regions: list[np.ndarray], margin: int) -> list[SharedSystem | None]:
+def shared_systems(regions: list[np.ndarray]) -> list[SharedSystem | None]:
     """Per frame, given each frame's solved region (H_t, W_t), the SharedSystem it solves on: consecutive
     frames share one while the union of their regions has at most SHARED_GROWTH more pixels than the
-    smallest of them. A frame alone shares none (None). ``margin``: the regions' (face_margin), which
-    their crops keep around them as the frames' own do."""
+    smallest of them. A frame alone shares none (None)."""
     groups: list[tuple[list[int], np.ndarray]] = []
     smallest = 0
     for k, region in enumerate(regions):
@@ -676,7 +659,7 @@ def shared_systems(regions: list[np.ndarray], margin: int) -> list[SharedSystem 
         if len(members) == 1:
             shared.append(None)
             continue
-        rows, cols = crop_box(union, margin)
+        rows, cols = crop_box(union, FACE_MARGIN)
         grid = grid_mesh(rows.stop - rows.start, cols.stop - cols.start)
         system = SharedSystem(rows, cols, union[rows, cols], RepeatedFactor(), grid, Tents.of(grid))
         shared += [system] * len(members)
@@ -710,7 +693,7 @@ def vtc_appearance(
     smooth_source_y, smooth_expressive_y = (
         cv2.GaussianBlur(y, (0, 0), blur) if blur else y for y in (source_y, expressive_y)
     )
-    t_rows, t_cols = (shared.rows, shared.cols) if shared else crop_box(geometry.face, geometry.margin)
+    t_rows, t_cols = (shared.rows, shared.cols) if shared else crop_box(geometry.face, FACE_MARGIN)
     # (the target pixels the solve covers:
     # every tent touching a solved pixel counts, so "everywhere" is that whole crop)
     transformed = geometry.features
@@ -828,10 +811,11 @@ def main(argv: list[str] | None = None) -> int:
         if keep:
             write_landmarks(source_landmarks, keep / "landmarks" / "source.json")
             write_landmarks(target_landmarks, keep / "landmarks" / "target.json")
-        motions = [feature_motion(source_landmarks, marks, target_landmarks) for _, _, marks in frames]
-        regions = [solved_region(motion, target.shape[:2]) for motion in motions]
-        margin = face_margin(motions[0]) if motions else 0  # the target's: every frame's
-        for (path, image, landmarks), shared in zip(frames, shared_systems(regions, margin), strict=True):
+        regions = [
+            solved_region(feature_motion(source_landmarks, landmarks, target_landmarks), target.shape[:2])
+            for _, _, landmarks in frames
+        ]
+        for (path, image, landmarks), shared in zip(frames, shared_systems(regions), strict=True):
             geometry = frame_geometry(source, source_landmarks, image, landmarks, target, target_landmarks)
             result = analogy(geometry, args.method, shared)
             write_image(

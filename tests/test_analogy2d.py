@@ -120,16 +120,15 @@ def test_the_frames_of_a_capture_share_one_systems_pattern_and_each_gives_its_ow
     regions = [analogy2d.solved_region(motion, rgb.shape[:2]) for motion in motions]
     assert all((region == g.face).all() for region, g in zip(regions, geometries, strict=True))
     assert not all((region == regions[0]).all() for region in regions)  # each frame solves its own pixels
-    margin = geometries[0].margin
-    shared = analogy2d.shared_systems(regions, margin)
+    shared = analogy2d.shared_systems(regions)
     assert shared[0] is shared[1] is shared[2] is not None
     for geometry, system in zip(geometries, shared, strict=True):
         assert np.abs(vtc_appearance(geometry, shared=system) - vtc_appearance(geometry)).max() <= 1e-6
     assert system.factor.solver.symbolic_call_count == 1
     far = np.roll(regions[0], 40, axis=1)
-    apart = analogy2d.shared_systems([regions[0], regions[1], far], margin)
+    apart = analogy2d.shared_systems([regions[0], regions[1], far])
     assert apart[0] is apart[1] and apart[2] is None
-    assert analogy2d.shared_systems(regions[:1], margin) == [None]
+    assert analogy2d.shared_systems(regions[:1]) == [None]
 
 
 def test_no_expression_returns_the_target_unchanged(photo):

@@ -14,6 +14,8 @@ import numpy as np
 from stages.core.facemesh import facemesh_landmarks, facemesh_points, iris_centres
 from stages.core.landmarks import LandmarkError, Landmarks, read_landmarks
 
+FACE_MARGIN = 8  # pixels around the landmarks' hull solved for; the rest is held fixed
+
 
 def detect_landmarks_2d(rgb: np.ndarray, source: str) -> Landmarks:
     """68 iBUG points (+ forehead, cheeks, iris centres) in pixels, by FaceMesh and MediaPipe's iris model."""
@@ -54,7 +56,7 @@ def landmarks_2d(photo: Path, rgb: np.ndarray) -> Landmarks:
     return landmarks
 
 
-def face_mask(points: np.ndarray, shape: tuple[int, int], margin: int) -> np.ndarray:
+def face_mask(points: np.ndarray, shape: tuple[int, int], margin: int = FACE_MARGIN) -> np.ndarray:
     """Pixels inside the landmarks' convex hull, grown by ``margin``."""
     import cv2
 
