@@ -115,7 +115,8 @@ def shipped_config(args, figures: Figures) -> None:
     """config/ict.yaml as a user runs it, cold: at its own frames_per_job and at the default's, in turn."""
     import yaml
 
-    own = yaml.safe_load(SHIPPED.read_text())["frames_per_job"]
+    shipped = yaml.safe_load(SHIPPED.read_text())
+    own = shipped["frames_per_job"]
     schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
     default = schema["properties"]["frames_per_job"]["default"]
     rows = figures.table(
@@ -128,7 +129,7 @@ def shipped_config(args, figures: Figures) -> None:
         workdir = Path(tmp)
         given = ["--config", f"ict_facekit_dir={args.ict.resolve()}"]
         run(workdir, args.cores, SHIPPED, given + ["--until", "build_inputs"])
-        results = workdir / yaml.safe_load(SHIPPED.read_text())["results_dir"]
+        results = workdir / shipped["results_dir"]
         colds = {own: [], default: []}
         for _ in range(2):
             for size in colds:

@@ -462,27 +462,28 @@ EXTERIOR_BLUR = 0.12
 EXTERIOR_FADE = 0.25
 
 
+def shrunk_low_pass(image: np.ndarray, sigma: float) -> np.ndarray:
+    """A Gaussian low-pass of ``sigma`` pixels, taken on the image scaled down to some 4 pixels per
+    sigma (the same low-pass at a fraction of the cost on a 720p frame), and left at that smaller size."""
+    import cv2
+
+    shrink = max(1.0, sigma / 4.0)
+    height, width = image.shape[:2]
+    small = (max(1, round(width / shrink)), max(1, round(height / shrink)))
+    shrunk = cv2.resize(image.astype(np.float32), small, interpolation=cv2.INTER_AREA)
+    return cv2.GaussianBlur(shrunk, (0, 0), sigma / shrink)
+
+
 def source_brightening(
     geometry: FrameGeometry, source_y: np.ndarray, expressive_y: np.ndarray, rows: slice, cols: slice
 ) -> np.ndarray:
     """On the target's crop (``rows``, ``cols``): how much the source brightens (S' / S_warped - 1,
-    low-passed by EXTERIOR_BLUR of its eye distance) at each pixel's source pixel. The blur is taken on
-    the source scaled down to some 4 pixels per sigma: the same low-pass at a fraction of the cost on a
-    720p frame."""
-    import cv2
-
+    low-passed by EXTERIOR_BLUR of its eye distance, shrunk_low_pass) at each pixel's source pixel."""
     sigma = EXTERIOR_BLUR * geometry.eye_distances[0]
-    shrink = max(1.0, sigma / 4.0)
+    ratio = (shrunk_low_pass(expressive_y, sigma) + 1e-3) / (shrunk_low_pass(source_y, sigma) + 1e-3)
     hs, ws = source_y.shape
-    small = (max(1, round(ws / shrink)), max(1, round(hs / shrink)))
-
-    def low_pass(y):
-        return cv2.GaussianBlur(cv2.resize(y.astype(np.float32), small, interpolation=cv2.INTER_AREA),
-                                (0, 0), sigma / shrink)  # fmt: skip
-
-    ratio = (low_pass(expressive_y) + 1e-3) / (low_pass(source_y) + 1e-3)
     # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
-    at = (geometry.target_to_source[rows, cols] + 0.5) * [small[0] / ws, small[1] / hs] - 0.5
+    at = (geometry.target_to_source[rows, cols] + 0.5) * [ratio.shape[1] / ws, ratio.shape[0] / hs] - 0.5
     return remap(ratio, at.astype(np.float32)) - 1.0
 
 
@@ -533,8 +534,8 @@ def low_frequencies(
 ) -> np.ndarray:  # fmt: skip
     """``solved_y`` (H_t, W_t) with its face's low frequencies, past LOW_FREQUENCY_BLUR of the target's eye
     distance, those of the warped target ``target_y`` brightened as the source brightens: a low-pass
-    of their difference over the face alone (normalized, so the hull's edge does not darken it), on a
-    crop scaled down to some 4 pixels per sigma."""
+    of their difference over the face alone (normalized, so the hull's edge does not darken it;
+    shrunk_low_pass, brought back to the crop's size)."""
     import cv2
 
     sigma = LOW_FREQUENCY_BLUR * geometry.eye_distances[1]
@@ -542,14 +543,10 @@ def low_frequencies(
     face = geometry.face[rows, cols]
     guide = target_y[rows, cols] * (1.0 + source_brightening(geometry, source_y, expressive_y, rows, cols))
     difference = np.where(face, guide - solved_y[rows, cols], 0.0).astype(np.float32)
-    shrink = max(1.0, sigma / 4.0)
     h, w = face.shape
-    small = (max(1, round(w / shrink)), max(1, round(h / shrink)))
 
     def low_pass(image):
-        image = cv2.resize(image, small, interpolation=cv2.INTER_AREA)
-        blurred = cv2.GaussianBlur(image, (0, 0), sigma / shrink)
-        return cv2.resize(blurred, (w, h), interpolation=cv2.INTER_LINEAR)
+        return cv2.resize(shrunk_low_pass(image, sigma), (w, h), interpolation=cv2.INTER_LINEAR)
 
     weight = low_pass(face.astype(np.float32))
     correction = low_pass(difference) / np.maximum(weight, 1e-6)
