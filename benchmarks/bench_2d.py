@@ -7,23 +7,24 @@
 First, ICT FaceKit heads rendered as photos (benchmarks/rendered_heads.py): A's
 expression onto B, scored against B's own render in the face, the eyes and the
 mouth, with a sheet of each expression's worst pair (its eyes and mouth
-enlarged) in docs/images/rendered_2d_worst.png. Then, for each London Set person, A's
-neutral -> smile is mapped onto A's own neutral photo (paper Fig. 15): the
-result should reproduce A's smiling photo (aligned into the neutral's frame).
-Prints PSNR and SSIM of the luminance inside the face (the landmarks' hull) for
-VTC, for ERI and for the geometric warp alone, at 311 x 419 (the paper's size),
-then what each method loses there: VTC given the smiling photo's own exterior
-as its boundary and the source's transforms in the margin too (exact, up to
-float32), ERI without its ratio filter (exact by construction: the target is
-the source); and the time of each method's appearance step, with VTC's solve
-(sparse factorization and back-substitution) on its own; then feral's and
-cholespy's time for the first person's system, and the same timing at the full
-1350 x 1350. Before that: the lighting checks (a synthetic pair with a known
-answer, the source side-lit; the cross-person pairs again onto their target
-under a multiplicative side light), the cross-person sheets, and where
-MediaPipe's iris model finds each iris on the cross-person results, against
-the target's iris moved by the source's gaze change. Photos: DeBruine & Jones
-(2017), CC BY 4.0.
+enlarged) in docs/images/rendered_2d_worst.png; with ``--full-size``, also at
+1152 x 1152 on four pairs and three expressions. Then, for each London Set
+person, A's neutral -> smile is mapped onto A's own neutral photo (paper
+Fig. 15): the result should reproduce A's smiling photo (aligned into the
+neutral's frame). Prints PSNR and SSIM of the luminance inside the face (the
+landmarks' hull) for VTC, for ERI and for the geometric warp alone, at
+311 x 419 (the paper's size), then what each method loses there: VTC given the
+smiling photo's own exterior as its boundary and the source's transforms in
+the margin too (exact, up to float32), ERI without its ratio filter (exact by
+construction: the target is the source); and the time of each method's
+appearance step, with VTC's solve (sparse factorization and back-substitution)
+on its own; then feral's and cholespy's time for the first person's system, and
+the same at the full 1350 x 1350 (``--full-size``). Before that: the lighting
+checks (a synthetic pair with a known answer, the source side-lit; the
+cross-person pairs again onto their target under a multiplicative side light),
+the cross-person sheets, and where MediaPipe's iris model finds each iris on
+the cross-person results, against the target's iris moved by the source's gaze
+change. Photos: DeBruine & Jones (2017), CC BY 4.0.
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ from stages.analogy2d import analogy, eri_appearance, fill_openings, frame_geome
 from stages.core.image_io import read_image, write_image  # noqa: E402
 from stages.core.photo_landmarks import detect_landmarks_2d  # noqa: E402
 from stages.evaluation.metrics import image_scores  # noqa: E402
+
+# --full-size: the rendered known answer also at 3 times its size, on fewer pairs and expressions
+LARGE_PAIRS = 4
+LARGE_EXPRESSIONS = ("smile", "jaw_open", "blink")
 
 
 def load(path: Path, size: tuple[int, int] | None):
@@ -284,6 +289,21 @@ def main() -> None:
         ).extend(
             known_answer_experiment(ICTFaceKit(args.ict), ROOT / "docs" / "images" / "rendered_2d_worst.png")
         )
+        if args.full_size:
+            # the same known answer at a photo's size: VTC's lead over ERI at 384 px need not hold there
+            # (the London self-maps: 4.7 dB at 311 x 419, less at 1350 x 1350)
+            large = 3 * 384
+            print(f"-- the same at {large} x {large}, {LARGE_PAIRS} pairs, {', '.join(LARGE_EXPRESSIONS)}:")
+            figures.table(
+                f"rendered_known_answer_{large}",
+                f"The rendered known answer at {large} x {large} (3 times the size; the first {LARGE_PAIRS} "
+                f"pairs, {len(LARGE_EXPRESSIONS)} expressions): the same figures",
+                COLUMNS,
+            ).extend(
+                known_answer_experiment(
+                    ICTFaceKit(args.ict), pairs=PAIRS[:LARGE_PAIRS], expressions=LARGE_EXPRESSIONS, size=large
+                )
+            )
     else:
         print(f"-- rendered ICT heads: skipped ({args.ict} holds no ICT FaceKit; see ../shared/data/README)")
     import stages.core.vtc

@@ -17,7 +17,7 @@ import numpy as np
 
 from stages.core.landmarks import Landmarks
 from stages.datasets.ict_facekit import ICTFaceKit
-from stages.datasets.ict_photos import EXPRESSIONS, PAIRS, Photo, RenderedHeads
+from stages.datasets.ict_photos import EXPRESSIONS, PAIRS, SIZE, Photo, RenderedHeads
 
 REGIONS = ("face", "eyes", "mouth")
 
@@ -73,11 +73,13 @@ COLUMNS = ["expression", "method"] + [f"{region} {figure}" for region in REGIONS
                                       for figure in ("PSNR mean", "PSNR worst", "SSIM mean")]  # fmt: skip
 
 
-def known_answer_experiment(kit: ICTFaceKit, picture=None, pairs=PAIRS, expressions=tuple(EXPRESSIONS)):
+def known_answer_experiment(
+    kit: ICTFaceKit, picture=None, pairs=PAIRS, expressions=tuple(EXPRESSIONS), size: int = SIZE
+):
     """Every pair at every expression: rows of COLUMNS (the worst over the pairs beside the mean), and
     with ``picture`` (a path) a sheet of each expression's worst pair for VTC in the face, its eyes and
-    mouth enlarged."""
-    heads = RenderedHeads(kit)
+    mouth enlarged. ``size``: the renders' width and height in pixels."""
+    heads = RenderedHeads(kit, size)
     people = sorted({p for pair in pairs for p in pair})
     photos = {(p, e): heads.photo(p, e) for p in people for e in ("neutral", *expressions)}
     rows, sheet = [], []
