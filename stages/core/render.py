@@ -36,6 +36,12 @@ def render_front(
     span = 1.05 * max(np.ptp(mesh.vertices @ right), np.ptp(mesh.vertices @ up))
     if framing is not None:
         centre, span = framing
+    # A renderer of its own for every picture, and with it a Filament engine of its own: the engine's
+    # random-number generator dithers the colour grading and advances with every frame, so a renderer
+    # kept for several pictures drew its second and later ones with other dithering (1-2 levels on most
+    # pixels, up to 50 on a few, measured on llvmpipe), and a picture would depend on what was drawn
+    # before it in the same process (a rerun that takes some pictures from the cache would not match a
+    # clean run). Kept, a view costs 0.22-0.43 s against 0.49-0.74 s.
     renderer = rendering.OffscreenRenderer(size, size)
     try:
         geometry = o3d.t.geometry.TriangleMesh()
