@@ -561,7 +561,12 @@ def low_frequencies(
 # bench_2d's rendered heads across people (384 px, a reach of 2 pixels), VTC's face PSNR (dB) against
 # none, holding up to 1/255 fading by 4/255: jaw open 39.41 -> 39.67, smile 38.51 -> 38.83, smile open
 # 35.67 -> 35.95; 2 and 8: 39.88, 39.22, 36.25; 4 and 16: 40.21, 39.69, 36.56 (the blink 35.85 -> 35.72,
-# the rest 0.05-0.3 up).
+# the rest 0.05-0.3 up). "Within" is a disk: the square around a pixel that the hold first looked at
+# reached 1.4 times as far on its diagonals, and its corners left square patches in VTC's error at
+# 1350 px. With the disk, the rendered heads' faces 0.00-0.09 dB up on five expressions, the blink's
+# 0.01 down (jaw open 40.19 -> 40.25, look 41.40 -> 41.49); London self-maps 43.83 -> 44.26 dB at
+# 311 px and 42.85 -> 43.20 at 1350 px, every person up (001 39.87 -> 40.20; a self-map gains more,
+# since a held pixel is exact on one).
 STILL_CHANGE = 4 / 255
 STILL_FADE_CHANGE = 16 / 255
 HOLD_REACH = 0.012
@@ -595,8 +600,10 @@ def hold_still(solved_y: np.ndarray, geometry: FrameGeometry, target_y: np.ndarr
     import cv2
 
     change = (expressive_y - source_y).astype(np.float32)
-    reach = 2 * max(1, round(HOLD_REACH * geometry.eye_distances[0])) + 1
-    near = cv2.dilate(np.abs(change), np.ones((reach, reach), np.uint8))  # the largest change around
+    reach = max(1, round(HOLD_REACH * geometry.eye_distances[0]))
+    across = np.arange(-reach, reach + 1)
+    within = (across[:, None] ** 2 + across[None, :] ** 2 <= reach**2).astype(np.uint8)
+    near = cv2.dilate(np.abs(change), within)  # the largest change within the reach
     hold = np.clip((STILL_FADE_CHANGE - near) / (STILL_FADE_CHANGE - STILL_CHANGE), 0.0, 1.0)
     # read on the face's box alone: the rest keeps solved_y (each pixel's interpolation is its own)
     rows, cols = crop_box(geometry.face, 0)

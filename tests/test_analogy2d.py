@@ -358,6 +358,27 @@ def test_what_the_source_keeps_still_keeps_the_targets_own_look(rendered_pair):
     assert out["vtc"]["face"][0] >= 39.4, out
 
 
+def test_the_hold_looks_for_the_sources_change_within_a_disk_of_its_reach():
+    """A pixel is held where the source changes nothing within HOLD_REACH eye distances of it: a disk. The
+    square the hold first looked at reached 1.4 times as far on its diagonals, and its corners left
+    square patches in VTC's error on 1350 px photos."""
+    size, reach, centre = 41, 5, 20
+    change = np.zeros((size, size), np.float32)
+    change[centre, centre] = 1.0  # the source changes at one pixel alone
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
+    geometry = analogy2d.FrameGeometry(
+        source_warped=None, source_expressive=None, target_warped=None,
+        target_to_source=np.stack([cols, rows], axis=2), face=np.ones((size, size), bool), features=None,
+        openings={}, eye_distances=((reach + 0.1) / analogy2d.HOLD_REACH,) * 2,
+    )  # fmt: skip
+    solved, target = np.full((size, size), 0.5), np.full((size, size), 0.2)
+    out = analogy2d.hold_still(solved, geometry, target, np.zeros_like(change), change)
+    assert out[centre + 3, centre + 3] == 0.5  # 4.2 pixels from the change: VTC's
+    assert out[centre, centre + reach] == 0.5  # at the reach itself
+    assert out[centre + 4, centre + 4] == pytest.approx(0.2)  # 5.7 pixels: the target's own, held
+    assert out[centre + reach + 1, centre] == pytest.approx(0.2)
+
+
 def test_points_that_moved_with_the_expression_are_left_out_of_the_photos_alignment():
     """S' onto S: a head turned and scaled between the shots, and an open jaw that moves the jaw line's
     ends (iBUG 0 and 16) too, as on ICT's rendered jaw open. The fit over the nine still points moves the
