@@ -474,24 +474,30 @@ def shrunk_low_pass(image: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(shrunk, (0, 0), sigma / shrink)
 
 
-def source_brightening(
-    geometry: FrameGeometry, source_y: np.ndarray, expressive_y: np.ndarray, rows: slice, cols: slice
-) -> np.ndarray:
-    """On the target's crop (``rows``, ``cols``): how much the source brightens (S' / S_warped - 1,
-    low-passed by EXTERIOR_BLUR of its eye distance, shrunk_low_pass) at each pixel's source pixel."""
-    sigma = EXTERIOR_BLUR * geometry.eye_distances[0]
-    ratio = (shrunk_low_pass(expressive_y, sigma) + 1e-3) / (shrunk_low_pass(source_y, sigma) + 1e-3)
-    hs, ws = source_y.shape
-    # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
-    at = (geometry.target_to_source[rows, cols] + 0.5) * [ratio.shape[1] / ws, ratio.shape[0] / hs] - 0.5
-    return remap(ratio, at.astype(np.float32)) - 1.0
+class SourceBrightening:
+    """How much the source brightens (S' / S_warped - 1, low-passed by EXTERIOR_BLUR of its eye distance,
+    shrunk_low_pass): taken once per frame, then read at the target's pixels (``on``) by the face's
+    surroundings (exterior_luminance) and its low frequencies (low_frequencies) alike."""
+
+    def __init__(self, geometry: FrameGeometry, source_y: np.ndarray, expressive_y: np.ndarray):
+        sigma = EXTERIOR_BLUR * geometry.eye_distances[0]
+        self.ratio = (shrunk_low_pass(expressive_y, sigma) + 1e-3) / (shrunk_low_pass(source_y, sigma) + 1e-3)
+        self.geometry, self.source_shape = geometry, source_y.shape
+
+    def on(self, rows: slice, cols: slice) -> np.ndarray:
+        """The brightening on the target's crop (``rows``, ``cols``), at each pixel's source pixel."""
+        hs, ws = self.source_shape
+        # a small pixel (i, j) covers the source's [j, j + 1) * shrink: its centre at (j + 0.5) * shrink
+        scale = [self.ratio.shape[1] / ws, self.ratio.shape[0] / hs]
+        at = (self.geometry.target_to_source[rows, cols] + 0.5) * scale - 0.5
+        return remap(self.ratio, at.astype(np.float32)) - 1.0
 
 
 def exterior_luminance(
-    geometry: FrameGeometry, target_y: np.ndarray, source_y: np.ndarray, expressive_y: np.ndarray
+    geometry: FrameGeometry, target_y: np.ndarray, brightening: SourceBrightening
 ) -> np.ndarray:
     """The warped target's luminance ``target_y`` around the face (H_t, W_t), brightened as the source
-    brightens there.
+    brightens there (``brightening``).
 
     VTC carries the source's transforms inside the face and holds its surroundings; held at the target's
     neutral values, they pin the face's low frequencies there, though the source's expression (or its
@@ -509,7 +515,7 @@ def exterior_luminance(
     # box, differed from them in the last bit.)
     fading = EXTERIOR_FADE * geometry.eye_distances[1]
     rows, cols = crop_box(geometry.face, int(np.ceil(FACE_MARGIN + fading)) + 1)
-    change = source_brightening(geometry, source_y, expressive_y, rows, cols)
+    change = brightening.on(rows, cols)
     away = cv2.distanceTransform((~geometry.face).astype(np.uint8), cv2.DIST_L2, 5)[rows, cols]
     fade = np.clip(1.0 - (away - FACE_MARGIN) / fading, 0.0, 1.0)
     out = target_y.copy()
@@ -521,7 +527,7 @@ def exterior_luminance(
 # differences of neighbouring pixels, and on a large photo small errors in them add up over hundreds of
 # pixels into blotches of brightness, which ERI's per-pixel ratio does not have. Past this share of the
 # target's eye distance, the solved face takes the low frequencies of the warped target times that
-# brightening (source_brightening); its detail stays VTC's. bench_2d's London self-maps, VTC's face PSNR
+# brightening (SourceBrightening); its detail stays VTC's. bench_2d's London self-maps, VTC's face PSNR
 # (dB) at 1350 x 1350, without and then with blurs of 0.15, 0.25 and 0.35: person 001 37.58 / 39.54,
 # 39.87, 39.56 (ERI 40.69); 002 44.25 / 43.95, 45.92, 46.35; 009 45.96 / 43.55, 46.01, 46.18; 012
 # 39.18 / 44.52, 43.64, 42.50 (a first trial, in colour after the hold: 0.12 and 0.5 below 0.25).
@@ -529,19 +535,18 @@ LOW_FREQUENCY_BLUR = 0.25
 
 
 def low_frequencies(
-    geometry: FrameGeometry, solved_y: np.ndarray, target_y: np.ndarray, source_y: np.ndarray,
-    expressive_y: np.ndarray
-) -> np.ndarray:  # fmt: skip
+    geometry: FrameGeometry, solved_y: np.ndarray, target_y: np.ndarray, brightening: SourceBrightening
+) -> np.ndarray:
     """``solved_y`` (H_t, W_t) with its face's low frequencies, past LOW_FREQUENCY_BLUR of the target's eye
-    distance, those of the warped target ``target_y`` brightened as the source brightens: a low-pass
-    of their difference over the face alone (normalized, so the hull's edge does not darken it;
-    shrunk_low_pass, brought back to the crop's size)."""
+    distance, those of the warped target ``target_y`` brightened as the source brightens
+    (``brightening``): a low-pass of their difference over the face alone (normalized, so the hull's
+    edge does not darken it; shrunk_low_pass, brought back to the crop's size)."""
     import cv2
 
     sigma = LOW_FREQUENCY_BLUR * geometry.eye_distances[1]
     rows, cols = crop_box(geometry.face, int(np.ceil(3 * sigma)))
     face = geometry.face[rows, cols]
-    guide = target_y[rows, cols] * (1.0 + source_brightening(geometry, source_y, expressive_y, rows, cols))
+    guide = target_y[rows, cols] * (1.0 + brightening.on(rows, cols))
     difference = np.where(face, guide - solved_y[rows, cols], 0.0).astype(np.float32)
     h, w = face.shape
 
@@ -722,8 +727,9 @@ def vtc_appearance(
     sampled[~transformed[t_rows, t_cols].ravel()] = np.eye(3)
     target_grid = shared.grid if shared else grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
-    if exterior is None:
-        outside = exterior_luminance(geometry, target_yuv[..., 0], source_y, expressive_y)
+    brightening = None if exterior is not None else SourceBrightening(geometry, source_y, expressive_y)
+    if brightening is not None:
+        outside = exterior_luminance(geometry, target_yuv[..., 0], brightening)
     else:
         outside = rgb_to_yuv(exterior)[..., 0]
     boundary = height_field(target_grid, outside[t_rows, t_cols])
@@ -736,8 +742,8 @@ def vtc_appearance(
     out = target_yuv.copy()
     out[..., 0] = np.where(geometry.face, out[..., 0], outside)
     out[t_rows, t_cols, 0] = solved[:, 0].reshape(face.shape) / HEIGHT_SCALE
-    if exterior is None and not source_margin:  # (the check that takes the solve apart stays exact)
-        out[..., 0] = low_frequencies(geometry, out[..., 0], target_yuv[..., 0], source_y, expressive_y)
+    if brightening is not None and not source_margin:  # (the check that takes the solve apart stays exact)
+        out[..., 0] = low_frequencies(geometry, out[..., 0], target_yuv[..., 0], brightening)
     out[..., 0] = hold_still(out[..., 0], geometry, target_yuv[..., 0], source_y, expressive_y)
     return yuv_to_rgb(out)
 

@@ -174,7 +174,9 @@ def test_the_solved_face_loses_a_blotch_of_brightness_and_keeps_its_detail(photo
     face = geometry.features
     solved = np.where(geometry.face, target_y + blotch + detail, target_y)
     source_y = rgb_to_yuv(geometry.source_warped)[..., 0]
-    out = analogy2d.low_frequencies(geometry, solved, target_y, source_y, source_y)
+    out = analogy2d.low_frequencies(
+        geometry, solved, target_y, analogy2d.SourceBrightening(geometry, source_y, source_y)
+    )
     left = out - target_y
     # 5 % of the blotch is left, measured (a blotch of sigma 30 pixels, near the low-pass's, kept 19 %)
     assert np.abs(left[face] - detail[face]).mean() < 0.1 * np.abs(blotch[face]).mean()
