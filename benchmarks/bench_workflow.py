@@ -12,14 +12,22 @@ the last frame (not pictured; at 30 frames its job holds no pictured frame,
 the common case of a long capture), each for one target and for both. The
 no-op and each edit are run three times (each edit a new change of the same
 frame), and the median and the worst are reported: the machine is noisy.
-Then the shipped ``config/ict.yaml`` (300 frames and 53 shapes onto both
-targets) from empty results, its inputs built beforehand: at its own
-``frames_per_job`` and at the default's, in turn, twice (``--no-shipped``: not).
+What a cold run costs beyond solving and writing the frames: both targets'
+cold run again without pictures (nor their heat maps and sheets, which
+Open3D's Filament renders on the CPU here), and without pictures or metrics,
+each twice, in turn with a second run with everything. Then the shipped
+``config/ict.yaml`` (300 frames and 53 shapes onto both targets) from empty
+results, its inputs built beforehand: at its own ``frames_per_job``, at the
+default's, and at its own without pictures and without pictures or metrics,
+in turn, twice (``--no-shipped``: not). Where the cold runs spend their
+time: the job-seconds of each rule, from Snakemake's own records of its jobs
+(``.snakemake/metadata``), in the first cold run of each kind.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import subprocess
 import sys
@@ -36,6 +44,51 @@ from stages.datasets.ict_capture import CAPTURE, TARGETS  # noqa: E402
 
 ROUNDS = 3
 SHIPPED = ROOT / "config" / "ict.yaml"
+
+
+def job_seconds(workdir: Path, since: float) -> dict[str, tuple[int, float]]:
+    """Per rule, the jobs Snakemake started in ``workdir`` after ``since`` (time.time()) and their seconds
+    in all, from its records of them (.snakemake/metadata holds one per output file, each with its job's
+    hash and its start and end, so a job of many outputs is counted once)."""
+    spans: dict[tuple[str, int], list[float]] = {}
+    for record in (workdir / ".snakemake" / "metadata").iterdir():
+        meta = json.loads(record.read_text())
+        if meta.get("starttime") is None or meta["starttime"] < since:
+            continue
+        start, end = spans.setdefault((meta["rule"], meta["job_hash"]), [meta["starttime"], meta["endtime"]])
+        spans[meta["rule"], meta["job_hash"]] = [min(start, meta["starttime"]), max(end, meta["endtime"])]
+    rules: dict[str, tuple[int, float]] = {}
+    for (rule, _), (start, end) in spans.items():
+        jobs, seconds = rules.get(rule, (0, 0.0))
+        rules[rule] = (jobs + 1, seconds + end - start)
+    return rules
+
+
+def timed_cold(workdir: Path, cores: int, config: Path, extra: list[str], results: Path):
+    """A run from empty ``results``: its wall time and its job-seconds by rule (job_seconds)."""
+    subprocess.run(["rm", "-rf", str(results)], check=True)
+    since = time.time()
+    return run(workdir, cores, config, extra), job_seconds(workdir, since)
+
+
+def job_seconds_table(figures: Figures, name: str, title: str, runs: dict[str, dict]) -> None:
+    """One row per rule, the jobs and job-seconds of each run in ``runs`` (label -> job_seconds), the
+    costliest rule of the first run first, and their sums last."""
+    columns = ["rule"] + [f"{label}: {what}" for label in runs for what in ("jobs", "job-seconds")]
+    rows = figures.table(name, title, columns)
+    first = next(iter(runs.values()))
+    rules = {rule for by_rule in runs.values() for rule in by_rule}
+    rules = sorted(rules, key=lambda rule: -first.get(rule, (0, 0.0))[1])
+    for rule in rules:
+        row = [rule]
+        for by_rule in runs.values():
+            jobs, seconds = by_rule.get(rule, (0, 0.0))
+            row += [jobs, round(seconds, 1)]
+        rows.append(row)
+    total = ["all"]
+    for by_rule in runs.values():
+        total += [sum(j for j, _ in by_rule.values()), round(sum(s for _, s in by_rule.values()), 1)]
+    rows.append(total)
 
 
 def run(workdir: Path, cores: int, config: Path, extra: list[str]) -> float:
@@ -89,7 +142,9 @@ def main() -> None:
             pairs = "[" + ", ".join(f"{{capture: {CAPTURE}, target: {t}}}" for t in targets) + "]"
             pair_config = workdir / f"pairs{len(targets)}.yaml"
             pair_config.write_text(config.read_text() + f"pairs: {pairs}\n")
+            since = time.time()
             cold = run(workdir, args.cores, pair_config, [])
+            cold_jobs = job_seconds(workdir, since)
             reruns = [[run(workdir, args.cores, pair_config, []) for _ in range(ROUNDS)]]
             for edited in (frame, last):
                 times = []
@@ -104,6 +159,8 @@ def main() -> None:
                   f"one frame edited {edit:.1f} s, the last frame edited {edit_last:.1f} s")  # fmt: skip
             row = [len(targets), args.frames, args.frames_per_job, args.cores, round(cold, 1)]
             rows.append(row + [round(f(times), 1) for times in reruns for f in (statistics.median, max)])
+            if len(targets) > 1:
+                costs_beside_the_solve(args, figures, workdir, pair_config, cold, cold_jobs)
             for path in (workdir / "results").glob("*"):
                 subprocess.run(["rm", "-rf", str(path)], check=True)
     if not args.no_shipped:
@@ -111,8 +168,45 @@ def main() -> None:
     figures.write(args.out)
 
 
+# What the cold runs cost beyond solving and writing the frames: the same run without pictures (heat
+# maps and sheets too, rendered by Open3D's Filament on the CPU here), and without pictures or metrics
+# (whose self-intersection test is pymeshlab's); a label -> the --config it adds
+WITHOUT = {
+    "without pictures": ["pictures=false"],
+    "without pictures or metrics": ["pictures=false", "metrics=false"],
+}
+
+
+def costs_beside_the_solve(
+    args, figures: Figures, workdir: Path, config: Path, cold: float, cold_jobs
+) -> None:
+    """Both targets cold in each way of WITHOUT, twice, in turn with a second cold run with everything."""
+    variants = {"with everything": [], **WITHOUT}
+    colds = {label: [] for label in variants}
+    colds["with everything"].append(cold)
+    jobs = {"with everything": cold_jobs}
+    for label in [*WITHOUT, "with everything", *WITHOUT]:
+        extra = ["--config", *variants[label]] if variants[label] else []
+        seconds, by_rule = timed_cold(workdir, args.cores, config, extra, workdir / "results")
+        colds[label].append(seconds)
+        jobs.setdefault(label, by_rule)
+    rows = figures.table(
+        "without",
+        f"Both targets, {args.frames} frames, cold with everything and without pictures, or pictures and "
+        "metrics (each twice, in turn)",
+        ["run", "cold, first (s)", "cold, second (s)", "job-seconds (first)"],
+    )
+    for label, times in colds.items():
+        rows.append([label, *(round(t, 1) for t in times), round(sum(s for _, s in jobs[label].values()), 1)])
+    job_seconds_table(
+        figures, "job_seconds", f"Job-seconds by rule of both targets' first cold runs, {args.frames} frames",
+        {f"{args.frames} x 2, {label}": by_rule for label, by_rule in jobs.items()},
+    )  # fmt: skip
+
+
 def shipped_config(args, figures: Figures) -> None:
-    """config/ict.yaml as a user runs it, cold: at its own frames_per_job and at the default's, in turn."""
+    """config/ict.yaml as a user runs it, cold: at its own frames_per_job, at the default's, and at its own
+    in each way of WITHOUT, in turn, twice; and where its first pass of each kind spent its job-seconds."""
     import yaml
 
     shipped = yaml.safe_load(SHIPPED.read_text())
@@ -122,22 +216,32 @@ def shipped_config(args, figures: Figures) -> None:
     rows = figures.table(
         "shipped",
         "Wall time of `snakemake` on the shipped `config/ict.yaml` (300 frames and 53 shapes onto two "
-        "targets) from empty results, its inputs built beforehand; the sizes in turn, twice",
-        ["frames per job", "cores", "cold, first pass (s)", "cold, second pass (s)"],
+        "targets) from empty results, its inputs built beforehand; each way in turn, twice",
+        ["frames per job", "run", "cores", "cold, first pass (s)", "cold, second pass (s)"],
     )
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
         given = ["--config", f"ict_facekit_dir={args.ict.resolve()}"]
         run(workdir, args.cores, SHIPPED, given + ["--until", "build_inputs"])
         results = workdir / shipped["results_dir"]
-        colds = {own: [], default: []}
+        variants = {(own, "with everything"): [], (default, "with everything"): []}
+        variants.update({(own, label): extra for label, extra in WITHOUT.items()})
+        colds = {variant: [] for variant in variants}
+        jobs = {}
         for _ in range(2):
-            for size in colds:
-                subprocess.run(["rm", "-rf", str(results)], check=True)
-                cold = run(workdir, args.cores, SHIPPED, given + [f"frames_per_job={size}"])
-                colds[size].append(cold)
-                print(f"config/ict.yaml in jobs of {size}, --cores {args.cores}: cold {cold:.1f} s")
-        rows += [[size, args.cores, *(round(t, 1) for t in times)] for size, times in colds.items()]
+            for (size, label), extra in variants.items():
+                added = given + [f"frames_per_job={size}", *extra]
+                cold, by_rule = timed_cold(workdir, args.cores, SHIPPED, added, results)
+                colds[size, label].append(cold)
+                jobs.setdefault((size, label), by_rule)
+                print(f"config/ict.yaml in jobs of {size}, {label}, --cores {args.cores}: cold {cold:.1f} s")
+        rows += [
+            [size, label, args.cores, *(round(t, 1) for t in times)] for (size, label), times in colds.items()
+        ]
+    job_seconds_table(
+        figures, "shipped_job_seconds", "Job-seconds by rule of `config/ict.yaml`'s first cold pass",
+        {f"in jobs of {size}, {label}": jobs[size, label] for size, label in variants if size == own},
+    )  # fmt: skip
 
 
 if __name__ == "__main__":
