@@ -7,8 +7,10 @@
 First, ICT FaceKit heads rendered as photos (benchmarks/rendered_heads.py): A's
 expression onto B, scored against B's own render in the face, the eyes and the
 mouth, with a sheet of each expression's worst pair (its eyes and mouth
-enlarged) in docs/images/rendered_2d_worst.png; with ``--full-size``, also at
-1152 x 1152 on four pairs and three expressions. Then, for each London Set
+enlarged) in docs/images/rendered_2d_worst.png; where that error lies: each
+person's neutral render warped by its own true motion and changed in nothing
+else, against its own expression; with ``--full-size``, also at 1152 x 1152
+on four pairs and three expressions. Then, for each London Set
 person, A's neutral -> smile is mapped onto A's own neutral photo (paper
 Fig. 15): the result should reproduce A's smiling photo (aligned into the
 neutral's frame). Prints PSNR and SSIM of the luminance inside the face (the
@@ -276,7 +278,13 @@ def main() -> None:
     args = parser.parse_args()
     figures = Figures("bench_2d")
     if (args.ict / "FaceXModel").is_dir():
-        from benchmarks.rendered_heads import COLUMNS, PAIRS, known_answer_experiment
+        from benchmarks.rendered_heads import (
+            COLUMNS,
+            OWN_MOTION_COLUMNS,
+            PAIRS,
+            known_answer_experiment,
+            own_motion_warp,
+        )
         from stages.datasets.ict_facekit import ICTFaceKit
 
         print("-- rendered ICT heads, A's expression onto B, against B's own render (rendered_heads.py):")
@@ -289,6 +297,15 @@ def main() -> None:
         ).extend(
             known_answer_experiment(ICTFaceKit(args.ict), ROOT / "docs" / "images" / "rendered_2d_worst.png")
         )
+        figures.table(
+            "rendered_own_motion",
+            "Where the error lies: each of the 5 identities' neutral render warped by its own true motion "
+            "(the model's face skin, projected) and changed in nothing else, face PSNR (dB) against its own "
+            "render of the expression, the mean and the worst over the identities; beside it the neutral as "
+            "it is. What a perfect correspondence gives before any appearance step, without the teeth and "
+            "irises, which the skin does not carry",
+            OWN_MOTION_COLUMNS,
+        ).extend(own_motion_warp(ICTFaceKit(args.ict)))
         if args.full_size:
             # the same known answer at a photo's size: VTC's lead over ERI at 384 px need not hold there
             # (the London self-maps: 4.7 dB at 311 x 419, less at 1350 x 1350)

@@ -17,7 +17,7 @@ import numpy as np
 
 from stages.core.landmarks import Landmarks
 from stages.datasets.ict_facekit import ICTFaceKit
-from stages.datasets.ict_photos import EXPRESSIONS, PAIRS, SIZE, Photo, RenderedHeads
+from stages.datasets.ict_photos import EXPRESSIONS, PAIRS, PEOPLE, SIZE, Photo, RenderedHeads
 
 REGIONS = ("face", "eyes", "mouth")
 
@@ -113,6 +113,59 @@ def known_answer_experiment(
                       photos[b, expression].image], photos[b, expression].landmarks))  # fmt: skip
     if picture is not None:
         write_sheet(sheet, picture)
+    return rows
+
+
+# The face skin that counts as seen from the front: its vertex normals this far towards the camera
+FACING = 0.2
+OWN_MOTION_COLUMNS = ["expression", "face PSNR mean", "face PSNR worst", "the neutral as it is"]
+
+
+def own_motion_warp(kit: ICTFaceKit, people=PEOPLE, expressions=tuple(EXPRESSIONS), size: int = SIZE):
+    """Where the 2D error lies: each person's neutral render warped by that person's own true motion and
+    changed in nothing else, scored in the face against the person's render of the expression; rows of
+    OWN_MOTION_COLUMNS (the mean and the worst over the people, and the neutral itself).
+
+    The motion is the model's face skin that faces the camera, its vertices projected through the renders'
+    camera and interpolated over the expression's pixels: what a perfect correspondence gives before any
+    appearance step, without the parts the skin does not carry (teeth, irises)."""
+    from scipy.interpolate import LinearNDInterpolator
+
+    from stages.analogy2d import remap
+    from stages.core.contacts import vertex_normals
+    from stages.evaluation.metrics import image_scores
+
+    heads = RenderedHeads(kit, size)
+    skin = heads.part_of_vertex == "M_Face"
+    triangles = kit.neutral.triangles()
+    ys, xs = np.mgrid[0:size, 0:size]
+    pixels = np.stack([xs, ys], -1).reshape(-1, 2).astype(float)
+    scores = {e: [] for e in expressions}
+    for person in people:
+        neutral, _ = heads.vertices(person, "neutral")
+        seen = skin & (vertex_normals(neutral, triangles)[:, 2] > FACING)
+        # (RenderedHeads.pixels counts from the image's corner, OpenCV's remap from the first pixel's centre)
+        at_neutral = heads.pixels(neutral[seen]) - 0.5
+        for expression in expressions:
+            moved, _ = heads.vertices(person, expression)
+            read = LinearNDInterpolator(heads.pixels(moved[seen]) - 0.5, at_neutral, fill_value=np.nan)(
+                pixels
+            )
+            read = np.where(np.isnan(read), pixels, read).reshape(size, size, 2).astype(np.float32)
+            truth = heads.photo(person, expression)
+            face = region_masks(truth.landmarks, (size, size))["face"]
+            image = heads.photo(person, "neutral").image
+            scores[expression].append(
+                [
+                    image_scores(remap(image, read), truth.image, face)["psnr"],
+                    image_scores(image, truth.image, face)["psnr"],
+                ]  # fmt: skip
+            )
+    rows = []
+    for expression, by_person in scores.items():
+        warped, still = np.array(by_person).T
+        rows.append([expression, round(float(warped.mean()), 2), round(float(warped.min()), 2),
+                     round(float(still.mean()), 2)])  # fmt: skip
     return rows
 
 
