@@ -148,19 +148,15 @@ def own_motion_warp(kit: ICTFaceKit, people=PEOPLE, expressions=tuple(EXPRESSION
         at_neutral = heads.pixels(neutral[seen]) - 0.5
         for expression in expressions:
             moved, _ = heads.vertices(person, expression)
-            read = LinearNDInterpolator(heads.pixels(moved[seen]) - 0.5, at_neutral, fill_value=np.nan)(
-                pixels
-            )
+            at_moved = heads.pixels(moved[seen]) - 0.5
+            read = LinearNDInterpolator(at_moved, at_neutral, fill_value=np.nan)(pixels)
+            # (a pixel beyond the seen skin reads its own place)
             read = np.where(np.isnan(read), pixels, read).reshape(size, size, 2).astype(np.float32)
             truth = heads.photo(person, expression)
             face = region_masks(truth.landmarks, (size, size))["face"]
             image = heads.photo(person, "neutral").image
-            scores[expression].append(
-                [
-                    image_scores(remap(image, read), truth.image, face)["psnr"],
-                    image_scores(image, truth.image, face)["psnr"],
-                ]  # fmt: skip
-            )
+            warped = image_scores(remap(image, read), truth.image, face)["psnr"]
+            scores[expression].append([warped, image_scores(image, truth.image, face)["psnr"]])
     rows = []
     for expression, by_person in scores.items():
         warped, still = np.array(by_person).T
