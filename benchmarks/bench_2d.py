@@ -286,17 +286,19 @@ def main() -> None:
             own_motion_warp,
         )
         from stages.datasets.ict_facekit import ICTFaceKit
+        from stages.datasets.ict_photos import SIZE, RenderedHeads
 
+        kit = ICTFaceKit(args.ict)
+        heads = RenderedHeads(kit)  # each photo rendered once, for both tables at this size
         print("-- rendered ICT heads, A's expression onto B, against B's own render (rendered_heads.py):")
         figures.table(
             "rendered_known_answer",
-            f"Rendered ICT FaceKit heads ({len(PAIRS)} pairs of 5 identities, 384 x 384, landmarks exact): "
-            "A's neutral -> expression mapped onto B's neutral, PSNR (dB) and SSIM of the luminance against "
-            "B's own render of the expression, the mean and the worst over the pairs; `nothing`: B's neutral",
+            f"Rendered ICT FaceKit heads ({len(PAIRS)} pairs of 5 identities, {SIZE} x {SIZE}, landmarks "
+            "exact): A's neutral -> expression mapped onto B's neutral, PSNR (dB) and SSIM of the luminance "
+            "against B's own render of the expression, the mean and the worst over the pairs; `nothing`: "
+            "B's neutral",
             COLUMNS,
-        ).extend(
-            known_answer_experiment(ICTFaceKit(args.ict), ROOT / "docs" / "images" / "rendered_2d_worst.png")
-        )
+        ).extend(known_answer_experiment(heads, ROOT / "docs" / "images" / "rendered_2d_worst.png"))
         figures.table(
             "rendered_own_motion",
             "Where the error lies: each of the 5 identities' neutral render warped by its own true motion "
@@ -305,11 +307,11 @@ def main() -> None:
             "it is. What a perfect correspondence gives before any appearance step, without the teeth and "
             "irises, which the skin does not carry",
             OWN_MOTION_COLUMNS,
-        ).extend(own_motion_warp(ICTFaceKit(args.ict)))
+        ).extend(own_motion_warp(heads))
         if args.full_size:
             # the same known answer at a photo's size: VTC's lead over ERI at 384 px need not hold there
             # (the London self-maps: 4.7 dB at 311 x 419, less at 1350 x 1350)
-            large = 3 * 384
+            large = 3 * SIZE
             print(f"-- the same at {large} x {large}, {LARGE_PAIRS} pairs, {', '.join(LARGE_EXPRESSIONS)}:")
             figures.table(
                 f"rendered_known_answer_{large}",
@@ -318,7 +320,7 @@ def main() -> None:
                 COLUMNS,
             ).extend(
                 known_answer_experiment(
-                    ICTFaceKit(args.ict), pairs=PAIRS[:LARGE_PAIRS], expressions=LARGE_EXPRESSIONS, size=large
+                    RenderedHeads(kit, large), pairs=PAIRS[:LARGE_PAIRS], expressions=LARGE_EXPRESSIONS
                 )
             )
     else:

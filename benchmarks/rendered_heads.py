@@ -16,8 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from stages.core.landmarks import Landmarks
-from stages.datasets.ict_facekit import ICTFaceKit
-from stages.datasets.ict_photos import EXPRESSIONS, PAIRS, PEOPLE, SIZE, Photo, RenderedHeads
+from stages.datasets.ict_photos import EXPRESSIONS, PAIRS, PEOPLE, Photo, RenderedHeads
 
 REGIONS = ("face", "eyes", "mouth")
 
@@ -73,13 +72,10 @@ COLUMNS = ["expression", "method"] + [f"{region} {figure}" for region in REGIONS
                                       for figure in ("PSNR mean", "PSNR worst", "SSIM mean")]  # fmt: skip
 
 
-def known_answer_experiment(
-    kit: ICTFaceKit, picture=None, pairs=PAIRS, expressions=tuple(EXPRESSIONS), size: int = SIZE
-):
+def known_answer_experiment(heads: RenderedHeads, picture=None, pairs=PAIRS, expressions=tuple(EXPRESSIONS)):
     """Every pair at every expression: rows of COLUMNS (the worst over the pairs beside the mean), and
     with ``picture`` (a path) a sheet of each expression's worst pair for VTC in the face, its eyes and
-    mouth enlarged. ``size``: the renders' width and height in pixels."""
-    heads = RenderedHeads(kit, size)
+    mouth enlarged. ``heads`` renders the photos (at its size) and keeps them for other experiments."""
     people = sorted({p for pair in pairs for p in pair})
     photos = {(p, e): heads.photo(p, e) for p in people for e in ("neutral", *expressions)}
     rows, sheet = [], []
@@ -121,7 +117,7 @@ FACING = 0.2
 OWN_MOTION_COLUMNS = ["expression", "face PSNR mean", "face PSNR worst", "the neutral as it is"]
 
 
-def own_motion_warp(kit: ICTFaceKit, people=PEOPLE, expressions=tuple(EXPRESSIONS), size: int = SIZE):
+def own_motion_warp(heads: RenderedHeads, people=PEOPLE, expressions=tuple(EXPRESSIONS)):
     """Where the 2D error lies: each person's neutral render warped by that person's own true motion and
     changed in nothing else, scored in the face against the person's render of the expression; rows of
     OWN_MOTION_COLUMNS (the mean and the worst over the people, and the neutral itself).
@@ -135,9 +131,9 @@ def own_motion_warp(kit: ICTFaceKit, people=PEOPLE, expressions=tuple(EXPRESSION
     from stages.core.contacts import vertex_normals
     from stages.evaluation.metrics import image_scores
 
-    heads = RenderedHeads(kit, size)
+    size = heads.size
     skin = heads.part_of_vertex == "M_Face"
-    triangles = kit.neutral.triangles()
+    triangles = heads.kit.neutral.triangles()
     ys, xs = np.mgrid[0:size, 0:size]
     pixels = np.stack([xs, ys], -1).reshape(-1, 2).astype(float)
     scores = {e: [] for e in expressions}
@@ -146,6 +142,7 @@ def own_motion_warp(kit: ICTFaceKit, people=PEOPLE, expressions=tuple(EXPRESSION
         seen = skin & (vertex_normals(neutral, triangles)[:, 2] > FACING)
         # (RenderedHeads.pixels counts from the image's corner, OpenCV's remap from the first pixel's centre)
         at_neutral = heads.pixels(neutral[seen]) - 0.5
+        image = heads.photo(person, "neutral").image
         for expression in expressions:
             moved, _ = heads.vertices(person, expression)
             at_moved = heads.pixels(moved[seen]) - 0.5
@@ -154,7 +151,6 @@ def own_motion_warp(kit: ICTFaceKit, people=PEOPLE, expressions=tuple(EXPRESSION
             read = np.where(np.isnan(read), pixels, read).reshape(size, size, 2).astype(np.float32)
             truth = heads.photo(person, expression)
             face = region_masks(truth.landmarks, (size, size))["face"]
-            image = heads.photo(person, "neutral").image
             warped = image_scores(remap(image, read), truth.image, face)["psnr"]
             scores[expression].append([warped, image_scores(image, truth.image, face)["psnr"]])
     rows = []

@@ -727,11 +727,11 @@ def vtc_appearance(
     sampled[~transformed[t_rows, t_cols].ravel()] = np.eye(3)
     target_grid = shared.grid if shared else grid_mesh(*face.shape)
     heights = height_field(target_grid, target_yuv[t_rows, t_cols, 0])
-    brightening = None if exterior is not None else SourceBrightening(geometry, source_y, expressive_y)
-    if brightening is not None:
+    if exterior is None:
+        brightening = SourceBrightening(geometry, source_y, expressive_y)
         outside = exterior_luminance(geometry, target_yuv[..., 0], brightening)
     else:
-        outside = rgb_to_yuv(exterior)[..., 0]
+        brightening, outside = None, rgb_to_yuv(exterior)[..., 0]
     boundary = height_field(target_grid, outside[t_rows, t_cols])
     # each frame warps the target anew: its system is factored for this one solve, of the height alone
     sharing = {}
