@@ -65,7 +65,8 @@ def job_seconds(workdir: Path, since: float) -> dict[str, tuple[int, float]]:
 
 
 def timed_cold(workdir: Path, cores: int, config: Path, extra: list[str], results: Path):
-    """A run from empty ``results``: its wall time and its job-seconds by rule (job_seconds)."""
+    """A run from empty ``results``, its hidden .cache of scores and pictures gone too (else a cold run
+    takes another's): its wall time and its job-seconds by rule (job_seconds)."""
     subprocess.run(["rm", "-rf", str(results)], check=True)
     since = time.time()
     return run(workdir, cores, config, extra), job_seconds(workdir, since)
@@ -142,9 +143,7 @@ def main() -> None:
             pairs = "[" + ", ".join(f"{{capture: {CAPTURE}, target: {t}}}" for t in targets) + "]"
             pair_config = workdir / f"pairs{len(targets)}.yaml"
             pair_config.write_text(config.read_text() + f"pairs: {pairs}\n")
-            since = time.time()
-            cold = run(workdir, args.cores, pair_config, [])
-            cold_jobs = job_seconds(workdir, since)
+            cold, cold_jobs = timed_cold(workdir, args.cores, pair_config, [], workdir / "results")
             reruns = [[run(workdir, args.cores, pair_config, []) for _ in range(ROUNDS)]]
             for edited in (frame, last):
                 times = []
@@ -161,8 +160,6 @@ def main() -> None:
             rows.append(row + [round(f(times), 1) for times in reruns for f in (statistics.median, max)])
             if len(targets) > 1:
                 costs_beside_the_solve(args, figures, workdir, pair_config, cold, cold_jobs)
-            for path in (workdir / "results").glob("*"):
-                subprocess.run(["rm", "-rf", str(path)], check=True)
     if not args.no_shipped:
         shipped_config(args, figures)
     figures.write(args.out)
